@@ -1,0 +1,70 @@
+"""Attitude matrices: body (x forward, y up, z right wing) → ENU / model frame.
+
+Heading ψ clockwise from North, pitch ϑ nose-up positive, roll γ right-wing-down positive,
+radians. ``C`` maps body coordinates to ENU coordinates; its columns are the body axes
+written in ENU, first column (sin ψ cos ϑ, cos ψ cos ϑ, sin ϑ) (paper's C', with the sin γ
+of misprint E1 restored in elements (1,3) and (2,3)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def body_to_enu(heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
+    """C (body → ENU), shape ``heading.shape + (3, 3)``; angles in radians."""
+    psi, theta, gamma = (np.asarray(a, dtype=float) for a in (heading, pitch, roll))
+    sp, cp = np.sin(psi), np.cos(psi)
+    st, ct = np.sin(theta), np.cos(theta)
+    sg, cg = np.sin(gamma), np.cos(gamma)
+    x = np.stack([sp * ct, cp * ct, st], axis=-1)
+    y = np.stack([cp * sg - sp * st * cg, -sp * sg - cp * st * cg, cg * ct], axis=-1)
+    z = np.stack([cp * cg + sp * st * sg, -sp * cg + cp * st * sg, -sg * ct], axis=-1)
+    return np.stack([x, y, z], axis=-1)
+
+
+def euler_from_body_to_enu(c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`body_to_enu`: (heading in [0, 2π), pitch, roll) in radians."""
+    heading = np.mod(np.arctan2(c[..., 0, 0], c[..., 1, 0]), 2.0 * np.pi)
+    pitch = np.arcsin(np.clip(c[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(-c[..., 2, 2], c[..., 2, 1])
+    return heading, pitch, roll
+
+
+def enu_to_model(wander: np.ndarray) -> np.ndarray:
+    """Rotation ENU → model frame for wander angle ε (model axis 1 = cos ε E + sin ε N).
+
+    Shape ``wander.shape + (3, 3)``.
+    """
+    e = np.asarray(wander, dtype=float)
+    c, s = np.cos(e), np.sin(e)
+    z, o = np.zeros_like(e), np.ones_like(e)
+    return np.stack([np.stack([c, s, z], -1), np.stack([-s, c, z], -1),
+                     np.stack([z, z, o], -1)], axis=-2)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix [v×], shape ``v.shape[:-1] + (3, 3)``."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros_like(v[..., 0])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], axis=-2)
+
+
+def rotvec_to_matrix(phi: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotation matrix exp([φ×]) of rotation vectors, shape ``(..., 3, 3)``."""
+    phi = np.asarray(phi, dtype=float)
+    th = np.linalg.norm(phi, axis=-1)[..., None, None]
+    k = skew(phi)
+    small = th < 1e-8
+    th_safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(th_safe) / th_safe)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(th_safe)) / th_safe**2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def orthonormalize(c: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (polar decomposition via SVD), shape ``(..., 3, 3)``."""
+    u, _, vt = np.linalg.svd(c)
+    return u @ vt

@@ -1,0 +1,225 @@
+"""Instrument-error models: named constant parameters, groups, display units (paper eq. 1.1).
+
+    Δf_z = Δf⁰ + Γ f'_z,     ν_z = ν⁰ + Θ ω'_z
+
+with Γ filled as in (1.1) (Γ₁₂ = Γ₁₃ = Γ₃₂ = 0). A model is an ordered list of
+:class:`Parameter`; the parameter vector z (SI) is linear in the sensor errors, so a model
+is fully described by the Jacobians ``dΔf_z/dz`` and ``dν_z/dz`` along a trajectory,
+shape ``(n_epochs, 3, m)`` each (:meth:`ErrorModel.sensor_jacobians`).
+
+Models: ``standard21`` (paper), ``gyro_drifts`` (3 drifts, paper §4), ``biases`` (6),
+``standard21+gsens`` (24: an extension with g-sensitive gyro drift ν_z,i += K_i f_z,i),
+any list of parameter names, and the initial attitude errors ``alpha0_1, alpha0_2,
+beta0_3`` (extra constant parameters that enter the initial navigation errors directly).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import units
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One constant instrument-error parameter.
+
+    ``sensor``: 'acc', 'gyro' or 'initial'; ``row``: sensor axis (0..2) it corrupts;
+    ``source``: 'one' (bias), 'f' (∝ specific force component ``col``), 'w' (∝ angular
+    rate component ``col``), 'init' (initial attitude error ``row``: α₁, α₂, β₃).
+    """
+
+    name: str
+    group: str
+    dimension: str
+    display_unit: str
+    sensor: str
+    row: int
+    source: str
+    col: int
+    description: str
+
+    @property
+    def scale(self) -> float:
+        """Dimensionless scale D_jj of paper eq. 3.1 (κ_j = D_jj z_j)."""
+        return units.SCALE[self.dimension]
+
+    def to_display(self, value_si: float) -> float:
+        return units.from_si(value_si, self.display_unit, self.dimension)
+
+
+def _standard() -> list[Parameter]:
+    p: list[Parameter] = []
+    for i in range(3):
+        p.append(Parameter(f"nu0_{i + 1}", "nu0", "rate", "deg/h", "gyro", i, "one", 0,
+                           f"gyro bias (drift), axis {'xyz'[i]}"))
+    for i in range(3):
+        p.append(Parameter(f"df0_{i + 1}", "df0", "acceleration", "ug", "acc", i, "one", 0,
+                           f"accelerometer bias, axis {'xyz'[i]}"))
+    for i, j in [(1, 1), (2, 1), (2, 2), (2, 3), (3, 1), (3, 3)]:
+        diag = i == j
+        p.append(Parameter(
+            f"Gamma_{i}{j}", "Gamma_scale" if diag else "Gamma_misalignment",
+            "ratio" if diag else "angle", "ppm" if diag else "arcsec", "acc", i - 1, "f", j - 1,
+            "accelerometer scale-factor error" if diag else "accelerometer misalignment"))
+    for i in range(1, 4):
+        for j in range(1, 4):
+            diag = i == j
+            p.append(Parameter(
+                f"Theta_{i}{j}", "Theta_scale" if diag else "Theta_misalignment",
+                "ratio" if diag else "angle", "ppm" if diag else "arcsec", "gyro", i - 1, "w",
+                j - 1, "gyro scale-factor error" if diag else "gyro misalignment"))
+    return p
+
+
+def _extra() -> list[Parameter]:
+    p = [Parameter(f"Kg_{i + 1}", "gsens", "rate_per_g", "deg/h/g", "gyro", i, "f", i,
+                   f"g-sensitive gyro drift, axis {'xyz'[i]}") for i in range(3)]
+    for i, nm in enumerate(["alpha0_1", "alpha0_2", "beta0_3"]):
+        p.append(Parameter(nm, "attitude0", "angle", "arcsec", "initial", i, "init", 0,
+                           ["initial tilt error about axis 1 (East)",
+                            "initial tilt error about axis 2 (North)",
+                            "initial azimuth error"][i]))
+    return p
+
+
+#: All known parameters by name.
+CATALOGUE: dict[str, Parameter] = {p.name: p for p in _standard() + _extra()}
+STANDARD21: tuple[str, ...] = tuple(p.name for p in _standard())
+
+#: Named models → parameter names.
+MODELS: dict[str, tuple[str, ...]] = {
+    "standard21": STANDARD21,
+    "gyro_drifts": ("nu0_1", "nu0_2", "nu0_3"),
+    "biases": ("nu0_1", "nu0_2", "nu0_3", "df0_1", "df0_2", "df0_3"),
+    "standard21+gsens": STANDARD21 + ("Kg_1", "Kg_2", "Kg_3"),
+    "standard21+attitude0": STANDARD21 + ("alpha0_1", "alpha0_2", "beta0_3"),
+}
+
+#: Group names (NOTES §6) → member names (in catalogue order).
+GROUPS: dict[str, tuple[str, ...]] = {}
+for _p in CATALOGUE.values():
+    GROUPS.setdefault(_p.group, ())
+    GROUPS[_p.group] = GROUPS[_p.group] + (_p.name,)
+
+
+class ErrorModel:
+    """An ordered set of parameters z = (z_1 … z_m), SI units."""
+
+    def __init__(self, names: Iterable[str], label: str | None = None) -> None:
+        names = list(names)
+        if not names:
+            raise InputError("error model: no parameters given")
+        unknown = [n for n in names if n not in CATALOGUE]
+        if unknown:
+            raise InputError(f"error model: unknown parameter '{unknown[0]}' (known: "
+                             f"{', '.join(CATALOGUE)})")
+        if len(set(names)) != len(names):
+            dup = next(n for n in names if names.count(n) > 1)
+            raise InputError(f"error model: parameter '{dup}' listed twice")
+        self.params: tuple[Parameter, ...] = tuple(CATALOGUE[n] for n in names)
+        self.label = label
+
+    @classmethod
+    def named(cls, spec: str | Sequence[str]) -> ErrorModel:
+        """``'standard21'``, ``'gyro_drifts'``, ``'biases'``, ``'standard21+gsens'`` or a list."""
+        if isinstance(spec, str):
+            if spec not in MODELS:
+                raise InputError(f"error model: unknown model '{spec}' (known: "
+                                 f"{', '.join(MODELS)}, or a list of parameter names)")
+            return cls(MODELS[spec], label=spec)
+        return cls(spec)
+
+    def __repr__(self) -> str:
+        if self.label:
+            return f"ErrorModel.named({self.label!r})"
+        return f"ErrorModel({list(self.names)!r})"
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    @property
+    def m(self) -> int:
+        return len(self.params)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Diagonal of D (paper eq. 3.1), shape (m,)."""
+        return np.array([p.scale for p in self.params])
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise InputError(f"parameter '{name}' is not in the model "
+                             f"({', '.join(self.names)})") from None
+
+    def group_members(self, group: str) -> list[int]:
+        """Indices of a group's members present in this model (or of a single parameter)."""
+        if group in self.names:
+            return [self.index(group)]
+        if group not in GROUPS:
+            raise InputError(f"unknown parameter or group '{group}' (groups: "
+                             f"{', '.join(GROUPS)})")
+        idx = [i for i, n in enumerate(self.names) if n in GROUPS[group]]
+        if not idx:
+            raise InputError(f"group '{group}' has no member in the model")
+        return idx
+
+    def sensor_jacobians(self, f_body: np.ndarray, omega_body: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """(dΔf_z/dz, dν_z/dz), each shape ``f_body.shape[:-1] + (3, m)``.
+
+        ``f_body`` specific force and ``omega_body`` absolute angular rate, body axes, SI.
+        Initial-attitude parameters have zero columns here (see :mod:`tolsynth.maps`).
+        """
+        f_body = np.asarray(f_body, dtype=float)
+        omega_body = np.asarray(omega_body, dtype=float)
+        shape = f_body.shape[:-1] + (3, self.m)
+        jf = np.zeros(shape)
+        jw = np.zeros(shape)
+        for k, p in enumerate(self.params):
+            if p.sensor == "initial":
+                continue
+            target = jf if p.sensor == "acc" else jw
+            if p.source == "one":
+                target[..., p.row, k] = 1.0
+            elif p.source == "f":
+                target[..., p.row, k] = f_body[..., p.col]
+            elif p.source == "w":
+                target[..., p.row, k] = omega_body[..., p.col]
+        return jf, jw
+
+    def sensor_errors(self, z: np.ndarray, f_body: np.ndarray, omega_body: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(Δf_z, ν_z) for parameter vector(s) z: shapes ``f_body.shape`` (+ leading z dims).
+
+        ``z`` shape ``(m,)`` or ``(k, m)``; for ``(k, m)`` the result is ``(k,) + f_body.shape``.
+        """
+        jf, jw = self.sensor_jacobians(f_body, omega_body)
+        z = np.asarray(z, dtype=float)
+        return (np.einsum("...im,km->k...i", jf, np.atleast_2d(z)).reshape(z.shape[:-1] + f_body.shape),
+                np.einsum("...im,km->k...i", jw, np.atleast_2d(z)).reshape(z.shape[:-1] + f_body.shape))
+
+    def initial_attitude_columns(self) -> np.ndarray:
+        """(3, m) matrix: direct contribution of 'initial' parameters to (α₁, α₂, β₃)(0)."""
+        b = np.zeros((3, self.m))
+        for k, p in enumerate(self.params):
+            if p.sensor == "initial":
+                b[p.row, k] = 1.0
+        return b
+
+    def to_display(self, z_si: np.ndarray) -> np.ndarray:
+        return np.array([p.to_display(v) for p, v in zip(self.params, z_si, strict=True)])
+
+    def from_display(self, z_disp: np.ndarray) -> np.ndarray:
+        return np.array([units.to_si(v, p.display_unit, p.dimension)
+                         for p, v in zip(self.params, z_disp, strict=True)])

@@ -1,0 +1,120 @@
+"""Units: "0.01 deg/h" ↔ SI, navigation display units, and the dimensionless scaling D.
+
+SI inside: rad/s for gyro drifts, m/s² for accelerometer biases, 1 (dimensionless) for
+scale factors and misalignments. At the edges: deg/h, µg (ug) or m/s², ppm, arcsec.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from . import earth
+from .errors import UnitError
+
+#: Standard gravity used for µg / mg / g [m/s^2].
+G0 = 9.80665
+DEG = math.pi / 180.0
+ARCSEC = DEG / 3600.0
+
+#: Physical dimension → {unit spelling: factor to SI}.
+UNITS: dict[str, dict[str, float]] = {
+    "rate": {
+        "rad/s": 1.0, "deg/s": DEG, "deg/h": DEG / 3600.0, "deg/hr": DEG / 3600.0,
+        "°/h": DEG / 3600.0, "deg/hour": DEG / 3600.0, "mrad/s": 1e-3, "urad/s": 1e-6,
+        "µrad/s": 1e-6, "arcsec/s": ARCSEC, "arcsec/h": ARCSEC / 3600.0,
+    },
+    "acceleration": {
+        "m/s^2": 1.0, "m/s2": 1.0, "m/s²": 1.0, "ug": 1e-6 * G0, "µg": 1e-6 * G0,
+        "micro-g": 1e-6 * G0, "mg": 1e-3 * G0, "g": G0, "mm/s^2": 1e-3, "mm/s2": 1e-3,
+    },
+    "ratio": {"1": 1.0, "": 1.0, "ppm": 1e-6, "%": 1e-2, "ppb": 1e-9},
+    "angle": {
+        "rad": 1.0, "mrad": 1e-3, "urad": 1e-6, "µrad": 1e-6, "arcsec": ARCSEC,
+        "arcmin": ARCSEC * 60.0, "deg": DEG, '"': ARCSEC, "1": 1.0, "": 1.0,
+        "ppm": 1e-6,
+    },
+    "rate_per_g": {
+        "rad/s/(m/s^2)": 1.0, "s/m": 1.0, "deg/h/g": DEG / 3600.0 / G0,
+        "(deg/h)/g": DEG / 3600.0 / G0, "rad/s/g": 1.0 / G0,
+    },
+}
+
+#: Dimension → dimensionless scale of paper eq. 3.1 (κ = D z).
+SCALE: dict[str, float] = {
+    "rate": earth.T_STAR,
+    "acceleration": earth.T_STAR**2 / earth.R_STAR,
+    "ratio": 1.0,
+    "angle": 1.0,
+    "rate_per_g": earth.T_STAR * earth.GE,
+}
+
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
+
+
+def to_si(value: float, unit: str, dimension: str, *, where: str = "") -> float:
+    """Convert ``value unit`` to SI for a quantity of ``dimension``."""
+    table = UNITS[dimension]
+    key = unit.strip()
+    if key not in table:
+        lowered = {k.lower(): v for k, v in table.items()}
+        if key.lower() not in lowered:
+            allowed = ", ".join(sorted(k for k in table if k))
+            raise UnitError(f"{where + ': ' if where else ''}unknown unit '{unit}' for a "
+                            f"{dimension} (use one of: {allowed})")
+        return float(value) * lowered[key.lower()]
+    return float(value) * table[key]
+
+
+def from_si(value: float, unit: str, dimension: str) -> float:
+    """Convert an SI value to ``unit``."""
+    return float(value) / to_si(1.0, unit, dimension)
+
+
+def parse_quantity(text: str | float | int, dimension: str, *, where: str = "") -> float:
+    """Parse ``"0.01 deg/h"`` (or a bare number = SI) into an SI float."""
+    if isinstance(text, bool):
+        raise UnitError(f"{where + ': ' if where else ''}expected a number with a unit, got {text!r}")
+    if isinstance(text, int | float):
+        v = float(text)
+        if not math.isfinite(v):
+            raise UnitError(f"{where + ': ' if where else ''}value is not finite: {text!r}")
+        return v
+    if not isinstance(text, str):
+        raise UnitError(f"{where + ': ' if where else ''}expected a string like '0.01 deg/h', "
+                        f"got {text!r}")
+    m = _NUMBER.match(text)
+    if not m:
+        raise UnitError(f"{where + ': ' if where else ''}cannot read a number and unit from "
+                        f"{text!r} (expected e.g. '0.01 deg/h')")
+    v = float(m.group(1))
+    if not math.isfinite(v):
+        raise UnitError(f"{where + ': ' if where else ''}value is not finite: {text!r}")
+    return to_si(v, m.group(2), dimension, where=where)
+
+
+def parse_length(text: str | float | int, *, where: str = "") -> float:
+    """Parse a length ("2 km", "1 nmi", "2000 m", or a bare number in metres)."""
+    table = {"m": 1.0, "km": 1e3, "nmi": 1852.0, "NM": 1852.0, "ft": 0.3048, "": 1.0}
+    return _parse_with(text, table, "length", where)
+
+
+def parse_time(text: str | float | int, *, where: str = "") -> float:
+    """Parse a duration ("1 h", "30 min", "3600 s", or a bare number in seconds)."""
+    table = {"s": 1.0, "min": 60.0, "h": 3600.0, "hr": 3600.0, "": 1.0}
+    return _parse_with(text, table, "duration", where)
+
+
+def _parse_with(text: str | float | int, table: dict[str, float], what: str, where: str) -> float:
+    pre = f"{where + ': ' if where else ''}"
+    if isinstance(text, bool):
+        raise UnitError(f"{pre}expected a {what}, got {text!r}")
+    if isinstance(text, int | float):
+        return float(text)
+    if not isinstance(text, str):
+        raise UnitError(f"{pre}expected a {what}, got {text!r}")
+    m = _NUMBER.match(text)
+    if not m or m.group(2) not in table:
+        raise UnitError(f"{pre}cannot read a {what} from {text!r} "
+                        f"(units: {', '.join(k for k in table if k)})")
+    return float(m.group(1)) * table[m.group(2)]
