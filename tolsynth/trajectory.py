@@ -4,16 +4,74 @@ Arrays (n = number of epochs): ``time`` (n,) s; ``lat``, ``lon`` (n,) rad; ``alt
 ``v_enu`` (n, 3) m/s; ``heading``, ``pitch``, ``roll`` (n,) rad; ``f_body`` (n, 3) m/s²
 specific force and ``omega_body`` (n, 3) rad/s absolute angular rate, body axes
 (x forward, y up, z right wing).
+
+File format (contract, NOTES §6): CSV or Parquet with the columns :data:`COLUMNS`
+(degrees, metres, m/s) and optionally all six :data:`IMU_COLUMNS`. Without IMU columns the
+IMU is derived from the kinematics (:func:`imu_from_kinematics`, ``imu_source='kinematics'``).
+
+Row numbers in error messages are **data-row numbers counted from 1** (the first line after
+the header is row 1); for CSV files the message also gives the file line (row + 1).
+Nothing is silently fixed: every check below refuses the file with a one-line
+:class:`~tolsynth.errors.TrajectoryError`.
+
+Validation (in this order):
+
+1. the file exists, is readable, is not empty and has at least :data:`MIN_ROWS` data rows;
+2. all :data:`COLUMNS` are present; IMU columns are either all present or all absent;
+3. every used value is numeric and finite (empty cells, NaN, inf are refused);
+4. time strictly increases; no step exceeds ``GAP_FACTOR`` × the median step or
+   ``GAP_MAX_S`` s;
+5. latitude in [−90, 90], longitude in [−180, 360), |pitch| <= 90, |roll| <= 180 degrees;
+6. angles that are evidently in radians (:func:`_check_radians`): refused only on clear
+   evidence from the velocities, never from the ranges alone (a flight that holds its
+   heading within a few degrees is fine):
+
+   * heading: at >= 10 epochs with horizontal speed > 5 m/s, the values taken as radians
+     agree with the track angle atan2(v_E, v_N) (median difference < 10°) while taken as
+     degrees they do not (median difference > 30°), and all |heading| <= 2π;
+   * pitch: at >= 10 epochs with horizontal speed > 30 m/s where the flight-path angle
+     atan2(v_U, v_H) varies (std > 1°), the pitch values regress on the flight-path angle
+     in radians with slope in [0.5, 2] and correlation > 0.8 (as degrees the slope
+     would be ≈ 57), and all |pitch| <= π/2;
+   * roll: the same regression against the coordinated-turn bank atan(V_H ψ̇_track / g)
+     (std > 5°), all |roll| <= π;
+7. positions agree with velocities: over every window of ``WINDOW_S`` = 60 s ending at a
+   row, the ENU displacement between the positions (exact, via ECEF) and the integral of
+   the velocities (trapezoid) differ by at most ``WINDOW_REL`` × path length +
+   ``WINDOW_ABS_M`` (5 % + 200 m); the first row whose window fails is named.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from scipy.interpolate import CubicSpline
 
 from . import attitude, earth
+from .errors import TrajectoryError
 
+#: Required columns (contract, NOTES §6).
+COLUMNS: tuple[str, ...] = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps",
+                            "vu_mps", "heading_deg", "pitch_deg", "roll_deg")
+#: Optional IMU columns, body axes (x forward, y up, z right wing): specific force [m/s²]
+#: and absolute angular rate (including the Earth rate) [rad/s].
+IMU_COLUMNS: tuple[str, ...] = ("fx_mps2", "fy_mps2", "fz_mps2", "wx_radps", "wy_radps",
+                                "wz_radps")
+MIN_ROWS = 2
+GAP_FACTOR = 5.0
+GAP_MAX_S = 60.0
+WINDOW_S = 60.0
+WINDOW_REL = 0.05
+WINDOW_ABS_M = 200.0
+#: Thresholds of :func:`is_at_rest`.
+REST_SPEED_MPS = 0.05
+REST_RATE_RADPS = 5.0 * math.pi / 180.0 / 3600.0
+#: Float format used by :func:`write_trajectory` (round-trips maps to ~1e-10 relative).
+FLOAT_FORMAT = "%.12g"
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
@@ -97,3 +155,353 @@ class Trajectory:
                   ("time", "lat", "lon", "alt", "v_enu", "heading", "pitch", "roll",
                    "f_body", "omega_body")}
         return replace(self, **arrays)
+
+    # ------------------------------------------------------------------ I/O helpers
+    def to_frame(self) -> pd.DataFrame:
+        """The trajectory as a DataFrame with the contract columns (degrees) + IMU columns."""
+        data = {
+            "time_s": self.time, "lat_deg": np.degrees(self.lat),
+            "lon_deg": np.degrees(self.lon), "alt_m": self.alt,
+            "ve_mps": self.v_enu[:, 0], "vn_mps": self.v_enu[:, 1], "vu_mps": self.v_enu[:, 2],
+            "heading_deg": np.degrees(self.heading), "pitch_deg": np.degrees(self.pitch),
+            "roll_deg": np.degrees(self.roll),
+        }
+        for k, col in enumerate(IMU_COLUMNS[:3]):
+            data[col] = self.f_body[:, k]
+        for k, col in enumerate(IMU_COLUMNS[3:]):
+            data[col] = self.omega_body[:, k]
+        return pd.DataFrame(data)
+
+    @classmethod
+    def from_frame(cls, df: pd.DataFrame, source: str | None = None, name: str | None = None
+                   ) -> Trajectory:
+        """Validate a DataFrame with the contract columns and build a Trajectory.
+
+        See :func:`trajectory_from_frame`.
+        """
+        return trajectory_from_frame(df, source=source, name=name)
+
+
+# ====================================================================== IMU from kinematics
+def imu_from_rates(lat: np.ndarray, alt: np.ndarray, v_enu: np.ndarray, dv_enu: np.ndarray,
+                   heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
+                   heading_rate: np.ndarray, pitch_rate: np.ndarray, roll_rate: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Specific force and absolute angular rate in body axes from kinematics and rates.
+
+    With C = C(ψ, ϑ, γ) body → ENU, u the Earth rate and Ω the (full) transport rate of
+    the ENU frame (``earth.transport_rate_enu``)::
+
+        f_enu  = dV/dt + (2u + Ω) × V + (0, 0, g(φ, h)),      f_body = Cᵀ f_enu
+        ω_body = Cᵀ (u + Ω + ω_rel),
+        ω_rel  = −ψ̇ e_U + ϑ̇ (cos ψ, −sin ψ, 0) + γ̇ C e_x
+
+    (heading turns about −Up, pitch about the horizontal right-wing axis, roll about the
+    body x axis). ``dv_enu`` is the time derivative of the ENU velocity components.
+    Shapes: (n,) and (n, 3); returns ((n, 3), (n, 3)).
+    """
+    lat, alt = np.asarray(lat, float), np.asarray(alt, float)
+    v = np.asarray(v_enu, float)
+    c = attitude.body_to_enu(heading, pitch, roll)
+    u = earth.earth_rate_enu(lat)
+    rho = earth.transport_rate_enu(lat, alt, v)
+    f_enu = np.asarray(dv_enu, float) + np.cross(2.0 * u + rho, v)
+    f_enu[:, 2] += earth.gravity(lat, alt)
+    psi = np.asarray(heading, float)
+    zero = np.zeros_like(psi)
+    w_rel = (np.stack([zero, zero, -np.asarray(heading_rate, float)], -1)
+             + np.asarray(pitch_rate, float)[:, None] * np.stack([np.cos(psi), -np.sin(psi),
+                                                                   zero], -1)
+             + np.asarray(roll_rate, float)[:, None] * c[:, :, 0])
+    f_body = np.einsum("nji,nj->ni", c, f_enu)
+    omega_body = np.einsum("nji,nj->ni", c, u + rho + w_rel)
+    return f_body, omega_body
+
+
+def imu_from_kinematics(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
+                        v_enu: np.ndarray, heading: np.ndarray, pitch: np.ndarray,
+                        roll: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Derive (f_body, ω_body) (n, 3) from sampled kinematics (radians, SI).
+
+    dV/dt and the Euler-angle rates (ψ̇, ϑ̇, γ̇) are the analytic derivatives of
+    interpolating cubic splines (not-a-knot) through the velocity components and the
+    unwrapped Euler angles; then :func:`imu_from_rates`. ``lon`` is accepted for symmetry
+    (the Earth terms do not depend on it). Needs the attitude away from pitch ±90°.
+    """
+    t = np.asarray(time, float) - float(time[0])
+    v = np.asarray(v_enu, float)
+    ang = np.stack([np.unwrap(np.asarray(heading, float)), np.asarray(pitch, float),
+                    np.unwrap(np.asarray(roll, float))], axis=-1)
+    if t.shape[0] < 2:
+        raise TrajectoryError("need at least 2 epochs to derive the IMU from kinematics")
+    dv = CubicSpline(t, v, axis=0)(t, 1)
+    rates = CubicSpline(t, ang, axis=0)(t, 1)
+    return imu_from_rates(lat, alt, v, dv, heading, pitch, roll,
+                          rates[:, 0], rates[:, 1], rates[:, 2])
+
+
+def is_at_rest(traj: Trajectory, t_s: float = 0.0) -> bool:
+    """True when at ``time[0] + t_s`` (nearest epoch) the vehicle is at rest.
+
+    Speed < :data:`REST_SPEED_MPS` and |ω_body − Cᵀu| < :data:`REST_RATE_RADPS` (5 deg/h).
+    """
+    k = int(np.argmin(np.abs(traj.time - traj.time[0] - t_s)))
+    speed = float(np.linalg.norm(traj.v_enu[k]))
+    c = attitude.body_to_enu(traj.heading[k], traj.pitch[k], traj.roll[k])
+    dw = float(np.linalg.norm(traj.omega_body[k] - c.T @ earth.earth_rate_enu(traj.lat[k])))
+    return speed < REST_SPEED_MPS and dw < REST_RATE_RADPS
+
+
+# ====================================================================== reading and writing
+def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
+    """Read and validate a trajectory file (``.csv`` [optionally ``.gz``] or ``.parquet``).
+
+    See the module docstring for the columns, the checks and the row-number convention.
+    Without IMU columns the IMU comes from :func:`imu_from_kinematics`
+    (``imu_source='kinematics'``), otherwise from the file (``'given'``).
+    """
+    p = Path(path)
+    src = str(p)
+    if not p.is_file():
+        raise TrajectoryError("file not found", source=src)
+    suffix = "".join(p.suffixes[-2:]).lower() if p.suffix.lower() == ".gz" else p.suffix.lower()
+    if suffix in (".parquet", ".pq"):
+        try:
+            df = pd.read_parquet(p)
+        except Exception as exc:  # noqa: BLE001 - any reader failure is a user-file problem
+            raise TrajectoryError(f"cannot read Parquet file ({_first_line(exc)})",
+                                  source=src) from None
+        line_offset = None
+    else:
+        try:
+            df = pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True,
+                             comment=None)
+        except pd.errors.EmptyDataError:
+            raise TrajectoryError("file is empty (no header, no data)", source=src) from None
+        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+            raise TrajectoryError(f"cannot parse CSV ({_first_line(exc)})", source=src) from None
+        line_offset = 1
+    return trajectory_from_frame(df, source=src, name=name or p.name.split(".")[0],
+                                 line_offset=line_offset)
+
+
+def write_trajectory(traj: Trajectory, path: str | Path) -> Path:
+    """Write the contract columns + IMU columns to ``.csv`` (``%.12g``) or ``.parquet``."""
+    p = Path(path)
+    df = traj.to_frame()
+    if p.suffix.lower() in (".parquet", ".pq"):
+        df.to_parquet(p, index=False)
+    else:
+        df.to_csv(p, index=False, float_format=FLOAT_FORMAT)
+    return p
+
+
+def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str | None = None,
+                          line_offset: int | None = None) -> Trajectory:
+    """Validate ``df`` (contract columns; strings or numbers) and build a Trajectory.
+
+    ``line_offset``: file line of data row 1 minus 1 (1 for a CSV with one header line), used
+    only to add "(line N)" to messages; ``None`` for non-text sources.
+    """
+    src = source or "trajectory"
+    df = df.rename(columns=lambda c: str(c).strip())
+    if df.shape[0] == 0:
+        raise TrajectoryError("no data rows (only a header)", source=src)
+    cols = set(df.columns)
+    for col in COLUMNS:
+        if col not in cols:
+            raise TrajectoryError(f"missing column in the header (required: {', '.join(COLUMNS)})",
+                                  source=src, column=col)
+    present = [c for c in IMU_COLUMNS if c in cols]
+    if present and len(present) < len(IMU_COLUMNS):
+        missing = [c for c in IMU_COLUMNS if c not in cols]
+        raise TrajectoryError(f"IMU columns present only partially (have {', '.join(present)}; "
+                              f"all six or none are needed)", source=src, column=missing[0])
+    use = list(COLUMNS) + (list(IMU_COLUMNS) if present else [])
+    vals = {c: _numeric(df[c], c, src, line_offset) for c in use}
+    if df.shape[0] < MIN_ROWS:
+        raise TrajectoryError(f"only {df.shape[0]} data row(s); at least {MIN_ROWS} needed",
+                              source=src)
+
+    def fail(msg: str, i: int, col: str) -> None:
+        raise TrajectoryError(msg + _line(i, line_offset), source=src, row=i + 1, column=col)
+
+    t = vals["time_s"]
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0.0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        what = "duplicated" if dt[bad[0]] == 0.0 else "decreasing"
+        fail(f"time {t[i]:g} s is not after the previous row's {t[i - 1]:g} s ({what} time)",
+             i, "time_s")
+    med = float(np.median(dt))
+    limit = min(GAP_FACTOR * med, GAP_MAX_S)
+    bad = np.flatnonzero(dt > limit)
+    if bad.size:
+        i = int(bad[0]) + 1
+        fail(f"gap of {dt[bad[0]]:g} s before this row (limit {limit:g} s = min({GAP_FACTOR:g} × "
+             f"median step {med:g} s, {GAP_MAX_S:g} s))", i, "time_s")
+    for col, lo, hi, closed_hi in (("lat_deg", -90.0, 90.0, True),
+                                   ("lon_deg", -180.0, 360.0, False),
+                                   ("pitch_deg", -90.0, 90.0, True),
+                                   ("roll_deg", -180.0, 180.0, True)):
+        x = vals[col]
+        out = (x < lo) | ((x > hi) if closed_hi else (x >= hi))
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            fail(f"value {x[i]:g} out of [{lo:g}, {hi:g}{']' if closed_hi else ')'} degrees",
+                 i, col)
+
+    lat, lon = np.radians(vals["lat_deg"]), np.radians(vals["lon_deg"])
+    alt = vals["alt_m"]
+    v = np.stack([vals["ve_mps"], vals["vn_mps"], vals["vu_mps"]], axis=-1)
+    radians_issue = _check_radians(t, lat, alt, v, vals["heading_deg"], vals["pitch_deg"],
+                                   vals["roll_deg"])
+    if radians_issue is not None:
+        i, col, msg = radians_issue
+        fail(msg, i, col)
+    pos_issue = _check_positions(t, lat, lon, alt, v)
+    if pos_issue is not None:
+        i, msg = pos_issue
+        fail(msg, i, "lat_deg/lon_deg/alt_m")
+
+    heading, pitch, roll = (np.radians(vals[c]) for c in ("heading_deg", "pitch_deg", "roll_deg"))
+    if present:
+        f_body = np.stack([vals[c] for c in IMU_COLUMNS[:3]], axis=-1)
+        omega_body = np.stack([vals[c] for c in IMU_COLUMNS[3:]], axis=-1)
+        imu_source = "given"
+    else:
+        f_body, omega_body = imu_from_kinematics(t, lat, lon, alt, v, heading, pitch, roll)
+        imu_source = "kinematics"
+    return Trajectory(time=t, lat=lat, lon=lon, alt=alt, v_enu=v, heading=heading, pitch=pitch,
+                      roll=roll, f_body=f_body, omega_body=omega_body,
+                      name=name or (Path(source).name.split(".")[0] if source else "trajectory"),
+                      source=source, imu_source=imu_source)
+
+
+# ====================================================================== validation helpers
+_NAN_WORDS = {"nan", "-nan", "+nan", "na", "n/a", "nat", "null", "none", "<na>"}
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _line(i: int, line_offset: int | None) -> str:
+    return "" if line_offset is None else f" (file line {i + 1 + line_offset})"
+
+
+def _numeric(series: pd.Series, col: str, src: str, line_offset: int | None) -> np.ndarray:
+    """Column → finite float array; refuses empty, non-numeric, NaN and infinite values."""
+    if series.dtype.kind in "fiu":
+        x = series.to_numpy(dtype=float)
+        text = None
+    else:
+        text = series.astype(str).str.strip()
+        x = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x
+    i = int(np.flatnonzero(bad)[0])
+    if text is not None and np.isnan(x[i]):
+        s = str(text.iloc[i])
+        if s == "":
+            msg = "empty value"
+        elif s.lower() in _NAN_WORDS:
+            msg = f"value {s!r} is NaN (not a number)"
+        else:
+            msg = f"non-numeric value {s!r}"
+    elif np.isnan(x[i]):
+        msg = "value is NaN (missing)"
+    else:
+        msg = f"value {x[i]} is not finite"
+    raise TrajectoryError(msg + _line(i, line_offset), source=src, row=i + 1, column=col)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _slope_corr(y: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    xc, yc = x - x.mean(), y - y.mean()
+    sxx, syy = float(xc @ xc), float(yc @ yc)
+    if sxx <= 0.0 or syy <= 0.0:
+        return 0.0, 0.0
+    sxy = float(xc @ yc)
+    return sxy / sxx, sxy / math.sqrt(sxx * syy)
+
+
+def _check_radians(t: np.ndarray, lat: np.ndarray, alt: np.ndarray, v: np.ndarray,
+                   heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray
+                   ) -> tuple[int, str, str] | None:
+    """Evidence that angle columns hold radians (see the module docstring, item 6).
+
+    Returns (row index, column, message) of the first offending row, or None.
+    """
+    vh = np.hypot(v[:, 0], v[:, 1])
+    moving = vh > 5.0
+    if moving.sum() >= 10 and np.all(np.abs(heading) <= 2.0 * np.pi + 1e-9):
+        track = np.arctan2(v[:, 0], v[:, 1])
+        d_deg = np.abs(_wrap(np.radians(heading) - track))[moving]
+        d_rad = np.abs(_wrap(heading - track))[moving]
+        if np.median(d_rad) < np.radians(10.0) and np.median(d_deg) > np.radians(30.0):
+            idx = np.flatnonzero(moving)
+            k = int(idx[np.flatnonzero((d_deg > np.radians(30.0)) & (d_rad < np.radians(10.0)))[0]])
+            return k, "heading_deg", (
+                f"heading looks like radians: {heading[k]:g} agrees with the velocity track "
+                f"angle {np.degrees(track[k]):.1f} deg only if read as radians "
+                f"(median mismatch {np.degrees(np.median(d_deg)):.0f} deg as degrees, "
+                f"{np.degrees(np.median(d_rad)):.1f} deg as radians); convert to degrees")
+    fast = vh > 30.0
+    if fast.sum() >= 10:
+        fpa = np.arctan2(v[:, 2], vh)
+        if np.all(np.abs(pitch) <= np.pi / 2) and np.std(fpa[fast]) > np.radians(1.0):
+            slope, corr = _slope_corr(pitch[fast], fpa[fast])
+            if 0.5 <= slope <= 2.0 and corr > 0.8:
+                k = _first_mismatch(pitch, fpa, fast)
+                return k, "pitch_deg", (
+                    f"pitch looks like radians: it follows the flight-path angle "
+                    f"atan2(vu, vh) in radians (slope {slope:.2f}, correlation {corr:.2f}; "
+                    f"degrees would give slope ≈ 57); convert to degrees")
+        track = np.unwrap(np.arctan2(v[:, 0], v[:, 1]))
+        psi_dot = np.gradient(track, t)
+        bank = np.arctan(vh * psi_dot / earth.gravity(lat, alt))
+        if np.all(np.abs(roll) <= np.pi) and np.std(bank[fast]) > np.radians(5.0):
+            slope, corr = _slope_corr(roll[fast], bank[fast])
+            if 0.5 <= slope <= 2.0 and corr > 0.8:
+                k = _first_mismatch(roll, bank, fast)
+                return k, "roll_deg", (
+                    f"roll looks like radians: it follows the coordinated-turn bank "
+                    f"atan(V·dtrack/dt / g) in radians (slope {slope:.2f}, correlation "
+                    f"{corr:.2f}; degrees would give slope ≈ 57); convert to degrees")
+    return None
+
+
+def _first_mismatch(x: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> int:
+    worse = mask & (np.abs(np.radians(x) - ref) > np.abs(x - ref)) & (np.abs(ref) > np.radians(1.0))
+    idx = np.flatnonzero(worse)
+    return int(idx[0]) if idx.size else int(np.flatnonzero(mask)[0])
+
+
+def _check_positions(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
+                     v: np.ndarray) -> tuple[int, str] | None:
+    """Positions vs integrated velocities over trailing windows of WINDOW_S (item 7)."""
+    dt = np.diff(t)[:, None]
+    s = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+    speed = np.linalg.norm(v, axis=1)
+    path = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt[:, 0])])
+    j = np.arange(1, t.shape[0])
+    i = np.searchsorted(t, t[j] - WINDOW_S - 1e-9, side="left")
+    i = np.minimum(i, j - 1)
+    d_pos = earth.horizontal_offset_enu(lat[i], lon[i], alt[i], lat[j], lon[j], alt[j])
+    mis = np.linalg.norm(d_pos - (s[j] - s[i]), axis=1)
+    lim = WINDOW_REL * (path[j] - path[i]) + WINDOW_ABS_M
+    bad = np.flatnonzero(mis > lim)
+    if not bad.size:
+        return None
+    b = int(bad[0])
+    k, k0 = int(j[b]), int(i[b])
+    return k, (f"position disagrees with the integrated velocities: {mis[b]:.0f} m off over "
+               f"{t[k] - t[k0]:g} s from row {k0 + 1} (limit {WINDOW_REL * 100:g}% of "
+               f"{path[k] - path[k0]:.0f} m + {WINDOW_ABS_M:g} m)")

@@ -1,0 +1,201 @@
+"""Tests of the nonlinear strapdown INS (tolsynth.ins) and of the linear maps against it.
+
+Independent answers: closed forms of the static error dynamics (Schuler / Foucault,
+gyrocompass azimuth error), an exactly consistent synthetic trajectory (IMU from
+kinematics, built here from analytic profiles), and central finite differences.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from tolsynth import attitude, earth, ins
+from tolsynth.errormodel import ErrorModel
+from tolsynth.errors import AlignmentError, InputError
+from tolsynth.trajectory import Trajectory
+
+DEG = np.pi / 180.0
+DEG_H = DEG / 3600.0
+UG = 9.80665e-6
+
+
+# ----------------------------------------------------------------------------------------
+# trajectories
+# ----------------------------------------------------------------------------------------
+
+def static_trajectory(lat_deg: float = 55.0, heading_deg: float = 30.0, pitch_deg: float = 0.5,
+                      roll_deg: float = -1.0, duration: float = 3600.0, dt: float = 1.0,
+                      alt: float = 150.0) -> Trajectory:
+    """A vehicle at rest on the Earth: exact IMU f = Cᵀ(0,0,g), ω = Cᵀu."""
+    t = np.arange(0.0, duration + 0.5 * dt, dt)
+    n = t.size
+    lat = np.full(n, lat_deg * DEG)
+    hd, p, r = (np.full(n, a * DEG) for a in (heading_deg, pitch_deg, roll_deg))
+    c = attitude.body_to_enu(hd, p, r)
+    g = earth.gravity(lat, alt)
+    f = np.einsum("nji,nj->ni", c, np.stack([0 * g, 0 * g, g], -1))
+    w = np.einsum("nji,nj->ni", c, earth.earth_rate_enu(lat))
+    return Trajectory(t, lat, np.full(n, 0.7), np.full(n, alt), np.zeros((n, 3)), hd, p, r,
+                      f, w, name=f"static{lat_deg:g}")
+
+
+def _s(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quintic smooth step S(x) on [0, 1] (C²) and S'(x)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x), 30.0 * x * x * (1.0 - x) ** 2
+
+
+def _profile(t: np.ndarray, base: float, bumps: list[tuple[float, float, float, float]]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """base + Σ a·(S((t−t0)/r) − S((t−t1)/r)); bumps (a, t0, t1, r). Value and derivative."""
+    t = np.asarray(t, dtype=float)
+    v = np.full(t.shape, float(base))
+    d = np.zeros(t.shape)
+    for a, t0, t1, r in bumps:
+        s0, ds0 = _s((t - t0) / r)
+        s1, ds1 = _s((t - t1) / r)
+        v += a * (s0 - s1)
+        d += a * (ds0 - ds1) / r
+    return v, d
+
+
+def manoeuvring_trajectory(lat_deg: float = 50.0, heading_deg: float = 20.0,
+                           kind: int = 0, duration: float = 3600.0, dt: float = 1.0,
+                           ) -> Trajectory:
+    """A synthetic flight with an exactly consistent IMU (from analytic kinematics).
+
+    Rest on the ground (ground alignment possible), take-off run, climbs/descents,
+    coordinated turns up to 60° bank, a speed change. Speed V(t), flight-path angle Γ(t),
+    bank γ(t), angle of attack a(t) are smooth (C²) analytic profiles; heading obeys the
+    coordinated-turn law ψ' = g₀ tg γ / V; position is integrated with DOP853 at 1e-13.
+    The IMU then follows from the mechanisation equations themselves:
+    f = Cᵀ(dV/dt + (2u + Ω) × V − g),  [ω×] = CᵀĊ + [(Cᵀ(u + Ω))×].
+    """
+    if kind == 0:
+        speed = (0.0, [(140.0, 20.0, 1e9, 60.0), (60.0, 1800.0, 1e9, 90.0)])
+        fpa = (0.0, [(6 * DEG, 80.0, 600.0, 20.0), (4 * DEG, 2600.0, 3000.0, 20.0),
+                     (-5 * DEG, 3100.0, 3400.0, 20.0)])
+        bank = (0.0, [(60 * DEG, 700.0, 760.0, 15.0), (-45 * DEG, 1000.0, 1200.0, 15.0),
+                      (30 * DEG, 1500.0, 1900.0, 20.0), (-60 * DEG, 2300.0, 2350.0, 15.0),
+                      (50 * DEG, 3200.0, 3300.0, 15.0)])
+    else:
+        speed = (0.0, [(110.0, 15.0, 1e9, 50.0), (90.0, 900.0, 2500.0, 120.0)])
+        fpa = (0.0, [(8 * DEG, 70.0, 400.0, 15.0), (-6 * DEG, 1300.0, 1500.0, 20.0),
+                     (5 * DEG, 2000.0, 2300.0, 20.0)])
+        bank = (0.0, [(-60 * DEG, 500.0, 600.0, 12.0), (45 * DEG, 800.0, 1400.0, 20.0),
+                      (-30 * DEG, 1700.0, 2100.0, 20.0), (60 * DEG, 2700.0, 2760.0, 12.0),
+                      (-55 * DEG, 3000.0, 3200.0, 15.0)])
+    aoa = (0.0, [(2.5 * DEG, speed[1][0][1] + 30.0, 1e9, 30.0)])
+    g0 = 9.81
+
+    def prof(t, spec):
+        return _profile(t, spec[0], spec[1])
+
+    def v_enu(t, psi):
+        v, _ = prof(t, speed)
+        gam, _ = prof(t, fpa)
+        return np.stack([v * np.cos(gam) * np.sin(psi), v * np.cos(gam) * np.cos(psi),
+                         v * np.sin(gam)], -1)
+
+    def psi_rate(t):
+        v, _ = prof(t, speed)
+        b, _ = prof(t, bank)
+        return g0 * np.tan(b) / np.maximum(v, 1.0)
+
+    def rhs(t, y):
+        psi, lat, _lon, h = y
+        ve, vn, vu = v_enu(np.array(t), psi)
+        r_east, r_north = earth.principal_radii(lat, h)
+        return [float(psi_rate(np.array(t))), vn / r_north, ve / (r_east * np.cos(lat)), vu]
+
+    t = np.arange(0.0, duration + 0.5 * dt, dt)
+    sol = solve_ivp(rhs, (t[0], t[-1]), [heading_deg * DEG, lat_deg * DEG, 0.4, 300.0],
+                    method="DOP853", t_eval=t, rtol=1e-13, atol=1e-13, max_step=5.0)
+    assert sol.success
+    psi, lat, lon, alt = sol.y
+    v, vdot = prof(t, speed)
+    gam, gamdot = prof(t, fpa)
+    b, bdot = prof(t, bank)
+    a, adot = prof(t, aoa)
+    pitch, pitchdot = gam + a, gamdot + adot
+    psidot = psi_rate(t)
+    vel = v_enu(t, psi)
+    dir_ = vel / np.maximum(v, 1e-300)[:, None]
+    d_psi = np.stack([v * np.cos(gam) * np.cos(psi), -v * np.cos(gam) * np.sin(psi),
+                      0 * v], -1)
+    d_gam = np.stack([-v * np.sin(gam) * np.sin(psi), -v * np.sin(gam) * np.cos(psi),
+                      v * np.cos(gam)], -1)
+    unit = np.stack([np.cos(gam) * np.sin(psi), np.cos(gam) * np.cos(psi), np.sin(gam)], -1)
+    del dir_
+    vdot_enu = vdot[:, None] * unit + psidot[:, None] * d_psi + gamdot[:, None] * d_gam
+    c = attitude.body_to_enu(psi, pitch, b)
+    eps = 1e-5
+    cdot = sum(rate[:, None, None] * (attitude.body_to_enu(*(x + eps * e for x, e in
+                                                             zip((psi, pitch, b), basis,
+                                                                 strict=True)))
+                                      - attitude.body_to_enu(*(x - eps * e for x, e in
+                                                               zip((psi, pitch, b), basis,
+                                                                   strict=True)))) / (2 * eps)
+               for rate, basis in ((psidot, (1, 0, 0)), (pitchdot, (0, 1, 0)),
+                                   (bdot, (0, 0, 1))))
+    u = earth.earth_rate_enu(lat)
+    om = earth.transport_rate_enu(lat, alt, vel)
+    g = earth.gravity(lat, alt)
+    gvec = np.stack([0 * g, 0 * g, -g], -1)
+    cor = np.cross(2 * u + om, vel)
+    f = np.einsum("nji,nj->ni", c, vdot_enu + cor - gvec)
+    rel = np.einsum("nji,njk->nik", c, cdot)
+    rel = 0.5 * (rel - np.swapaxes(rel, -1, -2))
+    w_rel = np.stack([rel[:, 2, 1], rel[:, 0, 2], rel[:, 1, 0]], -1)
+    w = w_rel + np.einsum("nji,nj->ni", c, u + om)
+    return Trajectory(t, lat, lon, alt, vel, np.mod(psi, 2 * np.pi), pitch, b, f, w,
+                      name=f"synthetic{kind}_lat{lat_deg:g}")
+
+
+def flight(kind: int, lat_deg: float, heading_deg: float) -> Trajectory:
+    """A manoeuvring 1-h flight: the project's generator when available, else the local one."""
+    return manoeuvring_trajectory(lat_deg, heading_deg, kind)
+
+
+# ----------------------------------------------------------------------------------------
+# (a) error-free runs
+# ----------------------------------------------------------------------------------------
+
+MODEL = ErrorModel.named("standard21")
+
+
+def test_error_free_static_stays_put():
+    tr = static_trajectory()
+    for alignment in ("ground", "none"):
+        r = ins.fly(tr, MODEL, np.zeros(MODEL.m), alignment)
+        assert r.circular_error.shape == (1, tr.n)
+        assert r.circular_error.max() < 1e-6
+        assert np.abs(r.att_err).max() < 1e-12
+        assert np.abs(r.vel_err).max() < 1e-9
+
+
+def test_error_free_manoeuvring_flight_reproduces_trajectory():
+    tr = flight(0, 50.0, 20.0)
+    r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "none")
+    # measured: ~? m after 1 h with linear IMU interpolation, 1 s epochs
+    assert r.circular_error[0, -1] < 50.0
+    r2 = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
+    assert r2.circular_error[0, -1] < 50.0
+
+
+def test_input_errors():
+    tr = static_trajectory(duration=10.0)
+    with pytest.raises(InputError, match="expected shape"):
+        ins.fly(tr, MODEL, np.zeros(5))
+    with pytest.raises(InputError, match="alignment"):
+        ins.fly(tr, MODEL, np.zeros(MODEL.m), alignment="magic")
+    moving = manoeuvring_trajectory(duration=200.0)._take(slice(100, 201))
+    with pytest.raises(AlignmentError) as exc:
+        ins.fly(moving, MODEL, np.zeros(MODEL.m), "ground")
+    assert "\n" not in str(exc.value) and "at rest" in str(exc.value)

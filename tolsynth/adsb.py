@@ -1,0 +1,712 @@
+"""ADS-B recordings → INS trajectories (real flights as test trajectories).
+
+An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, ``longitude``,
+``altitude`` [ft], optional ``geoaltitude`` [ft], ``groundspeed`` [kt], ``track`` [deg],
+``vertical_rate`` [ft/min], optional ``onground``) is turned into a
+:class:`~tolsynth.trajectory.Trajectory` on a uniform grid (1 s by default):
+
+1. **Reading** (:func:`read_recording`): JSON records or column-oriented JSON, gzipped JSON,
+   CSV, Parquet. Timestamps may be epoch seconds, milliseconds, microseconds, or ISO strings.
+2. **Cleaning**, every step counted in :class:`ImportReport`:
+   unparsable times, unsorted rows, duplicate timestamps, missing values, out-of-range values,
+   ``track`` stored as a wrapped signed byte (the ``traffic`` sample files hold the track as
+   int8: −47 means 209°; the ambiguous values are resolved with the course over ground from
+   the positions), ground rows (``onground`` flag, ``groundspeed`` below ``ground_speed_kt`` or
+   altitude at/below ``ground_alt_ft``), gaps (longer than ``max_gap_s``: the recording is split
+   into segments), velocity spikes (groundspeed/track against a running median), position
+   spikes and teleports (the step between fixes against the step the ADS-B velocity implies:
+   a spike that goes out and comes back is dropped, a jump that stays splits the segment),
+   the fixes within ``edge_s`` (20 s) of each segment's ends (next to a gap the resampled
+   values are often interpolation artefacts), and finally outliers of the smoothing fit
+   (robust residual test, iterated).
+   Of the resulting segments the **longest airborne segment** (by duration) is kept.
+3. **Reconstruction**: a penalised least-squares fit (a discrete smoothing spline —
+   Whittaker–Henderson with a third-difference penalty, i.e. a random-jerk prior) on the
+   output grid, fitting the fixes (σ_p ≈ 50 m: ADS-B positions of these files come from
+   irregular updates linearly resampled at 5 s and jitter by ~±150 m along track) *and* the
+   ADS-B velocity (groundspeed/track, σ_v ≈ 1 m/s; vertical rate σ ≈ 0.5 m/s) jointly, so the
+   5 s position jitter is not followed. Heading = course over ground (no wind data), pitch =
+   flight-path angle atan2(V_U, V_h) (no angle of attack), roll from the coordinated-turn
+   relation tg γ = V_h ψ̇ / g. Roll and pitch are softly limited to ``roll_limit_deg`` (65°)
+   and ``pitch_limit_deg`` (30°). The IMU (specific force, absolute angular rate, body axes)
+   is derived with :func:`tolsynth.trajectory.imu_from_kinematics`.
+4. **Time**: ``time`` counts seconds from the recording's **first fix** (not from the segment
+   start), so ``time[0]`` may be > 0. :mod:`tolsynth.maps` treats the first row as epoch 0:
+   maps' ``t`` is seconds from the segment start.
+5. **Alignment**: these recordings start airborne, so ground self-alignment is impossible.
+   The default for ADS-B trajectories is ``alignment='none'``: a *perfect initial attitude at
+   the segment start* — an explicit assumption, recorded in ``meta['alignment_default']`` and
+   ``meta['alignment_note']``. ``prepend_rest_s`` synthesises a stationary segment before the
+   first fix only when the recording really starts on the ground at rest (groundspeed ≤
+   ``rest_speed_kt``); the trajectory then includes the ground roll and is fit for
+   ``alignment='ground'``. Otherwise it is refused.
+"""
+
+from __future__ import annotations
+
+import gzip
+import importlib
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+from . import attitude, earth
+from .errors import TrajectoryError
+from .trajectory import Trajectory
+
+FT = 0.3048
+KT = 1852.0 / 3600.0
+FPM = FT / 60.0
+
+#: Column aliases (same units) → canonical names.
+ALIASES = {
+    "time": "timestamp", "t": "timestamp", "lat": "latitude", "lon": "longitude",
+    "lng": "longitude", "baroaltitude": "altitude", "alt": "altitude", "gs": "groundspeed",
+    "speed": "groundspeed", "heading": "track", "vertrate": "vertical_rate",
+    "vertical_speed": "vertical_rate", "on_ground": "onground",
+}
+REQUIRED = ("timestamp", "latitude", "longitude", "groundspeed", "track")
+
+ALIGNMENT_NOTE = (
+    "ADS-B recording starts airborne: no stationary self-alignment is possible; "
+    "alignment='none' assumes a perfect initial attitude (and zero initial position/velocity "
+    "errors) at the segment start")
+
+
+@dataclass
+class ImportReport:
+    """What :func:`import_adsb` did. ``counts``: rows removed (or changed) per cleaning step."""
+
+    source: str
+    n_rows: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    #: candidate segments (start_s, end_s, n_fixes), seconds from the first fix
+    segments: list[tuple[float, float, int]] = field(default_factory=list)
+    chosen_segment: int = -1
+    first_fix_unix_s: float = float("nan")
+    t_start_s: float = float("nan")
+    t_end_s: float = float("nan")
+    n_fixes_used: int = 0
+    n_epochs: int = 0
+    track_rms_m: float = float("nan")
+    track_max_m: float = float("nan")
+    altitude_rms_m: float = float("nan")
+    speed_rms_mps: float = float("nan")
+    roll_range_deg: tuple[float, float] = (float("nan"), float("nan"))
+    pitch_range_deg: tuple[float, float] = (float("nan"), float("nan"))
+    roll_limited: int = 0
+    pitch_limited: int = 0
+    altitude_source: str = "altitude"
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_end_s - self.t_start_s
+
+    def add(self, step: str, count: int) -> None:
+        self.counts[step] = self.counts.get(step, 0) + int(count)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["duration_s"] = self.duration_s
+        return d
+
+    def summary(self) -> str:
+        steps = ", ".join(f"{k}={v}" for k, v in self.counts.items() if v)
+        return (f"{self.source}: {self.n_rows} rows; removed/changed: {steps or 'none'}; "
+                f"{len(self.segments)} segment(s), kept #{self.chosen_segment} "
+                f"{self.t_start_s:.0f}-{self.t_end_s:.0f} s ({self.duration_s / 60:.1f} min, "
+                f"{self.n_fixes_used} fixes → {self.n_epochs} epochs); track RMS "
+                f"{self.track_rms_m:.1f} m; roll {self.roll_range_deg[0]:.1f}..."
+                f"{self.roll_range_deg[1]:.1f} deg")
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+def read_recording(path: str | Path) -> pd.DataFrame:
+    """Read an ADS-B recording into a DataFrame with canonical, lower-case column names.
+
+    JSON (list of records, or column-oriented ``{column: {row: value}}`` / ``{column: [...]}``),
+    gzipped JSON (``.gz``), CSV (also gzipped) or Parquet. Values are not converted (see
+    :func:`import_adsb` for units); column names are stripped, lower-cased and aliased.
+    """
+    p = Path(path)
+    src = str(path)
+    if not p.is_file():
+        raise TrajectoryError("file not found", source=src)
+    name = p.name.lower()
+    base = name[:-3] if name.endswith(".gz") else name
+    try:
+        if base.endswith(".parquet") or base.endswith(".pq"):
+            df = pd.read_parquet(p)
+        else:
+            raw = p.read_bytes()
+            if raw[:2] == b"\x1f\x8b":
+                raw = gzip.decompress(raw)
+            text = raw.decode("utf-8-sig")
+            stripped = text.lstrip()
+            if base.endswith(".json") or stripped[:1] in "[{":
+                df = _frame_from_json(json.loads(text))
+            else:
+                df = pd.read_csv(io.StringIO(text))
+    except TrajectoryError:
+        raise
+    except (ValueError, OSError, UnicodeDecodeError, ImportError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise TrajectoryError(f"cannot read recording ({msg})", source=src) from None
+    df.columns = [ALIASES.get(str(c).strip().lower(), str(c).strip().lower())
+                  for c in df.columns]
+    df = df.loc[:, ~pd.Index(df.columns).duplicated()]
+    return df.reset_index(drop=True)
+
+
+def _frame_from_json(obj: object) -> pd.DataFrame:
+    if isinstance(obj, list):
+        if obj and not all(isinstance(r, dict) for r in obj):
+            raise ValueError("JSON list must hold one object per fix")
+        return pd.DataFrame.from_records(obj)
+    if isinstance(obj, dict):
+        for key in ("data", "records", "states"):
+            if key in obj and isinstance(obj[key], list) and len(obj) <= 3:
+                return _frame_from_json(obj[key])
+        cols = {}
+        for k, v in obj.items():
+            if isinstance(v, dict):
+                s = pd.Series(v)
+                try:
+                    s.index = s.index.astype(int)
+                    s = s.sort_index()
+                except (TypeError, ValueError):
+                    pass
+                cols[k] = s
+            elif isinstance(v, list):
+                cols[k] = pd.Series(v)
+            else:
+                raise ValueError(f"column '{k}' is neither a list nor an object")
+        return pd.DataFrame(cols).reset_index(drop=True)
+    raise ValueError("JSON must be a list of records or an object of columns")
+
+
+def _unix_seconds(col: pd.Series, src: str) -> np.ndarray:
+    """Timestamps → POSIX seconds (NaN where unparsable)."""
+    if pd.api.types.is_datetime64_any_dtype(col):
+        s = col.dt.tz_localize(None) if getattr(col.dt, "tz", None) is not None else col
+        out = s.astype("datetime64[ns]").astype("int64").to_numpy() / 1e9
+        out[s.isna().to_numpy()] = np.nan
+        return out
+    num = pd.to_numeric(col, errors="coerce")
+    numeric_share = num.notna().mean() if len(col) else 1.0
+    if numeric_share >= 0.5:
+        t = num.to_numpy(dtype=float)
+        med = np.nanmedian(np.abs(t)) if np.isfinite(t).any() else 0.0
+        scale = 1e-6 if med > 1e14 else 1e-3 if med > 1e11 else 1.0
+        return t * scale
+    dt = pd.to_datetime(col, errors="coerce", utc=True)
+    out = (dt.dt.tz_localize(None).astype("datetime64[ns]").astype("int64").to_numpy() / 1e9)
+    out[dt.isna().to_numpy()] = np.nan
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# cleaning helpers
+
+def _local_en(lat: np.ndarray, lon: np.ndarray, lat0: float, lon0: float
+              ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Scaled local coordinates (metres) y_N = (φ−φ0) R_M0, y_E = (λ−λ0) R_N0 cos φ0."""
+    r_e0, r_n0 = earth.principal_radii(lat0, 0.0)
+    kn, ke = float(r_n0), float(r_e0 * np.cos(lat0))
+    return (lat - lat0) * kn, (lon - lon0) * ke, kn, ke
+
+
+def _unwrap_int8_track(track: np.ndarray, course: np.ndarray) -> tuple[np.ndarray, int]:
+    """Undo a track stored as a signed byte: candidates u and u + 256 (u = track mod 256)."""
+    u = np.mod(track, 256.0)
+    alt = u + 256.0
+    ambiguous = alt < 360.0
+    d_u = np.abs(np.angle(np.exp(1j * np.radians(u - course))))
+    d_a = np.abs(np.angle(np.exp(1j * np.radians(alt - course))))
+    pick = ambiguous & np.isfinite(course) & (d_a < d_u)
+    out = np.mod(np.where(pick, alt, u), 360.0)
+    return out, int(np.count_nonzero(out != np.mod(track, 360.0)))
+
+
+def _interpolated_fill(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
+                       gs: np.ndarray, vr: np.ndarray, keep: np.ndarray, fill_s: float
+                       ) -> np.ndarray:
+    """Interior rows of runs spanning ≥ ``fill_s`` where every column is linear in time.
+
+    Tolerances are the quantisation of the recordings (25 ft, 1 kt, 32 ft/min, 1e-5 deg) and
+    groundspeed or vertical rate must change along the run (a steady climb is not a fill).
+    """
+    out = np.zeros(t.size, bool)
+    idx = np.flatnonzero(keep)
+    if idx.size < 5 or fill_s <= 0:
+        return out
+    tt = t[idx]
+
+    def lin(x: np.ndarray, tol: float) -> np.ndarray:
+        x = x[idx]
+        d = np.diff(x) / np.diff(tt)
+        return np.abs(np.diff(d)) * np.diff(tt)[1:] <= tol
+
+    vr_ = np.nan_to_num(vr)
+    m = (lin(alt, 2.0) & lin(gs, 1.01) & lin(vr_, 2.0) & lin(lat, 2e-5) & lin(lon, 2e-5)
+         & ((np.diff(gs[idx])[1:] != 0) | (np.diff(vr_[idx])[1:] != 0)))
+    for a, b in _runs(m):
+        # second difference k involves points k, k+1, k+2: run covers points a .. b+1
+        if tt[b + 1] - tt[a] >= fill_s:
+            out[idx[a + 1:b + 1]] = True
+    return out
+
+
+def _running_median(x: np.ndarray, w: int) -> np.ndarray:
+    return pd.Series(x).rolling(w, center=True, min_periods=1).median().to_numpy()
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of consecutive True."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+
+
+# --------------------------------------------------------------------------------------------
+# reconstruction
+
+def _smoothing_system(tk: np.ndarray, grid: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix,
+                                                                 sp.csr_matrix]:
+    """S (n×J) linear interpolation at fixes, D1 (J×J) derivative, D3 ((J−3)×J) 3rd difference."""
+    j = grid.size
+    h = float(grid[1] - grid[0])
+    pos = np.clip((tk - grid[0]) / h, 0.0, j - 1 - 1e-9)
+    i0 = np.floor(pos).astype(int)
+    w = pos - i0
+    rows = np.repeat(np.arange(tk.size), 2)
+    cols = np.stack([i0, np.minimum(i0 + 1, j - 1)], -1).ravel()
+    vals = np.stack([1.0 - w, w], -1).ravel()
+    s = sp.csr_matrix((vals, (rows, cols)), shape=(tk.size, j))
+    e = np.ones(j)
+    d1 = sp.diags([-0.5 * e[:-1], 0.5 * e[:-1]], [-1, 1], shape=(j, j)).tolil()
+    d1[0, :3] = [-1.5, 2.0, -0.5]
+    d1[j - 1, j - 3:] = [0.5, -2.0, 1.5]
+    d1 = (d1.tocsr() / h)
+    d3 = sp.diags([-e, 3 * e, -3 * e, e], [0, 1, 2, 3], shape=(j - 3, j)) / h**3
+    return s, d1, sp.csr_matrix(d3)
+
+
+def _fit_axis(s: sp.csr_matrix, d1: sp.csr_matrix, d3: sp.csr_matrix, pos: np.ndarray,
+              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray, sigma_jerk: float
+              ) -> np.ndarray:
+    """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²)."""
+    sv = s @ d1
+    lhs = (s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv
+           + d3.T @ d3 / sigma_jerk**2)
+    rhs = s.T @ (w_pos * pos) + sv.T @ (w_vel * vel)
+    return spsolve(sp.csc_matrix(lhs), rhs)
+
+
+def _soft_limit(x: np.ndarray, limit: float, knee: float = 0.8) -> tuple[np.ndarray, int]:
+    """Identity below knee·limit, then a C¹ tanh saturation towards ±limit."""
+    k = knee * limit
+    a = np.abs(x)
+    over = a > k
+    y = np.where(over, k + (limit - k) * np.tanh((a - k) / (limit - k)), a)
+    return np.sign(x) * y, int(over.sum())
+
+
+def _imu_fallback(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
+                  v_enu: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Specific force and absolute angular rate in body axes from kinematics (ENU mechanisation).
+
+    f = dV/dt + (2Ω + ω_en) × V − g (ENU), f_b = Cᵀ f; ω_b = Cᵀ(Ω + ω_en) + ω_nb from Cᵀ dC/dt.
+    Used only if :func:`tolsynth.trajectory.imu_from_kinematics` is not available.
+    """
+    c = attitude.body_to_enu(heading, pitch, roll)
+    dvdt = np.gradient(v_enu, time, axis=0)
+    w_ie = earth.earth_rate_enu(lat)
+    w_en = earth.transport_rate_enu(lat, alt, v_enu)
+    g = np.zeros_like(v_enu)
+    g[:, 2] = -earth.gravity(lat, alt)
+    f_enu = dvdt + np.cross(2.0 * w_ie + w_en, v_enu) - g
+    f_body = np.einsum("nji,nj->ni", c, f_enu)
+    rel = np.einsum("nji,njk->nik", c[:-1], c[1:])          # C_kᵀ C_{k+1}
+    ang = np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    vee = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
+                    rel[:, 1, 0] - rel[:, 0, 1]], -1) / 2.0
+    fac = np.where(ang < 1e-8, 1.0, ang / np.where(ang < 1e-8, 1.0, np.sin(ang)))
+    w_mid = vee * fac[:, None] / np.diff(time)[:, None]
+    w_nb = np.empty_like(v_enu)
+    w_nb[1:-1] = 0.5 * (w_mid[1:] + w_mid[:-1])
+    w_nb[0], w_nb[-1] = w_mid[0], w_mid[-1]
+    omega_body = np.einsum("nji,nj->ni", c, w_ie + w_en) + w_nb
+    return f_body, omega_body
+
+
+def _imu(*args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mod = importlib.import_module("tolsynth.trajectory")
+    fn = getattr(mod, "imu_from_kinematics", None)
+    return fn(*args) if fn is not None else _imu_fallback(*args)
+
+
+# --------------------------------------------------------------------------------------------
+# import
+
+def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
+                grid_s: float = 1.0, max_duration_s: float | None = None,
+                min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
+                edge_s: float = 20.0,
+                ground_speed_kt: float = 50.0, ground_alt_ft: float | None = 0.0,
+                altitude: str = "auto", sigma_pos_m: float = 30.0, sigma_vel_mps: float = 1.0,
+                sigma_alt_m: float = 8.0, sigma_vrate_mps: float = 0.5,
+                sigma_jerk_mps3: float = 0.5, sigma_vjerk_mps3: float = 0.2,
+                teleport_m: float = 1500.0, outlier_m: float = 400.0,
+                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 30.0,
+                prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
+                return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
+    """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
+
+    Units of the recording: latitude/longitude deg, altitude/geoaltitude ft, groundspeed kt,
+    track deg (clockwise from North), vertical_rate ft/min. ``altitude='auto'`` uses
+    ``geoaltitude`` when ≥ 90 % of it is present, else barometric ``altitude``.
+    ``max_duration_s`` trims the kept segment (from its start). ``time`` counts seconds from
+    the recording's first fix. Raises :class:`TrajectoryError` (one line) for a recording that
+    cannot give a sane trajectory. With ``return_report`` returns ``(traj, ImportReport)``.
+    """
+    if isinstance(path, pd.DataFrame):
+        src, df = (name or "recording"), path.copy()
+        df.columns = [ALIASES.get(str(c).strip().lower(), str(c).strip().lower())
+                      for c in df.columns]
+    else:
+        src, df = str(path), read_recording(path)
+    stem = name or (Path(src).name.split(".")[0] if not isinstance(path, pd.DataFrame) else src)
+    rep = ImportReport(source=src, n_rows=len(df))
+    for col in REQUIRED:
+        if col not in df.columns:
+            raise TrajectoryError(f"missing column '{col}' (have: {', '.join(map(str, df.columns))})",
+                                  source=src)
+    if len(df) < 10:
+        raise TrajectoryError(f"too short: {len(df)} fixes", source=src)
+
+    # ---- times
+    t_unix = _unix_seconds(df["timestamp"], src)
+    bad = ~np.isfinite(t_unix)
+    if bad.mean() > 0.05:
+        row = int(np.flatnonzero(bad)[0])
+        raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
+                              f"(first: {df['timestamp'].iloc[row]!r})", source=src, row=row,
+                              column="timestamp")
+    rep.add("bad_time", bad.sum())
+    df = df.loc[~bad].copy()
+    t_unix = t_unix[~bad]
+    back = np.diff(t_unix) < 0
+    if back.mean() > 0.05:
+        row = int(np.flatnonzero(back)[0]) + 1
+        raise TrajectoryError(f"garbled timestamps: {back.sum()} of {len(t_unix)} go backwards",
+                              source=src, row=row, column="timestamp")
+    rep.add("unsorted", back.sum())
+    order = np.argsort(t_unix, kind="stable")
+    df, t_unix = df.iloc[order].reset_index(drop=True), t_unix[order]
+    dup = np.concatenate([[False], np.diff(t_unix) == 0])
+    rep.add("duplicate_time", dup.sum())
+    df, t_unix = df.loc[~dup].reset_index(drop=True), t_unix[~dup]
+    rep.first_fix_unix_s = float(t_unix[0])
+    t = t_unix - t_unix[0]
+
+    # ---- values, missing and out of range
+    alt_col = altitude
+    if altitude == "auto":
+        alt_col = ("geoaltitude" if "geoaltitude" in df.columns
+                   and pd.to_numeric(df["geoaltitude"], errors="coerce").notna().mean() >= 0.9
+                   else "altitude")
+    if alt_col not in df.columns:
+        raise TrajectoryError(f"missing column '{alt_col}'", source=src)
+    rep.altitude_source = alt_col
+
+    def num(c: str) -> np.ndarray:
+        return np.array(pd.to_numeric(df[c], errors="coerce"), dtype=float)
+
+    lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
+    gs_kt, trk_d = num("groundspeed"), num("track")
+    vr = num("vertical_rate") if "vertical_rate" in df.columns else np.full(t.size, np.nan)
+    onground = np.zeros(t.size, bool)
+    if "onground" in df.columns:
+        og = df["onground"]
+        onground = (og.astype(str).str.lower().isin(["true", "1", "1.0", "yes"])).to_numpy()
+    missing = ~np.isfinite(lat_d + lon_d + alt_ft + gs_kt + trk_d)
+    rep.add("missing", missing.sum())
+    rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
+                        | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
+                        | (np.abs(np.nan_to_num(vr)) > 10000))
+    rep.add("out_of_range", rng.sum())
+    keep = ~(missing | rng)
+    vr[np.abs(np.nan_to_num(vr)) > 10000] = np.nan
+
+    # ---- interpolated fills: long runs where position, altitude, groundspeed and vertical
+    # rate are all exactly linear in time (resampling across a gap of the original data)
+    fill = _interpolated_fill(t, lat_d, lon_d, alt_ft, gs_kt, vr, keep, fill_s)
+    rep.add("interpolated_fill", fill.sum())
+    keep &= ~fill
+
+    # ---- ground rows
+    ground = onground | (gs_kt < ground_speed_kt)
+    if ground_alt_ft is not None:
+        ground |= alt_ft <= ground_alt_ft
+    starts_at_rest = bool(keep[0] and gs_kt[0] <= rest_speed_kt and ground[0])
+    if prepend_rest_s > 0:
+        if not starts_at_rest:
+            raise TrajectoryError(
+                f"prepend_rest_s needs a recording that starts on the ground at rest, but the "
+                f"first fix has groundspeed {gs_kt[0]:g} kt at altitude {alt_ft[0]:g} ft; use "
+                f"alignment 'none'", source=src, row=0, column="groundspeed")
+        air = keep.copy()   # keep the ground roll: the trajectory starts at the first fix
+        air[:int(np.flatnonzero(keep)[0])] = False
+        rep.add("ground", 0)
+    else:
+        air = keep & ~ground
+        rep.add("ground", (keep & ground).sum())
+
+    lat = np.radians(lat_d)
+    lon = np.radians(np.degrees(np.unwrap(np.radians(np.nan_to_num(lon_d)))))
+    gs = gs_kt * KT
+
+    # ---- segments by gaps (over kept airborne rows)
+    idx = np.flatnonzero(air)
+    if idx.size < 10:
+        raise TrajectoryError(f"too short: only {idx.size} usable airborne fixes", source=src)
+    cuts = np.flatnonzero(np.diff(t[idx]) > max_gap_s) + 1
+    rep.add("gaps", cuts.size)
+    pieces = np.split(idx, cuts)
+
+    # ---- per piece: track unwrapping, velocity spikes, teleports
+    int8_track = bool(np.nanmin(trk_d[keep]) < 0 and np.nanmax(trk_d[keep]) <= 127.5)
+    segments: list[np.ndarray] = []
+    n_steps_total = 0
+    n_teleport = 0
+    for piece in pieces:
+        if piece.size < 3:
+            rep.add("short_pieces", piece.size)
+            continue
+        yn, ye, _, _ = _local_en(lat[piece], lon[piece], lat[piece[0]], lon[piece[0]])
+        course = np.degrees(np.arctan2(np.gradient(ye), np.gradient(yn)))
+        if int8_track:
+            trk_d[piece], nfix = _unwrap_int8_track(trk_d[piece], course)
+            rep.add("track_int8_unwrapped", nfix)
+        # velocity spikes
+        gmed = _running_median(gs[piece], 5)
+        ang = np.unwrap(np.radians(trk_d[piece]))
+        tmed = _running_median(ang, 5)
+        vspike = (np.abs(gs[piece] - gmed) > 30 * KT) | (np.abs(ang - tmed) > np.radians(30))
+        rep.add("velocity_outliers", vspike.sum())
+        piece = piece[~vspike]
+        if piece.size < 3:
+            continue
+        # teleports: step vs. the step implied by the velocity
+        yn, ye, _, _ = _local_en(lat[piece], lon[piece], lat[piece[0]], lon[piece[0]])
+        tr = np.radians(trk_d[piece])
+        ven, vnn = gs[piece] * np.sin(tr), gs[piece] * np.cos(tr)
+        dt = np.diff(t[piece])
+        jump = np.stack([np.diff(ye) - 0.5 * (ven[1:] + ven[:-1]) * dt,
+                         np.diff(yn) - 0.5 * (vnn[1:] + vnn[:-1]) * dt], -1)
+        big = np.linalg.norm(jump, axis=1) > teleport_m + 2.0 * dt**2
+        n_steps_total += dt.size
+        drop = np.zeros(piece.size, bool)
+        split_after: list[int] = []
+        k = 0
+        while k < big.size:
+            if big[k]:
+                if (k + 1 < big.size and big[k + 1]
+                        and np.linalg.norm(jump[k] + jump[k + 1]) < teleport_m):
+                    drop[k + 1] = True      # spike: out and back
+                    k += 2
+                    continue
+                split_after.append(k)      # jump that stays
+            k += 1
+        rep.add("position_spikes", drop.sum())
+        rep.add("teleports", len(split_after))
+        n_teleport += int(big.sum())
+        bounds = [0, *[s + 1 for s in split_after], piece.size]
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            sub = piece[a:b][~drop[a:b]]
+            if edge_s > 0 and sub.size:
+                inner = (t[sub] >= t[sub[0]] + edge_s) & (t[sub] <= t[sub[-1]] - edge_s)
+                rep.add("segment_edges", sub.size - inner.sum())
+                sub = sub[inner]
+            if sub.size >= 3:
+                segments.append(sub)
+    if n_steps_total and n_teleport / n_steps_total > 0.05:
+        raise TrajectoryError(
+            f"positions teleport: {n_teleport} of {n_steps_total} steps disagree with the "
+            f"groundspeed by more than {teleport_m:g} m", source=src, column="latitude")
+    if not segments:
+        raise TrajectoryError("too short: no usable airborne segment", source=src)
+    rep.segments = [(float(t[s[0]]), float(t[s[-1]]), int(s.size)) for s in segments]
+    durations = np.array([t[s[-1]] - t[s[0]] for s in segments])
+    best = int(np.argmax(durations))
+    rep.chosen_segment = best
+    seg = segments[best]
+    if durations[best] < min_duration_s:
+        raise TrajectoryError(
+            f"too short: longest usable airborne segment is {durations[best]:.0f} s "
+            f"(< {min_duration_s:g} s)", source=src)
+    if max_duration_s is not None:
+        seg = seg[t[seg] - t[seg[0]] <= max_duration_s + 1e-9]
+
+    # ---- reconstruction on the grid
+    ts = t[seg]
+    g0 = np.ceil(ts[0] / grid_s - 1e-9) * grid_s
+    grid = np.arange(g0, ts[-1] + 1e-9, grid_s)
+    lat0, lon0 = float(lat[seg[0]]), float(lon[seg[0]])
+    h_fix = alt_ft[seg] * FT
+    r_e, r_n = earth.principal_radii(lat[seg], h_fix)
+    tr = np.radians(trk_d[seg])
+    ve_fix, vn_fix = gs[seg] * np.sin(tr), gs[seg] * np.cos(tr)
+    vu_fix = vr[seg] * FPM
+    s_mat, d1, d3 = _smoothing_system(ts, grid)
+    wp = np.full(seg.size, 1.0 / sigma_pos_m**2)
+    wh = np.full(seg.size, 1.0 / sigma_alt_m**2)
+    wvu = np.where(np.isfinite(vu_fix), 1.0 / sigma_vrate_mps**2, 0.0)
+    vu_fix = np.nan_to_num(vu_fix)
+    wv = np.full(seg.size, 1.0 / sigma_vel_mps**2)
+    ok = np.ones(seg.size, bool)
+    n_out = 0
+    for _ in range(4):
+        yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
+        vyn = vn_fix * kn / r_n
+        vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
+        xn = _fit_axis(s_mat, d1, d3, yn, vyn, wp * ok, wv * ok, sigma_jerk_mps3)
+        xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3)
+        xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok, sigma_vjerk_mps3)
+        res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
+        rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
+        mad = 1.4826 * np.median(np.abs(res[ok]))
+        madv = 1.4826 * np.median(np.abs(rv[ok]))
+        new_ok = (res < max(6.0 * mad, outlier_m)) & (rv < max(6.0 * madv, 10.0))
+        if np.array_equal(new_ok, ok):
+            break
+        ok = new_ok
+    n_out = int((~ok).sum())
+    rep.add("fit_outliers", n_out)
+    if n_out > 0.1 * seg.size:
+        raise TrajectoryError(
+            f"positions teleport: {n_out} of {seg.size} fixes of the kept segment are "
+            f"inconsistent with the ADS-B velocity", source=src, column="latitude")
+
+    glat = lat0 + xn / kn
+    glon = lon0 + xe / ke
+    galt = xh
+    r_eg, r_ng = earth.principal_radii(glat, galt)
+    vn = (d1 @ xn) * r_ng / kn
+    ve = (d1 @ xe) * r_eg * np.cos(glat) / ke
+    vu = d1 @ xh
+    v_enu = np.stack([ve, vn, vu], -1)
+    vh = np.hypot(ve, vn)
+    if np.min(vh) < 5.0:
+        raise TrajectoryError(f"horizontal speed drops to {np.min(vh):.1f} m/s in the kept "
+                              "segment (heading undefined)", source=src, column="groundspeed")
+    heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
+    psi_dot = np.gradient(np.unwrap(heading), grid)
+    pitch_raw = np.arctan2(vu, vh)
+    roll_raw = np.arctan(vh * psi_dot / earth.gravity(glat, galt))
+    roll, rep.roll_limited = _soft_limit(roll_raw, np.radians(roll_limit_deg))
+    pitch, rep.pitch_limited = _soft_limit(pitch_raw, np.radians(pitch_limit_deg))
+
+    time = grid
+    if prepend_rest_s > 0:
+        nr = int(round(prepend_rest_s / grid_s))
+        rest_t = grid[0] - grid_s * np.arange(nr, 0, -1)
+        time = np.concatenate([rest_t, grid])
+
+        def rep_(a: np.ndarray) -> np.ndarray:
+            return np.concatenate([np.repeat(a[:1], nr, axis=0), a])
+        glat, glon, galt = rep_(glat), rep_(glon), rep_(galt)
+        v_enu = np.concatenate([np.zeros((nr, 3)), v_enu])
+        heading, pitch, roll = rep_(heading), np.concatenate([np.zeros(nr), pitch]), \
+            np.concatenate([np.zeros(nr), roll])
+        rep.notes.append(f"prepended {nr * grid_s:g} s at rest before the first fix "
+                         "(negative time_s)")
+    f_body, omega_body = _imu(time, glat, glon, galt, v_enu, heading, pitch, roll)
+    if not (np.all(np.isfinite(f_body)) and np.all(np.isfinite(omega_body))):
+        raise TrajectoryError("reconstruction produced non-finite IMU values", source=src)
+
+    # ---- report figures
+    fit_n, fit_e = (s_mat @ xn)[ok], (s_mat @ xe)[ok]
+    yn, ye, _, _ = _local_en(lat[seg], lon[seg], lat0, lon0)
+    d_h = np.hypot(fit_n - yn[ok], fit_e - ye[ok])
+    rep.track_rms_m = float(np.sqrt(np.mean(d_h**2)))
+    rep.track_max_m = float(np.max(d_h))
+    rep.altitude_rms_m = float(np.sqrt(np.mean(((s_mat @ xh) - h_fix)[ok] ** 2)))
+    sv = s_mat @ d1
+    rep.speed_rms_mps = float(np.sqrt(np.mean(
+        (np.hypot((sv @ xn) * r_n / kn, (sv @ xe) * r_e * np.cos(lat[seg]) / ke) - gs[seg])[ok]
+        ** 2)))
+    rep.t_start_s, rep.t_end_s = float(time[0]) + 0.0, float(time[-1]) + 0.0
+    rep.n_fixes_used = int(ok.sum())
+    rep.n_epochs = int(time.size)
+    rep.roll_range_deg = (float(np.degrees(roll.min())), float(np.degrees(roll.max())))
+    rep.pitch_range_deg = (float(np.degrees(pitch.min())), float(np.degrees(pitch.max())))
+    rep.notes.append("time_s counts from the recording's first fix; tolsynth.maps takes the "
+                     "first row as epoch 0")
+    rep.notes.append("heading = course over ground (no wind), pitch = flight-path angle, "
+                     "roll = coordinated turn")
+
+    meta = {
+        "alignment_default": "ground" if prepend_rest_s > 0 else "none",
+        "alignment_note": ("stationary segment synthesised before the first fix (recording "
+                           "starts at rest on the ground)" if prepend_rest_s > 0
+                           else ALIGNMENT_NOTE),
+        "time_origin": "first fix of the recording",
+        "first_fix_unix_s": rep.first_fix_unix_s,
+        "adsb_report": rep.as_dict(),
+    }
+    for key in ("callsign", "icao24"):
+        if key in df.columns and df[key].notna().any():
+            meta[key] = str(df[key].dropna().iloc[0]).strip()
+    traj = Trajectory(time=time, lat=glat, lon=glon, alt=galt, v_enu=v_enu, heading=heading,
+                      pitch=pitch, roll=roll, f_body=f_body, omega_body=omega_body, name=stem,
+                      source=src, imu_source="kinematics", meta=meta)
+    return (traj, rep) if return_report else traj
+
+
+# --------------------------------------------------------------------------------------------
+# CSV output
+
+CSV_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps", "vu_mps",
+               "heading_deg", "pitch_deg", "roll_deg", "fx_mps2", "fy_mps2", "fz_mps2",
+               "wx_radps", "wy_radps", "wz_radps")
+
+
+def _write_csv_fallback(traj: Trajectory, path: str | Path) -> None:
+    """Contract trajectory CSV (NOTES §6), used only if trajectory.write_trajectory is absent."""
+    cols = [traj.time, np.degrees(traj.lat), np.degrees(traj.lon), traj.alt,
+            *traj.v_enu.T, np.degrees(traj.heading), np.degrees(traj.pitch),
+            np.degrees(traj.roll), *traj.f_body.T, *traj.omega_body.T]
+    fmts = ["%.3f", "%.9f", "%.9f", "%.3f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f",
+            "%.6f", "%.6f", "%.6f", "%.9e", "%.9e", "%.9e"]
+    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(CSV_COLUMNS),
+               comments="", fmt=fmts)
+
+
+def write_trajectory_csv(traj: Trajectory, path: str | Path) -> None:
+    """Write with :func:`tolsynth.trajectory.write_trajectory` (fallback: contract columns)."""
+    mod = importlib.import_module("tolsynth.trajectory")
+    fn = getattr(mod, "write_trajectory", None)
+    if fn is not None:
+        fn(traj, path)
+    else:
+        _write_csv_fallback(traj, path)
+
+
+def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
+                       ) -> ImportReport:
+    """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report."""
+    traj, rep = import_adsb(path, return_report=True, **options)  # type: ignore[arg-type]
+    write_trajectory_csv(traj, out_csv)
+    return rep

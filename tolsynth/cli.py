@@ -1,0 +1,320 @@
+"""Command-line front end (argparse only; the work is done in :mod:`tolsynth.pipeline`).
+
+Exit codes: 0 success; 2 user error (any :class:`~tolsynth.errors.TolsynthError`, bad
+arguments) with ONE line ``tolsynth: error: ...`` on stderr and no traceback; 3 solver
+failure (:class:`~tolsynth.errors.SolverError`); 1 unexpected error (one line plus a hint
+to rerun with ``--debug`` for the traceback); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import InputError, TolsynthError
+
+PROG = "tolsynth"
+
+DESCRIPTION = """\
+Guaranteed strapdown-INS instrument-error tolerances.
+
+Along each flight the linear INS error equations map the constant instrument errors z
+(gyro drifts, accelerometer biases, scale factors, misalignments) to the horizontal position
+error dr_i = F_i z. A tolerance ||dr_i|| <= R at every epoch defines the guaranteed set
+Z = intersection of elliptic cylinders {z : ||F_i z|| <= R}; tolsynth finds the largest
+ball and box inside it and the worst error a given spec sheet can produce."""
+
+EPILOG = """\
+examples:
+  tolsynth demo --out out/demo                 built-in demo (12 synthetic flights, 2 km at 1 h)
+  tolsynth solve problems/demo.toml --out out/demo
+  tolsynth generate --count 4 --seed 1 --duration-s 3600 --out flights/
+  tolsynth maps flights/flight_000.csv --out maps.npz --model standard21
+  tolsynth verify problems/demo.toml --spec-vertex --out out/verify
+  tolsynth verify --traj flights/flight_000.csv --point 'nu0_1=0.01 deg/h, df0=50 ug'
+  tolsynth import-adsb recording.json.gz --out traj.csv
+
+exit codes: 0 ok, 2 user error, 3 solver failure, 1 unexpected error (rerun with --debug)."""
+
+
+class UsageError(InputError):
+    """Bad command-line arguments (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line (raised, printed by :func:`main`)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _formatter(prog: str) -> argparse.HelpFormatter:
+    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32, width=100)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of the ``tolsynth`` command."""
+    p = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG, formatter_class=_formatter)
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback of unexpected errors")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    s = sub.add_parser("solve", help="solve a problem file (ball, box, worst case, report)",
+                       formatter_class=_formatter,
+                       description="Solve a problem TOML file: flights -> maps -> requirement "
+                                   "-> ball / box / worst case -> summary.json, "
+                                   "tolerances.csv/.xlsx, plots and report.html.",
+                       epilog="example:\n  tolsynth solve problems/demo.toml --out out/demo")
+    s.add_argument("problem", metavar="PROBLEM.toml", help="problem file (see problems/*.toml)")
+    _solve_options(s)
+
+    d = sub.add_parser("demo", help="run the built-in demo problem (= problems/demo.toml)",
+                       formatter_class=_formatter,
+                       description="Run the embedded demo: 12 synthetic 1-h flights, the "
+                                   "21-parameter model, 2 km circular tolerance at 1 h.",
+                       epilog="example:\n  tolsynth demo --out out/demo --quiet")
+    _solve_options(d, default_out="out/demo")
+    d.add_argument("--print-problem", action="store_true",
+                   help="print the demo problem as TOML and exit")
+
+    m = sub.add_parser("maps", help="compute the error maps F_i, N_i of one trajectory",
+                       formatter_class=_formatter,
+                       description="Write the per-epoch maps of a trajectory to an .npz file: "
+                                   "t (n,) s, F (n,2,m) m per SI unit (model-frame axes), "
+                                   "N (n,2,m) dimensionless, params (m,), V (n,2,m), A (n,3,m).",
+                       epilog="example:\n  tolsynth maps traj.csv --out maps.npz "
+                              "--model standard21 --alignment ground")
+    m.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV or Parquet")
+    m.add_argument("--out", required=True, metavar="MAPS.npz", help="output .npz file")
+    _model_options(m)
+
+    g = sub.add_parser("generate", help="generate synthetic manoeuvring flights (CSV)",
+                       formatter_class=_formatter,
+                       description="Write a reproducible set of synthetic manoeuvring flights "
+                                   "(trajectory CSV with IMU columns), one file per flight.",
+                       epilog="example:\n  tolsynth generate --count 4 --seed 1 "
+                              "--duration-s 3600 --out flights/")
+    g.add_argument("--count", type=_positive_int, required=True, help="number of flights")
+    g.add_argument("--seed", type=_nonnegative_int, default=0, help="random seed (default 0)")
+    g.add_argument("--duration-s", type=_positive_float, default=3600.0,
+                   help="flight duration [s] (default 3600)")
+    g.add_argument("--dt-s", type=_positive_float, default=1.0,
+                   help="sampling interval [s] (default 1)")
+    g.add_argument("--out", required=True, metavar="DIR", help="output directory")
+
+    v = sub.add_parser("verify", help="fly error combinations through the nonlinear INS",
+                       formatter_class=_formatter,
+                       description="Fly instrument-error combinations through the nonlinear "
+                                   "strapdown INS (self-aligned at rest from its corrupted "
+                                   "sensors) and print the circular position error vs time "
+                                   "(paper Fig. 3).",
+                       epilog="examples:\n"
+                              "  tolsynth verify problems/demo.toml --spec-vertex\n"
+                              "  tolsynth verify problems/demo.toml --ball-point --out out/v\n"
+                              "  tolsynth verify --traj traj.csv --point "
+                              "'nu0_1=0.01 deg/h, df0=50 ug, Theta_12=5 arcsec'\n"
+                              "parameters not named in --point are 0; a group name (nu0, df0, "
+                              "Gamma_scale, ...) sets all its members.")
+    v.add_argument("problem", nargs="?", metavar="PROBLEM.toml",
+                   help="problem file (its flights, model and tolerance)")
+    v.add_argument("--traj", action="append", metavar="TRAJ.csv",
+                   help="trajectory file instead of a problem (repeatable)")
+    what = v.add_mutually_exclusive_group(required=True)
+    what.add_argument("--point", metavar="'NAME=VALUE UNIT,...'",
+                      help="one error combination, e.g. 'nu0_1=0.01 deg/h, df0_2=50 ug'")
+    what.add_argument("--spec-vertex", action="store_true",
+                      help="the worst vertex of the problem's [worst_case] spec box")
+    what.add_argument("--ball-point", action="store_true",
+                      help="the tangent point of the largest ball (worst small errors)")
+    v.add_argument("--radius-m", type=_positive_float, default=None,
+                   help="tolerance line to draw [m] (default: the problem's radius)")
+    v.add_argument("--out", metavar="DIR", default=None,
+                   help="write verify.csv and verify.png into DIR")
+    _model_options(v, defaults=False)
+    v.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    a = sub.add_parser("import-adsb", help="turn an ADS-B recording into a trajectory CSV",
+                       formatter_class=_formatter,
+                       description="Convert one ADS-B recording (JSON, gzipped JSON, CSV or "
+                                   "Parquet) into a trajectory CSV (time_s from the first fix).",
+                       epilog="example:\n  tolsynth import-adsb recording.json.gz --out traj.csv")
+    a.add_argument("recording", metavar="RECORDING", help="ADS-B recording file")
+    a.add_argument("--out", required=True, metavar="TRAJ.csv", help="output trajectory CSV")
+    return p
+
+
+def _solve_options(p: argparse.ArgumentParser, default_out: str | None = None) -> None:
+    p.add_argument("--out", metavar="DIR", default=default_out,
+                   help="output directory (default: the problem's [output] dir)"
+                   if default_out is None else f"output directory (default {default_out})")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-report", action="store_true", help="skip report.html")
+    p.add_argument("--no-verify", action="store_true",
+                   help="skip flying the worst combinations through the nonlinear INS")
+
+
+def _model_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+    p.add_argument("--model", default="standard21" if defaults else None,
+                   help="model name (standard21, gyro_drifts, biases, ...) or a comma list "
+                        "of parameter names" + (" (default standard21)" if defaults else ""))
+    p.add_argument("--alignment", choices=("ground", "none"),
+                   default="ground" if defaults else None,
+                   help="initial alignment (default ground)")
+    p.add_argument("--step", choices=("heun", "euler"), default="heun" if defaults else None,
+                   help="transition step (default heun)")
+    p.add_argument("--equations", choices=("corrected", "printed"),
+                   default="corrected" if defaults else None,
+                   help="error equations: corrected (default) or as printed in the paper")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("tolsynth")
+    except Exception:
+        return "0.1.0"
+
+
+# ----------------------------------------------------------------------------- commands
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from . import pipeline
+    from .problem import default_problem, load_problem
+
+    if args.command == "demo":
+        problem = default_problem()
+        if args.print_problem:
+            print(problem.to_toml(), end="")
+            return 0
+    else:
+        problem = load_problem(args.problem)
+    out = Path(args.out) if args.out else problem.output.dir
+    summary = pipeline.run(problem, out, quiet=args.quiet, plots=not args.no_plots,
+                           report=not args.no_report, verify=not args.no_verify)
+    if not args.quiet:
+        print(pipeline.format_summary(summary))
+        print(f"wrote {out}/summary.json, tolerances.csv, tolerances.xlsx"
+              + (", report.html" if (out / "report.html").exists() else ""))
+    return 0
+
+
+def _cmd_maps(args: argparse.Namespace) -> int:
+    from . import pipeline
+
+    info = pipeline.write_maps(args.trajectory, args.out, model=args.model,
+                               alignment=args.alignment, step=args.step,
+                               equations=args.equations)
+    print(f"wrote {args.out}: {info['n']} epochs x {info['m']} parameters "
+          f"({info['model']}, alignment {args.alignment}, {args.step}, {args.equations})")
+    return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from . import pipeline
+
+    paths = pipeline.generate(args.count, args.seed, args.duration_s, args.dt_s, args.out)
+    print(f"wrote {len(paths)} flights to {args.out}")
+    return 0
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from . import pipeline
+
+    if bool(args.problem) == bool(args.traj):
+        raise UsageError(f"{PROG} verify: give either PROBLEM.toml or --traj TRAJ.csv")
+    if args.traj and not args.point:
+        raise UsageError(f"{PROG} verify: --spec-vertex and --ball-point need a PROBLEM.toml "
+                         "(use --point with --traj)")
+    res = pipeline.verify(problem=args.problem, trajectories=args.traj, point=args.point,
+                          spec_vertex=args.spec_vertex, ball_point=args.ball_point,
+                          radius_m=args.radius_m, out_dir=args.out, model=args.model,
+                          alignment=args.alignment, step=args.step, equations=args.equations,
+                          quiet=args.quiet)
+    print(res["text"])
+    return 0
+
+
+def _cmd_import_adsb(args: argparse.Namespace) -> int:
+    from . import adsb
+
+    report = adsb.import_adsb_to_csv(args.recording, args.out)
+    summary = getattr(report, "summary", None)
+    text = summary() if callable(summary) else (summary if summary is not None else report)
+    print(text if isinstance(text, str) else str(text))
+    print(f"wrote {args.out}")
+    return 0
+
+
+COMMANDS = {"solve": _cmd_solve, "demo": _cmd_solve, "maps": _cmd_maps,
+            "generate": _cmd_generate, "verify": _cmd_verify, "import-adsb": _cmd_import_adsb}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``tolsynth`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        if not args.command:
+            build_parser().print_help()
+            return 2
+        return COMMANDS[args.command](args)
+    except TolsynthError as exc:
+        if debug:
+            traceback.print_exc()
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", 2))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except SystemExit as exc:  # --help / --version
+        return int(exc.code) if isinstance(exc.code, int) else 0
+    except Exception as exc:  # noqa: BLE001 - the one place that catches everything
+        if debug:
+            traceback.print_exc()
+        msg = " ".join(str(exc).split()) or "(no message)"
+        print(f"{PROG}: error: unexpected {type(exc).__name__}: {msg} "
+              f"(rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Synthetic manoeuvring flights with an exact IMU (seeded, reproducible).
+
+Kinematic model (no wind): airspeed V(t), flight-path angle ϑ(t), bank γ(t) and angle of
+attack α(t) are sums of smooth steps ``Δ · S((t − t₀)/τ)`` with the septic smoothstep
+S(x) = 35x⁴ − 84x⁵ + 70x⁶ − 20x⁷ (C³: rates and angular accelerations are continuous).
+The track turns as a coordinated turn, ψ̇ = g₀ tan γ / V (g₀ = normal gravity at the start
+point), so the lateral specific force f_z ≈ 0. Then
+
+    V_ENU = V (sin ψ cos ϑ, cos ψ cos ϑ, sin ϑ),
+    ψ = ψ₀ + ∫ψ̇,  h = h₀ + ∫V_U,  φ = φ₀ + ∫V_N/(R_M + h),  λ = λ₀ + ∫V_E/((R_N + h) cos φ)
+
+integrated on a fine grid (step <= 0.1 s) with a fourth-order cumulative quadrature (φ by
+fixed-point iteration, which converges to machine precision in a few sweeps because R_M
+depends on φ only weakly). Attitude: heading = ψ (track), pitch = ϑ + α, roll = γ.
+The IMU is evaluated analytically from the state and its exact time derivatives
+(:func:`tolsynth.trajectory.imu_from_rates`), not from splines.
+
+A flight: rest on the ground for the alignment (60–120 s), a take-off run, rotation and
+climb, then a random sequence of coordinated turns (up to the bank limit), S-turns,
+climbs, descents, climbing turns, speed changes and straight legs; speeds 0 → 60–250 m/s,
+altitudes kept >= 500 m above the field after the climb.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import earth
+from .trajectory import Trajectory, imu_from_rates, write_trajectory
+
+_KEYS = ("speed", "fpa", "bank", "aoa")
+
+
+def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Septic smoothstep S(x) on [0, 1] (clipped outside) and its derivative dS/dx."""
+    x = np.clip(x, 0.0, 1.0)
+    x3 = x**3
+    s = x3 * x * (35.0 + x * (-84.0 + x * (70.0 - 20.0 * x)))
+    ds = 140.0 * x3 * (1.0 - x) ** 3
+    return s, ds
+
+
+@dataclass
+class Schedule:
+    """Control histories as sums of smooth steps: key → list of (t0, duration, delta)."""
+
+    base: dict[str, float] = field(default_factory=lambda: dict.fromkeys(_KEYS, 0.0))
+    steps: dict[str, list[tuple[float, float, float]]] = field(
+        default_factory=lambda: {k: [] for k in _KEYS})
+
+    def add(self, key: str, t0: float, duration: float, delta: float) -> float:
+        """Add a step; returns its end time."""
+        if delta != 0.0:
+            self.steps[key].append((float(t0), float(duration), float(delta)))
+        return t0 + duration
+
+    def value_at_end(self, key: str) -> float:
+        return self.base[key] + sum(d for _, _, d in self.steps[key])
+
+    def evaluate(self, key: str, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value and time derivative of control ``key`` at times ``t`` (n,)."""
+        t = np.asarray(t, float)
+        val = np.full(t.shape, self.base[key])
+        rate = np.zeros(t.shape)
+        if not self.steps[key]:
+            return val, rate
+        p = np.array(self.steps[key])  # (K, 3)
+        for lo in range(0, p.shape[0], 64):   # chunks keep the (n, K) work arrays small
+            q = p[lo:lo + 64]
+            s, ds = _smoothstep((t[:, None] - q[:, 0]) / q[:, 1])
+            val += s @ q[:, 2]
+            rate += ds @ (q[:, 2] / q[:, 1])
+        return val, rate
+
+    def onsets(self) -> np.ndarray:
+        """Sorted start and end times of all steps (where higher derivatives jump)."""
+        ts = [x for k in _KEYS for (t0, d, _) in self.steps[k] for x in (t0, t0 + d)]
+        return np.unique(np.array(ts, float))
+
+
+def _cumulative(f: np.ndarray, h: float) -> np.ndarray:
+    """Fourth-order cumulative integral of samples f (n,) on a uniform grid of step h.
+
+    Interior panels use h/24 (−f₋₁ + 13f₀ + 13f₁ − f₂); the end panels the one-sided
+    cubic rules h/24 (9f₀ + 19f₁ − 5f₂ + f₃) and its mirror.
+    """
+    n = f.shape[0]
+    if n < 4:
+        return np.concatenate([[0.0], np.cumsum(0.5 * h * (f[1:] + f[:-1]))])
+    panel = np.empty(n - 1)
+    panel[1:-1] = h / 24.0 * (-f[:-3] + 13.0 * f[1:-2] + 13.0 * f[2:-1] - f[3:])
+    panel[0] = h / 24.0 * (9.0 * f[0] + 19.0 * f[1] - 5.0 * f[2] + f[3])
+    panel[-1] = h / 24.0 * (9.0 * f[-1] + 19.0 * f[-2] - 5.0 * f[-3] + f[-4])
+    return np.concatenate([[0.0], np.cumsum(panel)])
+
+
+@dataclass
+class _Plan:
+    rng: np.random.Generator
+    sched: Schedule
+    bank_limit: float     # rad
+    min_ramp: float = 8.0  # shortest smooth step [s]
+    t: float = 0.0        # planning clock [s]
+    speed: float = 0.0    # planned speed after all steps so far [m/s]
+    height: float = 0.0   # estimated height above the field [m]
+    log: list = field(default_factory=list)
+
+    def bank_pick(self) -> float:
+        lo = min(np.radians(15.0), 0.5 * self.bank_limit)
+        return float(self.rng.uniform(lo, self.bank_limit)) * float(self.rng.choice([-1.0, 1.0]))
+
+    def roll_time(self, dbank: float) -> float:
+        # mean roll rate 3–8 deg/s (peak ≈ 2.19 × mean for the septic smoothstep), and no
+        # ramp shorter than min_ramp (≥ 8 samples: 1-s maps and splines resolve it)
+        return max(self.min_ramp, abs(dbank) / np.radians(self.rng.uniform(3.0, 8.0)))
+
+    def turn(self, t_end: float) -> None:
+        b = self.bank_pick()
+        rate = earth.GE * np.tan(abs(b)) / self.speed
+        hold = min(float(self.rng.uniform(np.pi / 6, 2.0 * np.pi)) / rate, 240.0)
+        t0 = self.t
+        t1 = self.sched.add("bank", t0, self.roll_time(b), b) + hold
+        self.t = self.sched.add("bank", t1, self.roll_time(b), -b)
+        self.log.append(("turn", t0, self.t))
+
+    def s_turn(self, t_end: float) -> None:
+        b = self.bank_pick()
+        rate = earth.GE * np.tan(abs(b)) / self.speed
+        hold = min(float(self.rng.uniform(np.pi / 8, np.pi / 2)) / rate, 90.0)
+        t0 = self.t
+        t = self.sched.add("bank", t0, self.roll_time(b), b) + hold
+        for _ in range(int(self.rng.integers(1, 4))):
+            b = -b
+            t = self.sched.add("bank", t, self.roll_time(2 * b), 2 * b) + hold
+        self.t = self.sched.add("bank", t, self.roll_time(b), -b)
+        self.log.append(("s-turn", t0, self.t))
+
+    def vertical(self, t_end: float, with_turn: bool = False) -> None:
+        h = self.height
+        if h < 1000.0:
+            up = True
+        elif h > 9000.0:
+            up = False
+        else:
+            up = bool(self.rng.random() < 0.5)
+        gamma = np.radians(self.rng.uniform(3.0, 10.0) if up else -self.rng.uniform(3.0, 8.0))
+        dh = float(self.rng.uniform(300.0, 2000.0))
+        if not up:
+            dh = min(dh, max(h - 600.0, 0.0))
+        ramp = max(float(self.rng.uniform(8.0, 15.0)), self.min_ramp)
+        hold = max(dh / (self.speed * abs(np.sin(gamma))) - ramp, 5.0)
+        t0 = self.t
+        t1 = self.sched.add("fpa", t0, ramp, gamma) + hold
+        self.t = self.sched.add("fpa", t1, ramp, -gamma)
+        self.height += self.speed * np.sin(gamma) * (hold + ramp)
+        if with_turn:
+            b = self.bank_pick() * 0.6
+            dur = self.roll_time(b)
+            # bank only while the flight-path angle is steady (coordinated, f_z ≈ 0)
+            mid = max(hold - 2.0 * dur - 4.0, 0.0)
+            t2 = self.sched.add("bank", t0 + ramp + 2.0, dur, b) + mid
+            self.sched.add("bank", t2, dur, -b)
+            self.t = max(self.t, t2 + dur)
+        kind = ("climb" if up else "descent") + (" with turn" if with_turn else "")
+        self.log.append((kind, t0, self.t))
+
+    def speed_change(self, t_end: float) -> None:
+        target = float(self.rng.uniform(90.0, 240.0))
+        dv = target - self.speed
+        dur = max(abs(dv) / float(self.rng.uniform(0.4, 1.5)), 2.0 * self.min_ramp)
+        t0 = self.t
+        self.t = self.sched.add("speed", t0, dur, dv)
+        self.speed = target
+        self.log.append(("speed", t0, self.t))
+
+    def straight(self, t_end: float) -> None:
+        t0 = self.t
+        self.t += float(self.rng.uniform(20.0, 120.0))
+        self.log.append(("straight", t0, self.t))
+
+
+def _plan_flight(rng: np.random.Generator, duration: float, bank_limit: float,
+                 aoa: float, min_ramp: float) -> tuple[Schedule, list, float]:
+    sched = Schedule()
+    plan = _Plan(rng, sched, bank_limit, min_ramp)
+    rot = max(8.0, min_ramp)
+    t_align = float(rng.uniform(60.0, 120.0))
+    plan.log.append(("rest", 0.0, t_align))
+    # take-off run: 0 → rotation speed with a smooth acceleration (peak ≈ 2–4 m/s²)
+    v_rot = float(rng.uniform(65.0, 80.0))
+    t_rot = sched.add("speed", t_align, float(rng.uniform(30.0, 45.0)), v_rot)
+    plan.log.append(("takeoff-run", t_align, t_rot))
+    # rotation and climb, accelerating to the climb speed
+    gamma = np.radians(rng.uniform(6.0, 10.0))
+    v_climb = float(rng.uniform(100.0, 150.0))
+    sched.add("fpa", t_rot, rot, gamma)
+    sched.add("aoa", t_rot, rot, aoa)
+    t_acc = sched.add("speed", t_rot + 5.0, float(rng.uniform(40.0, 80.0)), v_climb - v_rot)
+    dh = float(rng.uniform(1200.0, 3000.0))
+    v_mean = 0.5 * (v_rot + v_climb)
+    hold = max(dh / (v_mean * np.sin(gamma)) - rot, t_acc - t_rot)
+    t_lvl = sched.add("fpa", t_rot + rot + hold, rot, -gamma)
+    plan.log.append(("climb", t_rot, t_lvl))
+    plan.t, plan.speed = t_lvl, v_climb
+    plan.height = v_mean * np.sin(gamma) * (hold + rot)
+    kinds = ("turn", "s_turn", "vertical", "climbing_turn", "speed", "straight")
+    probs = np.array([0.28, 0.14, 0.18, 0.12, 0.14, 0.14])
+    while plan.t < duration - 30.0:
+        plan.t += float(rng.uniform(5.0, 30.0))
+        kind = kinds[int(rng.choice(len(kinds), p=probs))]
+        if kind == "turn":
+            plan.turn(duration)
+        elif kind == "s_turn":
+            plan.s_turn(duration)
+        elif kind == "vertical":
+            plan.vertical(duration)
+        elif kind == "climbing_turn":
+            plan.vertical(duration, with_turn=True)
+        elif kind == "speed":
+            plan.speed_change(duration)
+        else:
+            plan.straight(duration)
+    return sched, plan.log, t_align
+
+
+def _fly(sched: Schedule, time: np.ndarray, lat0: float, lon0: float, alt0: float,
+         psi0: float, fine: int) -> dict[str, np.ndarray]:
+    """Integrate the kinematic model on a grid ``fine`` times denser than ``time``."""
+    n = time.shape[0]
+    h = float(time[1] - time[0]) / fine
+    tf = time[0] + h * np.arange((n - 1) * fine + 1)
+    g0 = float(earth.gravity(lat0, 0.0))
+    v, _ = sched.evaluate("speed", tf)
+    th, _ = sched.evaluate("fpa", tf)
+    gam, _ = sched.evaluate("bank", tf)
+    v_safe = np.maximum(v, 1.0)
+    psi_dot = g0 * np.tan(gam) / v_safe
+    psi = psi0 + _cumulative(psi_dot, h)
+    alt = alt0 + _cumulative(v * np.sin(th), h)
+    vn = v * np.cos(psi) * np.cos(th)
+    ve = v * np.sin(psi) * np.cos(th)
+    lat = np.full(tf.shape, lat0)
+    for _ in range(6):
+        _, r_north = earth.principal_radii(lat, alt)
+        new = lat0 + _cumulative(vn / r_north, h)
+        done = np.max(np.abs(new - lat)) < 1e-15
+        lat = new
+        if done:
+            break
+    r_east, _ = earth.principal_radii(lat, alt)
+    lon = lon0 + _cumulative(ve / (r_east * np.cos(lat)), h)
+    sl = slice(None, None, fine)
+    return {"lat": lat[sl], "lon": lon[sl], "alt": alt[sl], "psi": psi[sl], "g0": np.array(g0)}
+
+
+def _assemble(sched: Schedule, time: np.ndarray, st: dict[str, np.ndarray]
+              ) -> dict[str, np.ndarray]:
+    """Exact kinematics and IMU at the output epochs from the integrated state."""
+    v, v_dot = sched.evaluate("speed", time)
+    th, th_dot = sched.evaluate("fpa", time)
+    gam, gam_dot = sched.evaluate("bank", time)
+    aoa, aoa_dot = sched.evaluate("aoa", time)
+    psi = st["psi"]
+    psi_dot = float(st["g0"]) * np.tan(gam) / np.maximum(v, 1.0)
+    sp, cp, sth, cth = np.sin(psi), np.cos(psi), np.sin(th), np.cos(th)
+    e = np.stack([sp * cth, cp * cth, sth], -1)
+    de_dpsi = np.stack([cp * cth, -sp * cth, np.zeros_like(th)], -1)
+    de_dth = np.stack([-sp * sth, -cp * sth, cth], -1)
+    v_enu = v[:, None] * e
+    dv = (v_dot[:, None] * e + (v * psi_dot)[:, None] * de_dpsi
+          + (v * th_dot)[:, None] * de_dth)
+    pitch = th + aoa
+    f_body, omega_body = imu_from_rates(st["lat"], st["alt"], v_enu, dv, psi, pitch, gam,
+                                        psi_dot, th_dot + aoa_dot, gam_dot)
+    return {"v_enu": v_enu, "heading": np.mod(psi, 2.0 * np.pi), "pitch": pitch, "roll": gam,
+            "f_body": f_body, "omega_body": omega_body}
+
+
+def _time_grid(duration_s: float, dt: float) -> np.ndarray:
+    if not (dt > 0.0 and duration_s > 2.0 * dt):
+        raise ValueError(f"need dt > 0 and duration_s > 2 dt (got dt={dt}, duration_s={duration_s})")
+    n = int(np.floor(duration_s / dt + 1e-9)) + 1
+    return dt * np.arange(n)
+
+
+def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: float = 1.0,
+                    lat_deg: float | None = None, lon_deg: float | None = None,
+                    heading_deg: float | None = None, bank_limit_deg: float = 60.0,
+                    name: str = "synthetic", alt_m: float | None = None,
+                    aoa_deg: float = 0.0) -> Trajectory:
+    """One seeded manoeuvring flight (see the module docstring); exact IMU.
+
+    ``rng`` drives every random choice (same state → identical arrays). Unset
+    ``lat_deg`` (|φ| <= 75°), ``lon_deg``, ``heading_deg`` (initial heading ψ₀) and
+    ``alt_m`` (field elevation, 0–1500 m) are drawn from it. ``aoa_deg``: angle of attack
+    added to the pitch after rotation (pitch = ϑ + α). Output epochs every ``dt`` from 0 to
+    ``duration_s``; the first 60–120 s are at rest (for ground alignment).
+    """
+    lat0 = np.radians(float(rng.uniform(-75.0, 75.0)) if lat_deg is None else float(lat_deg))
+    lon0 = np.radians(float(rng.uniform(-180.0, 180.0)) if lon_deg is None else float(lon_deg))
+    psi0 = np.radians(float(rng.uniform(0.0, 360.0)) if heading_deg is None
+                      else float(heading_deg))
+    alt0 = float(rng.uniform(0.0, 1500.0)) if alt_m is None else float(alt_m)
+    if abs(lat0) > np.radians(75.0) + 1e-12:
+        raise ValueError(f"lat_deg must be within ±75 (got {np.degrees(lat0):g})")
+    if not 0.0 < bank_limit_deg < 85.0:
+        raise ValueError(f"bank_limit_deg must be in (0, 85) (got {bank_limit_deg:g})")
+    sched, log, t_align = _plan_flight(rng, float(duration_s), np.radians(bank_limit_deg),
+                                       np.radians(aoa_deg), 8.0 * max(1.0, float(dt)))
+    time = _time_grid(float(duration_s), float(dt))
+    fine = max(4, int(np.ceil(dt / 0.1 - 1e-9)))
+    st = _fly(sched, time, lat0, lon0, alt0, psi0, fine)
+    out = _assemble(sched, time, st)
+    lon = (st["lon"] + np.pi) % (2.0 * np.pi) - np.pi
+    meta = {"generator": "tolsynth.flights.generate_flight", "alignment_s": t_align,
+            "bank_limit_deg": float(bank_limit_deg), "aoa_deg": float(aoa_deg),
+            "manoeuvres": log, "onsets": sched.onsets(), "schedule": sched}
+    return Trajectory(time=time, lat=st["lat"], lon=lon, alt=st["alt"], v_enu=out["v_enu"],
+                      heading=out["heading"], pitch=out["pitch"], roll=out["roll"],
+                      f_body=out["f_body"], omega_body=out["omega_body"], name=name,
+                      source=None, imu_source="given", meta=meta)
+
+
+def generate_set(count: int, seed: int, duration_s: float = 3600.0, dt: float = 1.0,
+                 **kw: object) -> list[Trajectory]:
+    """``count`` flights named ``synthetic_000`` …, flight k seeded by SeedSequence(seed)
+    child k (so flight k does not depend on ``count``). Keyword arguments go to
+    :func:`generate_flight` (latitudes, headings, manoeuvres vary unless fixed there).
+    """
+    children = np.random.SeedSequence(int(seed)).spawn(int(count))
+    return [generate_flight(np.random.default_rng(ss), duration_s=duration_s, dt=dt,
+                            name=f"synthetic_{k:03d}", **kw)  # type: ignore[arg-type]
+            for k, ss in enumerate(children)]
+
+
+def write_set(trajs: list[Trajectory], directory: str | Path) -> list[Path]:
+    """Write each trajectory to ``directory/<name>.csv`` in the contract format."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    return [write_trajectory(t, d / f"{t.name}.csv") for t in trajs]
+
+
+def generate_static(duration_s: float = 3600.0, dt: float = 1.0, lat_deg: float = 45.0,
+                    heading_deg: float = 0.0, lon_deg: float = 0.0, alt_m: float = 0.0,
+                    pitch_deg: float = 0.0, roll_deg: float = 0.0,
+                    name: str = "static") -> Trajectory:
+    """A vehicle at rest for ``duration_s``: f_body = Cᵀ(0, 0, g), ω_body = Cᵀ u."""
+    time = _time_grid(float(duration_s), float(dt))
+    n = time.shape[0]
+    full = np.full
+    lat = full(n, np.radians(lat_deg))
+    alt = full(n, float(alt_m))
+    heading, pitch, roll = (full(n, np.radians(a)) for a in (heading_deg, pitch_deg, roll_deg))
+    zeros = np.zeros((n, 3))
+    f_body, omega_body = imu_from_rates(lat, alt, zeros, zeros, heading, pitch, roll,
+                                        zeros[:, 0], zeros[:, 0], zeros[:, 0])
+    return Trajectory(time=time, lat=lat, lon=full(n, np.radians(lon_deg)), alt=alt,
+                      v_enu=zeros.copy(), heading=heading, pitch=pitch, roll=roll,
+                      f_body=f_body, omega_body=omega_body, name=name, imu_source="given",
+                      meta={"generator": "tolsynth.flights.generate_static"})

@@ -1,0 +1,388 @@
+"""Nonlinear strapdown INS: the ground truth for the linear error model (NOTES §5).
+
+:func:`fly` runs a full nonlinear strapdown mechanisation along a :class:`Trajectory` whose
+``f_body`` / ``omega_body`` are the TRUE IMU (body axes x forward, y up, z right wing;
+specific force and absolute angular rate). The INS's sensors are corrupted by constant
+instrument errors z (paper 1.1)::
+
+    f'_z = f_z + Δf_z,   Δf_z = Δf⁰ + Γ f_z,
+    ω'_z = ω_z + ν_z,    ν_z  = ν⁰ + Θ ω_z.
+
+The paper writes Γ f'_z and Θ ω'_z with the *measured* quantities; the difference is of
+second order in z (Γ Δf_z, Θ ν_z) and cancels in central differences, so the true f, ω
+are used here.
+
+Mechanisation (ENU navigation frame, WGS-84 via :mod:`tolsynth.earth`), per run:
+
+    dφ/dt = V_N / (R_M + h),       dλ/dt = V_E / ((R_N + h) cos φ),
+    dV/dt = C f' − (2u + Ω) × V + g,           g = (0, 0, −g(φ, h)),
+    dC/dt = C [ω'×] − [(u + Ω)×] C,            C: body → ENU,
+
+with u the Earth rate and Ω the transport rate (both in ENU). The vertical channel is
+AIDED: h and V_U are taken from the trajectory (the paper assumes zero vertical-channel
+errors), so only V_E, V_N are integrated. Classical RK4 between trajectory epochs with the
+IMU samples (instantaneous values at the epochs) interpolated linearly, optionally with
+``substeps`` RK4 steps per interval; C is re-orthonormalised after each step. All K runs
+of a batch z (K, m) are integrated together (one Python loop over epochs).
+
+Alignment: ``'ground'`` = self-alignment at rest at t = 0 from the corrupted sensors by
+TRIAD (up = f'/|f'|, north along the horizontal part of ω', east = north × up); to first
+order it reproduces the paper's (1.4) with the total errors (NOTES E3, E4).
+``'none'`` = perfect initial attitude. Initial position and velocity are true.
+Initial-attitude parameters (``alpha0_1``, ``alpha0_2``, ``beta0_3``) rotate the computed
+frame at t = 0 after alignment.
+
+Error conventions of :class:`FlightResult` (computed − true):
+
+* position error: horizontal offset of the computed point from the true point, ENU metres
+  (exact via ECEF, :func:`earth.horizontal_offset_enu`) and in model-frame axes
+  (ENU rotated by the trajectory's wander angle, ``traj.enu_to_model()``);
+* velocity error: ΔV = V_computed − V_true, horizontal, model-frame axes;
+* attitude error φ: rotation vector of the INS's computed navigation frame relative to the
+  true ENU frame, C_true C_computedᵀ ≈ I + [φ×], in model-frame axes. At ground alignment
+  φ = (α₁, α₂, β₃)(0) of the paper (1.4): a bias Δf₁ tilts the computed vertical by
+  α₂ = Δf₁/g about axis 2. (φ is the total attitude error, i.e. the error of the INS's
+  heading/pitch/roll outputs; it is not re-referenced to the computed position.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import attitude, earth
+from .errormodel import ErrorModel
+from .errors import AlignmentError, InputError
+from .trajectory import Trajectory
+
+ALIGNMENTS = ("ground", "none")
+#: Thresholds for "at rest" at epoch 0 (ground alignment); same as :mod:`tolsynth.maps`.
+REST_SPEED_MPS = 0.05
+REST_RATE_RADPS = 5.0 * np.pi / 180.0 / 3600.0
+#: Default finite-difference step in the paper's dimensionless units κ = D z (eq. 3.1).
+#: The inscribed ball of the paper has radius 1.1e-5 for a 2 km tolerance, i.e. the
+#: most sensitive direction gives ≈ 2000 m / 1.1e-5 per unit κ; a step of 5e-7 gives
+#: ≲ 100 m at 1 h: nonlinearity (relative ~ (Δr/R)² and attitude-error² after central
+#: differencing) and round-off (≲ 1e-6 m on 100 m) are both negligible.
+DEFAULT_KAPPA_STEP = 5e-7
+
+
+@dataclass(eq=False)
+class FlightResult:
+    """Output of :func:`fly` for K runs over n epochs (SI, radians).
+
+    ``time`` (n,) s from the first epoch; ``lat``, ``lon`` (K, n) rad; ``alt`` (n,) m (aided);
+    ``v_enu`` (K, n, 3) m/s (V_U aided); ``c_body_to_enu`` (K, n, 3, 3) computed attitude;
+    ``pos_err_enu`` (K, n, 2) m and ``pos_err`` (K, n, 2) m in model-frame axes;
+    ``circular_error`` (K, n) m; ``vel_err`` (K, n, 2) m/s model axes; ``att_err`` (K, n, 3)
+    rad model axes (α₁, α₂, β₃-like total attitude error φ, see module docstring);
+    ``z`` (K, m) SI.
+    """
+
+    time: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    v_enu: np.ndarray
+    c_body_to_enu: np.ndarray
+    pos_err_enu: np.ndarray
+    pos_err: np.ndarray
+    circular_error: np.ndarray
+    vel_err: np.ndarray
+    att_err: np.ndarray
+    z: np.ndarray
+    model: ErrorModel
+    trajectory: str = "trajectory"
+    options: dict = field(default_factory=dict)
+
+    @property
+    def K(self) -> int:  # noqa: N802 - the paper's/brief's symbol
+        return int(self.lat.shape[0])
+
+    def euler(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Computed (heading, pitch, roll), each (K, n), radians."""
+        return attitude.euler_from_body_to_enu(self.c_body_to_enu)
+
+
+@dataclass(eq=False)
+class FDMaps:
+    """Finite-difference maps of one trajectory (same meaning as :class:`tolsynth.maps.Maps`).
+
+    ``t`` (n,) s; ``F`` (n, 2, m) position error [m per SI unit], model-frame axes;
+    ``V`` (n, 2, m) velocity error ΔV [m/s per SI unit]; ``A`` (n, 3, m) total attitude
+    error φ [rad per SI unit] (module docstring); ``N`` = F D⁻¹ / R* (paper 3.2).
+    """
+
+    t: np.ndarray
+    F: np.ndarray
+    V: np.ndarray
+    A: np.ndarray
+    model: ErrorModel
+    trajectory: str = "trajectory"
+    options: dict = field(default_factory=dict)
+
+    @property
+    def N(self) -> np.ndarray:
+        return self.F / (earth.R_STAR * self.model.scale)
+
+    @property
+    def params(self) -> tuple[str, ...]:
+        return self.model.names
+
+
+def check_rest(traj: Trajectory) -> None:
+    """Raise :class:`AlignmentError` unless the trajectory starts at rest (ground alignment)."""
+    speed = float(np.linalg.norm(traj.v_enu[0]))
+    w_earth = traj.c_body_to_enu()[0].T @ earth.earth_rate_enu(traj.lat[0])
+    dw = float(np.linalg.norm(traj.omega_body[0] - w_earth))
+    if speed > REST_SPEED_MPS or dw > REST_RATE_RADPS:
+        where = traj.source or traj.name
+        raise AlignmentError(
+            f"{where}: alignment 'ground' needs the flight to start at rest, but at t = "
+            f"{traj.time[0]:g} s the speed is {speed:.3g} m/s (limit {REST_SPEED_MPS} m/s) and "
+            f"the angular rate differs from the Earth rate by {np.degrees(dw) * 3600:.3g} deg/h "
+            f"(limit {np.degrees(REST_RATE_RADPS) * 3600:.3g} deg/h); use alignment 'none'")
+
+
+def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:
+    """Self-alignment at rest: C (…, 3, 3) body → ENU from measured f' and ω' (body axes).
+
+    Up = f'/|f'| (at rest the specific force points up), north = horizontal part of ω'
+    (Earth rate), east = north × up; the rows of C are east, north, up in body axes.
+    """
+    up = f_meas / np.linalg.norm(f_meas, axis=-1, keepdims=True)
+    wh = w_meas - np.sum(w_meas * up, axis=-1, keepdims=True) * up
+    north = wh / np.linalg.norm(wh, axis=-1, keepdims=True)
+    east = np.cross(north, up)
+    return np.stack([east, north, up], axis=-2)
+
+
+INTERPOLATIONS = ("linear", "cubic")
+
+
+def _interp_weights(time: np.ndarray, fracs: np.ndarray, interp: str
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolation of epoch samples inside each interval [t_i, t_{i+1}].
+
+    Returns ``nodes`` (n−1, p) sample indices and ``weights`` (n−1, S, p) so that the value
+    at t_i + s_q (t_{i+1} − t_i) is Σ_p weights[i, q, p] x[nodes[i, p]]. ``'linear'``: p = 2
+    (the brief's default: samples are instantaneous values, linear in between);
+    ``'cubic'``: p = 4, Lagrange through t_{i−1} … t_{i+2} (window shifted at the ends),
+    error O(Δt⁴) instead of O(Δt²).
+    """
+    n = time.shape[0]
+    i = np.arange(n - 1)
+    if interp == "linear" or n < 4:
+        nodes = np.stack([i, i + 1], axis=1)
+        w = np.stack([1.0 - fracs, fracs], axis=-1)
+        return nodes, np.broadcast_to(w, (n - 1,) + w.shape)
+    first = np.clip(i - 1, 0, n - 4)
+    nodes = first[:, None] + np.arange(4)[None, :]                      # (n−1, 4)
+    tn = time[nodes]                                                     # (n−1, 4)
+    tau = time[i, None] + fracs[None, :] * (time[i + 1] - time[i])[:, None]   # (n−1, S)
+    w = np.ones((n - 1, fracs.size, 4))
+    for a in range(4):
+        for b in range(4):
+            if a != b:
+                w[:, :, a] *= (tau - tn[:, None, b]) / (tn[:, None, a] - tn[:, None, b])
+    return nodes, w
+
+
+def _derivatives(lat: np.ndarray, vh: np.ndarray, c: np.ndarray, f_m: np.ndarray,
+                 w_m: np.ndarray, h: float, vu: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Right-hand sides (dφ, dλ, dV_EN, dC) for K runs at one instant."""
+    k = lat.shape[0]
+    sl, cl = np.sin(lat), np.cos(lat)
+    d = 1.0 - earth.E2 * sl * sl
+    r_n = earth.A / np.sqrt(d) + h                      # R_N + h (east-west section)
+    r_m = earth.A * (1.0 - earth.E2) / d**1.5 + h       # R_M + h (meridian)
+    ve, vn = vh[:, 0], vh[:, 1]
+    # u + Ω and 2u + Ω in ENU
+    om = np.empty((k, 3))
+    om[:, 0] = -vn / r_m
+    om[:, 1] = ve / r_n
+    om[:, 2] = ve * sl / cl / r_n
+    u_n, u_u = earth.RATE * cl, earth.RATE * sl
+    w_in = om.copy()
+    w_in[:, 1] += u_n
+    w_in[:, 2] += u_u
+    w_cor = w_in.copy()
+    w_cor[:, 1] += u_n
+    w_cor[:, 2] += u_u
+    cf = np.einsum("kij,kj->ki", c, f_m)
+    # horizontal components of −(2u + Ω) × V with V = (ve, vn, vu)
+    dv = np.empty((k, 2))
+    dv[:, 0] = cf[:, 0] - (w_cor[:, 1] * vu - w_cor[:, 2] * vn)
+    dv[:, 1] = cf[:, 1] - (w_cor[:, 2] * ve - w_cor[:, 0] * vu)
+    dc = c @ attitude.skew(w_m) - attitude.skew(w_in) @ c
+    return vn / r_m, ve / (r_n * cl), dv, dc
+
+
+def _as_batch(model: ErrorModel, z: np.ndarray) -> np.ndarray:
+    z = np.asarray(z, dtype=float)
+    if z.ndim == 1:
+        z = z[None, :]
+    if z.ndim != 2 or z.shape[1] != model.m:
+        raise InputError(f"error vector z: expected shape (m,) or (K, m) with m = {model.m} "
+                         f"({', '.join(model.names)}), got {np.shape(z)}")
+    return z
+
+
+def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "ground",
+        substeps: int = 1, interp: str = "cubic") -> FlightResult:
+    """Fly the trajectory with a strapdown INS whose sensors carry the constant errors z.
+
+    ``z`` SI, shape (m,) or (K, m) (K runs integrated together); the result always has a
+    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'linear' (default)
+    or 'cubic' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
+    See the module docstring for the equations and error conventions.
+    """
+    if interp not in INTERPOLATIONS:
+        raise InputError(f"unknown interp '{interp}' (use one of: {', '.join(INTERPOLATIONS)})")
+    if alignment not in ALIGNMENTS:
+        raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
+    if int(substeps) < 1:
+        raise InputError(f"substeps must be a positive integer, got {substeps}")
+    substeps = int(substeps)
+    zb = _as_batch(model, z)
+    k_runs, n = zb.shape[0], traj.n
+    # Sensor errors along the trajectory on the true f, ω: (K, n, 3) each.
+    df, dw = model.sensor_errors(zb, traj.f_body, traj.omega_body)
+    f_m = traj.f_body[None] + df
+    w_m = traj.omega_body[None] + dw
+    c_true = traj.c_body_to_enu()
+    if alignment == "ground":
+        check_rest(traj)
+        c0 = triad_alignment(f_m[:, 0], w_m[:, 0])
+    else:
+        c0 = np.broadcast_to(c_true[0], (k_runs, 3, 3)).copy()
+    init = model.initial_attitude_columns() @ zb.T          # (3, K) rotation in ENU (= model at 0)
+    if np.any(init):
+        c0 = np.einsum("kij,kjl->kil", attitude.rotvec_to_matrix(-init.T), c0)
+
+    lat = np.full(k_runs, traj.lat[0])
+    lon = np.full(k_runs, traj.lon[0])
+    vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
+    c = c0
+    out_lat = np.empty((n, k_runs))
+    out_lon = np.empty((n, k_runs))
+    out_vh = np.empty((n, k_runs, 2))
+    out_c = np.empty((n, k_runs, 3, 3))
+    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
+    fracs = np.linspace(0.0, 1.0, 2 * substeps + 1)
+    # Inputs stacked per epoch: measured f', ω' of all runs and the aided h, V_U.
+    sig = np.concatenate([np.moveaxis(f_m, 0, 1).reshape(n, -1),
+                          np.moveaxis(w_m, 0, 1).reshape(n, -1),
+                          traj.alt[:, None], traj.v_enu[:, 2:3]], axis=1)   # (n, 6K + 2)
+    nodes, weights = _interp_weights(traj.time, fracs, interp)   # (n−1, p), (n−1, S, p)
+    k3 = 3 * k_runs
+
+    for i in range(n - 1):
+        dt = (traj.time[i + 1] - traj.time[i]) / substeps
+        vals = weights[i] @ sig[nodes[i]]                          # (S, 6K + 2)
+        ins_ = [(vals[q, :k3].reshape(k_runs, 3), vals[q, k3:2 * k3].reshape(k_runs, 3),
+                 vals[q, -2], vals[q, -1]) for q in range(fracs.size)]
+        for j in range(substeps):
+            in0, in1, in2 = ins_[2 * j], ins_[2 * j + 1], ins_[2 * j + 2]
+            k1 = _derivatives(lat, vh, c, *in0)
+            k2 = _derivatives(lat + 0.5 * dt * k1[0], vh + 0.5 * dt * k1[2],
+                              c + 0.5 * dt * k1[3], *in1)
+            k3_ = _derivatives(lat + 0.5 * dt * k2[0], vh + 0.5 * dt * k2[2],
+                               c + 0.5 * dt * k2[3], *in1)
+            k4 = _derivatives(lat + dt * k3_[0], vh + dt * k3_[2], c + dt * k3_[3], *in2)
+            w6 = dt / 6.0
+            lat = lat + w6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3_[0] + k4[0])
+            lon = lon + w6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3_[1] + k4[1])
+            vh = vh + w6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3_[2] + k4[2])
+            c = c + w6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3_[3] + k4[3])
+            # first-order re-orthonormalisation (errors per step are O(1e-15))
+            c = 1.5 * c - 0.5 * (c @ np.swapaxes(c, -1, -2) @ c)
+        out_lat[i + 1], out_lon[i + 1], out_vh[i + 1], out_c[i + 1] = lat, lon, vh, c
+
+    lat_k = out_lat.T.copy()
+    lon_k = out_lon.T.copy()
+    v_enu = np.concatenate([np.swapaxes(out_vh, 0, 1),
+                            np.broadcast_to(traj.v_enu[None, :, 2:3], (k_runs, n, 1))], axis=-1)
+    c_k = np.swapaxes(out_c, 0, 1).copy()
+    return _result(traj, model, zb, lat_k, lon_k, v_enu, c_k, c_true,
+                   {"alignment": alignment, "substeps": substeps, "interp": interp})
+
+
+def _result(traj: Trajectory, model: ErrorModel, zb: np.ndarray, lat: np.ndarray,
+            lon: np.ndarray, v_enu: np.ndarray, c: np.ndarray, c_true: np.ndarray,
+            options: dict) -> FlightResult:
+    off = earth.horizontal_offset_enu(traj.lat[None], traj.lon[None], traj.alt[None],
+                                      lat, lon, traj.alt[None])       # (K, n, 3)
+    pos_enu = off[..., :2]
+    l2 = traj.enu_to_model()[:, :2, :2]                               # (n, 2, 2)
+    pos_model = np.einsum("nij,knj->kni", l2, pos_enu)
+    dv = v_enu[..., :2] - traj.v_enu[None, :, :2]
+    vel_model = np.einsum("nij,knj->kni", l2, dv)
+    m_rel = np.einsum("nij,knlj->knil", c_true, c)                   # C_true C_compᵀ
+    anti = 0.5 * (m_rel - np.swapaxes(m_rel, -1, -2))
+    phi_enu = np.stack([anti[..., 2, 1], anti[..., 0, 2], anti[..., 1, 0]], axis=-1)
+    att_model = np.einsum("nij,knj->kni", traj.enu_to_model(), phi_enu)
+    return FlightResult(
+        time=traj.time - traj.time[0], lat=lat, lon=lon, alt=traj.alt.copy(), v_enu=v_enu,
+        c_body_to_enu=c, pos_err_enu=pos_enu, pos_err=pos_model,
+        circular_error=np.linalg.norm(pos_enu, axis=-1), vel_err=vel_model, att_err=att_model,
+        z=zb, model=model, trajectory=traj.name, options=options)
+
+
+def error_history(traj: Trajectory, model: ErrorModel, z: np.ndarray,
+                  alignment: str = "ground", substeps: int = 1, interp: str = "cubic"
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Fly one error combination z (m,) SI: ``(t (n,) s, circular error (n,) m)``.
+
+    For a batch z (K, m) the circular error has shape (K, n).
+    """
+    res = fly(traj, model, z, alignment, substeps, interp)
+    ce = res.circular_error
+    return res.time, (ce[0] if np.ndim(z) == 1 else ce)
+
+
+def fd_steps(model: ErrorModel, rel_step: float | np.ndarray | None = None) -> np.ndarray:
+    """Finite-difference steps (m,) in SI: ``rel_step`` in κ units divided by D_jj.
+
+    ``rel_step`` is the step in the paper's dimensionless units κ = D z (eq. 3.1), a scalar
+    or (m,); ``None`` → :data:`DEFAULT_KAPPA_STEP`.
+    """
+    step = DEFAULT_KAPPA_STEP if rel_step is None else rel_step
+    step = np.broadcast_to(np.asarray(step, dtype=float), (model.m,))
+    if np.any(~np.isfinite(step)) or np.any(step <= 0):
+        raise InputError("finite-difference rel_step must be positive and finite")
+    return step / model.scale
+
+
+def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
+            rel_step: float | np.ndarray | None = None, substeps: int = 1,
+            interp: str = "cubic") -> FDMaps:
+    """Position, velocity and attitude maps by central differences of :func:`fly`.
+
+    All 2m runs (z = ±δ_j e_j) are flown in ONE vectorised batch. Returns
+    :class:`FDMaps` with ``F`` (n, 2, m) m per SI unit (model-frame axes),
+    ``V`` (n, 2, m) true velocity error ΔV per SI unit, ``A`` (n, 3, m) total attitude
+    error φ per SI unit (see module docstring).
+    """
+    m = model.m
+    h = fd_steps(model, rel_step)
+    z = np.concatenate([np.diag(h), -np.diag(h)])           # (2m, m)
+    res = fly(traj, model, z, alignment, substeps, interp)
+    den = 2.0 * h                                            # (m,)
+
+    def diff(x: np.ndarray) -> np.ndarray:                   # (2m, n, d) → (n, d, m)
+        return np.moveaxis((x[:m] - x[m:]), 0, -1) / den
+
+    return FDMaps(res.time, diff(res.pos_err), diff(res.vel_err), diff(res.att_err), model,
+                traj.name, {"alignment": alignment, "substeps": substeps, "interp": interp,
+                            "method": "fd", "steps_si": h})
+
+
+def finite_difference_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
+                           rel_step: float | np.ndarray | None = None, substeps: int = 1,
+                           interp: str = "cubic") -> np.ndarray:
+    """F (n, 2, m): position-error maps [m per SI unit], model-frame axes, by central
+    differences of the nonlinear INS (see :func:`fd_maps` for V and A as well)."""
+    return fd_maps(traj, model, alignment, rel_step, substeps, interp).F

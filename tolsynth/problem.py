@@ -1,0 +1,763 @@
+"""Problem files (TOML) → a validated, frozen :class:`Problem`.
+
+All validation of problem files lives here (one place, like scipy's ``_linprog_util``): the
+rest of the package receives SI numbers and resolved paths only. Every error is a
+:class:`~tolsynth.errors.ProblemError` with ONE line naming the file and the key, e.g.::
+
+    problems/x.toml: [tolerance] radius_m: must be > 0, got -5
+
+Layout of a problem file (NOTES §6; every table except [trajectories] and [tolerance] is
+optional)::
+
+    title = "..."                                  # optional
+    [trajectories]
+    files = ["flights/*.csv"]                      # paths/globs relative to this file, or
+    synthetic = {count = 12, seed = 1, duration_s = 3600, dt_s = 1.0}
+    [model]
+    parameters = "standard21"                      # a model name or a list of names (z)
+    alignment = "ground"                           # "ground" | "none"
+    step = "heun"                                  # "heun" | "euler"
+    equations = "corrected"                        # "corrected" | "printed" (paper misprints)
+    [tolerance]
+    kind = "circular"                              # ||dr_i|| <= R  |  "square": |dr_1|,|dr_2| <= R
+    radius_m = 2000.0                              # R (or radius_table = [[t_s, R_m], ...])
+    horizon_s = 3600.0                             # epochs 0 < t_i <= horizon
+    stride_s = 10.0                                # keep every stride-th second
+    velocity_mps = 5.0                             # optional ||dV_i|| <= ...
+    tilt_arcsec = 60.0                             # optional |α_1|, |α_2| <= ...
+    azimuth_arcmin = 10.0                          # optional |β_3| <= ...
+    [ball]                                         # largest ball r = ρ*/max σ₁(N_i)
+    [box]
+    objective = ["uniform", "logvolume"]           # or one of them
+    shape = {nu0 = "0.01 deg/h", df0 = "50 ug"}    # reference spec w (uniform: h = t w)
+    caps = {Gamma_misalignment = "300 arcsec"}     # h_j <= cap_j
+    floors = {nu0 = "0.001 deg/h"}                 # h_j >= floor_j
+    weights = {nu0 = 2.0}                          # log-volume weights w_j (default 1)
+    groups = ["nu0", ["Theta_12", "Theta_13"]]     # tied half-widths
+    fixed = {df0_3 = "30 ug"}                      # known half-widths, not optimised
+    [worst_case]
+    spec = {nu0 = "0.01 deg/h", df0 = "50 ug", ...}   # max error of this spec box
+    [ellipsoid]
+    [output]
+    dir = "out/demo"                               # relative to this file
+    plots = true
+    report = true
+    verify = true                                  # fly worst combinations (nonlinear INS)
+
+Values "value unit" are parsed by :func:`tolsynth.units.parse_quantity` with the
+parameter's dimension (``errormodel.CATALOGUE[name].dimension``); a bare number is SI.
+Keys of spec-like tables are parameter names or groups (``nu0``, ``df0``, ``Gamma_scale``,
+``Gamma_misalignment``, ``Theta_scale``, ``Theta_misalignment``, …); a group expands to
+its members present in the model.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import glob
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import units
+from .errormodel import CATALOGUE, GROUPS, MODELS, ErrorModel
+from .errors import InputError, ProblemError, UnitError
+
+__all__ = [
+    "Problem", "TrajectorySpec", "ModelSpec", "ToleranceSpec", "BoxSpec", "WorstCaseSpec",
+    "OutputSpec", "load_problem", "default_problem", "DEMO", "SCHEMA", "to_toml",
+]
+
+# ----------------------------------------------------------------------------- schema
+
+#: table → allowed keys (``None`` at top level = a table).
+SCHEMA: dict[str, tuple[str, ...]] = {
+    "": ("title", "description", "trajectories", "model", "tolerance", "ball", "box",
+         "worst_case", "ellipsoid", "output"),
+    "trajectories": ("files", "synthetic"),
+    "trajectories.synthetic": ("count", "seed", "duration_s", "dt_s"),
+    "model": ("parameters", "alignment", "step", "equations"),
+    "tolerance": ("kind", "radius_m", "horizon_s", "stride_s", "radius_table", "velocity_mps",
+                  "tilt_arcsec", "azimuth_arcmin"),
+    "ball": ("cross_check",),
+    "box": ("objective", "shape", "caps", "floors", "weights", "groups", "fixed"),
+    "worst_case": ("spec",),
+    "ellipsoid": (),
+    "output": ("dir", "plots", "report", "verify"),
+}
+
+ALIGNMENTS = ("ground", "none")
+STEPS = ("heun", "euler")
+EQUATIONS = ("corrected", "printed")
+KINDS = ("circular", "square")
+OBJECTIVES = ("uniform", "logvolume")
+
+#: The embedded demo (= problems/demo.toml): built-in synthetic flights, 21 parameters,
+#: 2 km at 1 h; ball, box (uniform + log-volume), worst case of a navigation-grade spec.
+NAVGRADE_SPEC: dict[str, str] = {
+    "nu0": "0.01 deg/h", "df0": "50 ug", "Gamma_scale": "100 ppm",
+    "Gamma_misalignment": "20 arcsec", "Theta_scale": "10 ppm",
+    "Theta_misalignment": "5 arcsec",
+}
+DEMO: dict[str, Any] = {
+    "title": "Demo: 21-parameter SINS model, 2 km circular tolerance at 1 h",
+    "trajectories": {"synthetic": {"count": 12, "seed": 1, "duration_s": 3600.0, "dt_s": 1.0}},
+    "model": {"parameters": "standard21", "alignment": "ground", "step": "heun",
+              "equations": "corrected"},
+    "tolerance": {"kind": "circular", "radius_m": 2000.0, "horizon_s": 3600.0,
+                  "stride_s": 10.0},
+    "ball": {},
+    "box": {
+        "objective": ["uniform", "logvolume"],
+        "shape": dict(NAVGRADE_SPEC),
+        "caps": {"nu0": "1 deg/h", "df0": "1000 ug", "Gamma_scale": "1000 ppm",
+                 "Gamma_misalignment": "300 arcsec", "Theta_scale": "1000 ppm",
+                 "Theta_misalignment": "300 arcsec"},
+        "groups": ["nu0", "df0", "Gamma_scale", "Gamma_misalignment", "Theta_scale",
+                   "Theta_misalignment"],
+    },
+    "worst_case": {"spec": dict(NAVGRADE_SPEC)},
+    "output": {"dir": "out/demo", "plots": True, "report": True, "verify": True},
+}
+
+
+# ----------------------------------------------------------------------------- dataclasses
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """Flights: resolved ``files`` (absolute paths, sorted per glob) or a synthetic set."""
+
+    files: tuple[Path, ...] = ()
+    count: int | None = None
+    seed: int | None = None
+    duration_s: float | None = None
+    dt_s: float = 1.0
+
+    @property
+    def synthetic(self) -> bool:
+        return not self.files
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """The instrument-error model z (names in paper order) and how maps are computed."""
+
+    parameters: tuple[str, ...]
+    label: str | None = None
+    alignment: str = "ground"
+    step: str = "heun"
+    equations: str = "corrected"
+
+    def error_model(self) -> ErrorModel:
+        return ErrorModel(self.parameters, label=self.label)
+
+
+@dataclass(frozen=True)
+class ToleranceSpec:
+    """The navigation requirement: R (or R(t)), horizon, stride, optional extra tolerances.
+
+    ``radius_table`` is ``((t_s, R_m), ...)`` with increasing t (R(t) linear in between,
+    constant outside); angles are SI (rad) in ``tilt_rad`` / ``azimuth_rad``.
+    """
+
+    kind: str
+    radius_m: float | None
+    horizon_s: float | None
+    stride_s: float
+    radius_table: tuple[tuple[float, float], ...] = ()
+    velocity_mps: float | None = None
+    tilt_rad: float | None = None
+    azimuth_rad: float | None = None
+
+    def radius_at(self, t_s: float) -> float:
+        """R(t) [m]."""
+        if not self.radius_table:
+            assert self.radius_m is not None
+            return self.radius_m
+        ts = [p[0] for p in self.radius_table]
+        rs = [p[1] for p in self.radius_table]
+        if t_s <= ts[0]:
+            return rs[0]
+        for k in range(1, len(ts)):
+            if t_s <= ts[k]:
+                w = (t_s - ts[k - 1]) / (ts[k] - ts[k - 1])
+                return rs[k - 1] + w * (rs[k] - rs[k - 1])
+        return rs[-1]
+
+
+@dataclass(frozen=True)
+class BoxSpec:
+    """Box synthesis options; all values SI and per parameter name (groups expanded).
+
+    ``groups`` are tuples of parameter names with one common half-width (singletons dropped).
+    """
+
+    objectives: tuple[str, ...] = ("uniform",)
+    shape: dict[str, float] = field(default_factory=dict)
+    caps: dict[str, float] = field(default_factory=dict)
+    floors: dict[str, float] = field(default_factory=dict)
+    weights: dict[str, float] = field(default_factory=dict)
+    groups: tuple[tuple[str, ...], ...] = ()
+    fixed: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class WorstCaseSpec:
+    """Half-widths of the spec box per parameter (SI)."""
+
+    spec: dict[str, float]
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    dir: Path
+    plots: bool = True
+    report: bool = True
+    verify: bool = True
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated problem. ``data`` is the normalised TOML content (``__repr__`` rebuilds it)."""
+
+    source: str
+    title: str
+    trajectories: TrajectorySpec
+    model: ModelSpec
+    tolerance: ToleranceSpec
+    ball: bool
+    ball_cross_check: bool
+    box: BoxSpec | None
+    worst_case: WorstCaseSpec | None
+    ellipsoid: bool
+    output: OutputSpec
+    data: dict[str, Any] = field(repr=False, compare=False)
+    base_dir: Path = field(default=Path("."), compare=False)
+
+    def __repr__(self) -> str:
+        return (f"Problem.from_dict({self.data!r}, source={self.source!r}, "
+                f"base_dir={str(self.base_dir)!r})")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "<problem>",
+                  base_dir: str | Path | None = None, *, check_files: bool = True) -> Problem:
+        """Validate a problem given as a dict (the parsed TOML).
+
+        ``source`` names the problem in error messages; relative paths are resolved
+        against ``base_dir`` (default: the directory of ``source`` if it is a file, else
+        the current directory). ``check_files=False`` skips the horizon-vs-file-duration
+        check (it reads the ``time_s`` column of every file).
+        """
+        if base_dir is None:
+            sp = Path(source)
+            base_dir = sp.parent if sp.suffix == ".toml" else Path(".")
+        return _Validator(source, Path(base_dir)).problem(d, check_files=check_files)
+
+    def error_model(self) -> ErrorModel:
+        return self.model.error_model()
+
+    def to_toml(self) -> str:
+        """The problem as TOML text (round-trips through :func:`load_problem`)."""
+        return to_toml(self.data)
+
+    @property
+    def n_trajectories(self) -> int:
+        return len(self.trajectories.files) or int(self.trajectories.count or 0)
+
+
+def load_problem(path: str | Path, *, check_files: bool = True) -> Problem:
+    """Read and validate a problem TOML file."""
+    p = Path(path)
+    src = str(path)
+    if not p.is_file():
+        raise ProblemError(f"{src}: problem file not found")
+    try:
+        with p.open("rb") as fh:
+            d = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"{src}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"{src}: cannot read: {exc}") from None
+    return Problem.from_dict(d, source=src, base_dir=p.parent, check_files=check_files)
+
+
+def default_problem() -> Problem:
+    """The embedded demo problem (12 synthetic 1-h flights, 21 parameters, 2 km at 1 h)."""
+    return Problem.from_dict(copy.deepcopy(DEMO), source="<demo>", base_dir=Path("."))
+
+
+# ----------------------------------------------------------------------------- validation
+
+class _Validator:
+    def __init__(self, source: str, base_dir: Path) -> None:
+        self.source = source
+        self.base = base_dir
+
+    # -- helpers ------------------------------------------------------------------------
+    def fail(self, table: str, key: str | None, msg: str) -> ProblemError:
+        where = f"[{table}]" if table else ""
+        if key:
+            where = f"{where} {key}" if where else key
+        return ProblemError(f"{self.source}: {where}: {msg}" if where else f"{self.source}: {msg}")
+
+    def check_keys(self, d: Mapping[str, Any], table: str) -> None:
+        allowed = SCHEMA[table]
+        for k in d:
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1, cutoff=0.5)
+                hint = f" (did you mean '{close[0]}'?)" if close else (
+                    f" (allowed: {', '.join(allowed)})" if allowed else " (this table takes no keys)")
+                label = table.split(".")[0] if table else ""
+                key = k if "." not in table else f"{table.split('.', 1)[1]}.{k}"
+                raise self.fail(label, key, f"unknown key{hint}")
+
+    def table(self, d: Mapping[str, Any], name: str, required: bool = False) -> dict | None:
+        if name not in d:
+            if required:
+                raise self.fail(name, None, "missing table (required)")
+            return None
+        v = d[name]
+        if not isinstance(v, dict):
+            raise self.fail("", name, f"must be a table, got {_tname(v)}")
+        self.check_keys(v, name)
+        return v
+
+    def number(self, d: Mapping[str, Any], table: str, key: str, *, positive: bool = True,
+               default: float | None = None, required: bool = False, length: bool = False,
+               time: bool = False) -> float | None:
+        if key not in d:
+            if required:
+                raise self.fail(table, key, "missing (required)")
+            return default
+        v = d[key]
+        if isinstance(v, str) and (length or time):
+            try:
+                v = (units.parse_length if length else units.parse_time)(v)
+            except UnitError as exc:
+                raise self.fail(table, key, str(exc)) from None
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(table, key, f"must be a number, got {_tname(v)} {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise self.fail(table, key, f"must be finite, got {v}")
+        if positive and v <= 0:
+            raise self.fail(table, key, f"must be > 0, got {_fmt(v)}")
+        return v
+
+    def boolean(self, d: Mapping[str, Any], table: str, key: str, default: bool) -> bool:
+        v = d.get(key, default)
+        if not isinstance(v, bool):
+            raise self.fail(table, key, f"must be true or false, got {_tname(v)} {v!r}")
+        return v
+
+    def choice(self, d: Mapping[str, Any], table: str, key: str, choices: tuple[str, ...],
+               default: str) -> str:
+        v = d.get(key, default)
+        if not isinstance(v, str):
+            raise self.fail(table, key, f"must be a string, got {_tname(v)} {v!r}")
+        if v not in choices:
+            raise self.fail(table, key, f"must be one of {', '.join(map(repr, choices))}, "
+                                        f"got {v!r}{_suggest(v, choices)}")
+        return v
+
+    # -- sections -----------------------------------------------------------------------
+    def problem(self, d: Mapping[str, Any], *, check_files: bool) -> Problem:
+        if not isinstance(d, Mapping):
+            raise ProblemError(f"{self.source}: must be a TOML table, got {_tname(d)}")
+        d = copy.deepcopy(dict(d))
+        self.check_keys(d, "")
+        title = d.get("title", Path(self.source).stem)
+        if not isinstance(title, str):
+            raise self.fail("", "title", f"must be a string, got {_tname(title)}")
+        if "description" in d and not isinstance(d["description"], str):
+            raise self.fail("", "description", "must be a string")
+        model = self.model(self.table(d, "model") or {})
+        trajs = self.trajectories(self.table(d, "trajectories", required=True) or {})
+        tol = self.tolerance(self.table(d, "tolerance", required=True) or {})
+        ball_t = self.table(d, "ball")
+        ball_cc = False
+        if ball_t is not None:
+            ball_cc = self.boolean(ball_t, "ball", "cross_check", False)
+        box_t = self.table(d, "box")
+        box = self.box(box_t, model) if box_t is not None else None
+        wc_t = self.table(d, "worst_case")
+        wc = self.worst_case(wc_t, model) if wc_t is not None else None
+        ell = self.table(d, "ellipsoid") is not None
+        out = self.output(self.table(d, "output") or {})
+        if ball_t is None and box is None and wc is None and not ell:
+            raise self.fail("", None, "nothing to compute: add at least one of the tables "
+                                      "[ball], [box], [worst_case], [ellipsoid]")
+        self.horizon(trajs, tol, check_files)
+        return Problem(source=self.source, title=title, trajectories=trajs, model=model,
+                       tolerance=tol, ball=ball_t is not None, ball_cross_check=ball_cc,
+                       box=box, worst_case=wc, ellipsoid=ell, output=out, data=d,
+                       base_dir=self.base)
+
+    def model(self, t: Mapping[str, Any]) -> ModelSpec:
+        params = t.get("parameters", "standard21")
+        label: str | None
+        if isinstance(params, str):
+            if params not in MODELS:
+                raise self.fail("model", "parameters", f"unknown model {params!r}"
+                                f"{_suggest(params, tuple(MODELS))} (known: {', '.join(MODELS)}, "
+                                "or a list of parameter names)")
+            names, label = MODELS[params], params
+        elif isinstance(params, list):
+            if not params:
+                raise self.fail("model", "parameters", "empty list")
+            for p in params:
+                if not isinstance(p, str):
+                    raise self.fail("model", "parameters", f"names must be strings, got {p!r}")
+                if p not in CATALOGUE:
+                    raise self.fail("model", "parameters", f"unknown parameter {p!r}"
+                                    f"{_suggest(p, tuple(CATALOGUE))}")
+            dup = [p for p in params if params.count(p) > 1]
+            if dup:
+                raise self.fail("model", "parameters", f"parameter {dup[0]!r} listed twice")
+            names, label = tuple(params), None
+        else:
+            raise self.fail("model", "parameters", f"must be a model name or a list of "
+                                                   f"names, got {_tname(params)}")
+        return ModelSpec(parameters=tuple(names), label=label,
+                         alignment=self.choice(t, "model", "alignment", ALIGNMENTS, "ground"),
+                         step=self.choice(t, "model", "step", STEPS, "heun"),
+                         equations=self.choice(t, "model", "equations", EQUATIONS, "corrected"))
+
+    def trajectories(self, t: Mapping[str, Any]) -> TrajectorySpec:
+        has_f, has_s = "files" in t, "synthetic" in t
+        if has_f == has_s:
+            raise self.fail("trajectories", None, "give exactly one of 'files' (paths/globs) "
+                                                  "or 'synthetic' = {count, seed, duration_s}")
+        if has_f:
+            files = t["files"]
+            if isinstance(files, str):
+                files = [files]
+            if not isinstance(files, list) or not files:
+                raise self.fail("trajectories", "files", "must be a non-empty list of "
+                                                         "paths or globs")
+            out: list[Path] = []
+            for f in files:
+                if not isinstance(f, str):
+                    raise self.fail("trajectories", "files", f"entries must be strings, got {f!r}")
+                pattern = Path(f) if Path(f).is_absolute() else self.base / f
+                if glob.has_magic(f):
+                    hits = sorted(Path(h) for h in glob.glob(str(pattern)))
+                    hits = [h for h in hits if h.is_file()]
+                    if not hits:
+                        raise self.fail("trajectories", "files", f"glob {f!r} matches no file "
+                                        f"(relative to {self._base_name()})")
+                    out.extend(hits)
+                else:
+                    if not pattern.is_file():
+                        raise self.fail("trajectories", "files", f"file {f!r} not found "
+                                        f"(relative to {self._base_name()})")
+                    out.append(pattern)
+            seen: list[Path] = []
+            for p in out:
+                if p.resolve() not in [s.resolve() for s in seen]:
+                    seen.append(p)
+            return TrajectorySpec(files=tuple(seen))
+        s = t["synthetic"]
+        if not isinstance(s, dict):
+            raise self.fail("trajectories", "synthetic", "must be a table {count, seed, "
+                                                         "duration_s}")
+        self.check_keys(s, "trajectories.synthetic")
+        key = "trajectories"
+        count = self._int(s, "count", minimum=1)
+        seed = self._int(s, "seed", minimum=0)
+        dur = self._num(s, "duration_s", required=True)
+        assert dur is not None
+        dt = self._num(s, "dt_s", required=False) or 1.0
+        if dt > dur:
+            raise self.fail(key, "synthetic.dt_s", f"must be <= duration_s ({_fmt(dur)}), "
+                                                   f"got {_fmt(dt)}")
+        return TrajectorySpec(count=count, seed=seed, duration_s=dur, dt_s=dt)
+
+    def _int(self, s: Mapping[str, Any], k: str, minimum: int) -> int:
+        if k not in s:
+            raise self.fail("trajectories", f"synthetic.{k}", "missing (required)")
+        v = s[k]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail("trajectories", f"synthetic.{k}",
+                            f"must be an integer, got {_tname(v)} {v!r}")
+        if v < minimum:
+            raise self.fail("trajectories", f"synthetic.{k}", f"must be >= {minimum}, got {v}")
+        return v
+
+    def _num(self, s: Mapping[str, Any], k: str, required: bool) -> float | None:
+        return self.number({f"synthetic.{k}": s[k]} if k in s else {}, "trajectories",
+                           f"synthetic.{k}", required=required, time=True)
+
+    def tolerance(self, t: Mapping[str, Any]) -> ToleranceSpec:
+        kind = self.choice(t, "tolerance", "kind", KINDS, "circular")
+        table: list[tuple[float, float]] = []
+        if "radius_table" in t:
+            if "radius_m" in t:
+                raise self.fail("tolerance", "radius_table", "give either radius_m or "
+                                                             "radius_table, not both")
+            rt = t["radius_table"]
+            if not isinstance(rt, list) or not rt:
+                raise self.fail("tolerance", "radius_table", "must be a non-empty list of "
+                                                             "[t_s, R_m] pairs")
+            for k, row in enumerate(rt):
+                ok = (isinstance(row, list) and len(row) == 2 and all(
+                    isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in row))
+                if not ok:
+                    raise self.fail("tolerance", f"radius_table[{k}]",
+                                    f"must be a pair [t_s, R_m] of numbers, got {row!r}")
+                tk, rk = float(row[0]), float(row[1])
+                if tk < 0:
+                    raise self.fail("tolerance", f"radius_table[{k}]",
+                                    f"time must be >= 0, got {_fmt(tk)}")
+                if rk <= 0:
+                    raise self.fail("tolerance", f"radius_table[{k}]",
+                                    f"radius must be > 0, got {_fmt(rk)}")
+                if table and tk <= table[-1][0]:
+                    raise self.fail("tolerance", f"radius_table[{k}]",
+                                    "times must increase strictly")
+                table.append((tk, rk))
+            radius = None
+        else:
+            radius = self.number(t, "tolerance", "radius_m", required=True, length=True)
+        horizon = self.number(t, "tolerance", "horizon_s", time=True)
+        stride = self.number(t, "tolerance", "stride_s", default=10.0, time=True)
+        assert stride is not None
+        if horizon is not None and stride > horizon:
+            raise self.fail("tolerance", "stride_s", f"must be <= horizon_s ({_fmt(horizon)}), "
+                                                     f"got {_fmt(stride)}")
+        vel = self.number(t, "tolerance", "velocity_mps")
+        tilt = self.number(t, "tolerance", "tilt_arcsec")
+        az = self.number(t, "tolerance", "azimuth_arcmin")
+        return ToleranceSpec(kind=kind, radius_m=radius, horizon_s=horizon, stride_s=stride,
+                             radius_table=tuple(table), velocity_mps=vel,
+                             tilt_rad=None if tilt is None else tilt * units.ARCSEC,
+                             azimuth_rad=None if az is None else az * units.ARCSEC * 60.0)
+
+    def quantities(self, t: Mapping[str, Any], table: str, key: str, model: ModelSpec, *,
+                   sign: str = "positive") -> dict[str, float]:
+        """{param or group: "value unit"} → {param: SI} (groups expanded to model members)."""
+        v = t[key]
+        if not isinstance(v, dict):
+            raise self.fail(table, key, "must be a table {param or group = \"value unit\"}, "
+                                        f"got {_tname(v)}")
+        out: dict[str, float] = {}
+        for name, text in v.items():
+            members = self.members(name, table, f"{key}.{name}", model)
+            for m in members:
+                dim = CATALOGUE[m].dimension
+                where = f"{self.source}: [{table}] {key}.{name}"
+                try:
+                    si = units.parse_quantity(text, dim, where=where)
+                except UnitError as exc:
+                    raise ProblemError(str(exc)) from None
+                if sign == "positive" and si <= 0:
+                    raise self.fail(table, f"{key}.{name}", f"must be > 0, got {text!r}")
+                if sign == "nonnegative" and si < 0:
+                    raise self.fail(table, f"{key}.{name}", f"must be >= 0, got {text!r}")
+                if m in out:
+                    raise self.fail(table, f"{key}.{name}", f"parameter {m!r} given twice "
+                                                             "(directly and through a group)")
+                out[m] = si
+        return {p: out[p] for p in model.parameters if p in out}
+
+    def members(self, name: str, table: str, key: str, model: ModelSpec) -> list[str]:
+        if name in model.parameters:
+            return [name]
+        if name in GROUPS:
+            mem = [p for p in model.parameters if p in GROUPS[name]]
+            if not mem:
+                raise self.fail(table, key, f"group {name!r} has no member in the model "
+                                            f"({', '.join(model.parameters)})")
+            return mem
+        if name in CATALOGUE:
+            raise self.fail(table, key, f"parameter {name!r} is not in the model "
+                                        f"({', '.join(model.parameters)})")
+        raise self.fail(table, key, f"unknown parameter or group {name!r}"
+                        f"{_suggest(name, tuple(model.parameters) + tuple(GROUPS))}")
+
+    def box(self, t: Mapping[str, Any], model: ModelSpec) -> BoxSpec:
+        obj = t.get("objective", "uniform")
+        objs = [obj] if isinstance(obj, str) else obj
+        if not isinstance(objs, list) or not objs:
+            raise self.fail("box", "objective", "must be 'uniform', 'logvolume' or a list "
+                                                "of them")
+        for o in objs:
+            if not isinstance(o, str) or o not in OBJECTIVES:
+                raise self.fail("box", "objective", f"must be one of 'uniform', 'logvolume', "
+                                f"got {o!r}{_suggest(str(o), OBJECTIVES)}")
+        if len(set(objs)) != len(objs):
+            raise self.fail("box", "objective", "an objective is listed twice")
+        shape = self.quantities(t, "box", "shape", model) if "shape" in t else {}
+        caps = self.quantities(t, "box", "caps", model) if "caps" in t else {}
+        floors = (self.quantities(t, "box", "floors", model, sign="nonnegative")
+                  if "floors" in t else {})
+        fixed = (self.quantities(t, "box", "fixed", model, sign="nonnegative")
+                 if "fixed" in t else {})
+        if shape and set(shape) != set(model.parameters):
+            miss = [p for p in model.parameters if p not in shape]
+            raise self.fail("box", "shape", f"must give every parameter of the model; "
+                                            f"missing {', '.join(miss[:4])}"
+                                            f"{' …' if len(miss) > 4 else ''}")
+        for p, f in floors.items():
+            if p in caps and f > caps[p]:
+                raise self.fail("box", f"floors.{p}", "floor is larger than the cap")
+        for p in fixed:
+            if p in caps or p in floors:
+                raise self.fail("box", f"fixed.{p}", "a fixed parameter cannot also have a "
+                                                     "cap or a floor")
+        weights: dict[str, float] = {}
+        if "weights" in t:
+            w = t["weights"]
+            if not isinstance(w, dict):
+                raise self.fail("box", "weights", f"must be a table {{param or group = "
+                                                  f"number}}, got {_tname(w)}")
+            for name, val in w.items():
+                for m in self.members(name, "box", f"weights.{name}", model):
+                    x = self.number({name: val}, "box", name)
+                    assert x is not None
+                    weights[m] = x
+        groups: list[tuple[str, ...]] = []
+        if "groups" in t:
+            g = t["groups"]
+            if not isinstance(g, list):
+                raise self.fail("box", "groups", f"must be a list of group names or lists "
+                                                 f"of parameters, got {_tname(g)}")
+            used: dict[str, int] = {}
+            for k, item in enumerate(g):
+                if isinstance(item, str):
+                    mem = self.members(item, "box", f"groups[{k}]", model)
+                elif isinstance(item, list) and item and all(isinstance(x, str) for x in item):
+                    mem = []
+                    for x in item:
+                        mem.extend(self.members(x, "box", f"groups[{k}]", model))
+                else:
+                    raise self.fail("box", f"groups[{k}]", f"must be a group name or a list "
+                                                           f"of parameter names, got {item!r}")
+                for m in mem:
+                    if m in used:
+                        raise self.fail("box", f"groups[{k}]", f"parameter {m!r} is already "
+                                                               f"in groups[{used[m]}]")
+                    used[m] = k
+                fx = [m for m in mem if m in fixed]
+                if fx and len(fx) != len(mem):
+                    raise self.fail("box", f"groups[{k}]", f"mixes fixed ({fx[0]}) and free "
+                                                           "parameters")
+                if len(mem) > 1:
+                    groups.append(tuple(mem))
+        if len(fixed) == len(model.parameters):
+            raise self.fail("box", "fixed", "every parameter is fixed: nothing to optimise")
+        return BoxSpec(objectives=tuple(objs), shape=shape, caps=caps, floors=floors,
+                       weights=weights, groups=tuple(groups), fixed=fixed)
+
+    def worst_case(self, t: Mapping[str, Any], model: ModelSpec) -> WorstCaseSpec:
+        if "spec" not in t:
+            raise self.fail("worst_case", "spec", "missing (required): {param or group = "
+                                                  "\"value unit\"}")
+        spec = self.quantities(t, "worst_case", "spec", model, sign="nonnegative")
+        miss = [p for p in model.parameters if p not in spec]
+        if miss:
+            raise self.fail("worst_case", "spec", f"must give every parameter of the model "
+                            f"(use \"0\" to exclude one); missing {', '.join(miss[:4])}"
+                            f"{' …' if len(miss) > 4 else ''}")
+        return WorstCaseSpec(spec=spec)
+
+    def output(self, t: Mapping[str, Any]) -> OutputSpec:
+        d = t.get("dir", f"out/{Path(self.source).stem.strip('<>') or 'problem'}")
+        if not isinstance(d, str) or not d:
+            raise self.fail("output", "dir", f"must be a non-empty string, got {d!r}")
+        p = Path(d)
+        return OutputSpec(dir=p if p.is_absolute() else self.base / p,
+                          plots=self.boolean(t, "output", "plots", True),
+                          report=self.boolean(t, "output", "report", True),
+                          verify=self.boolean(t, "output", "verify", True))
+
+    def horizon(self, trajs: TrajectorySpec, tol: ToleranceSpec, check_files: bool) -> None:
+        if tol.horizon_s is None:
+            return
+        if trajs.synthetic:
+            assert trajs.duration_s is not None
+            if tol.horizon_s > trajs.duration_s + 1e-9:
+                raise self.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
+                                f"than the flights (synthetic duration_s = "
+                                f"{_fmt(trajs.duration_s)} s)")
+            return
+        if not check_files:
+            return
+        for f in trajs.files:
+            dur = _file_duration(f)
+            if dur is not None and tol.horizon_s > dur + 1e-6:
+                raise self.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
+                                f"than the flight {f.name} ({_fmt(dur)} s)")
+
+    def _base_name(self) -> str:
+        return str(self.base) if str(self.base) not in ("", ".") else "the current directory"
+
+
+# ----------------------------------------------------------------------------- utilities
+
+def _file_duration(path: Path) -> float | None:
+    """Duration [s] of a trajectory file from its ``time_s`` column (None if unreadable)."""
+    try:
+        import pandas as pd
+
+        if path.suffix.lower() in (".parquet", ".pq"):
+            col = pd.read_parquet(path, columns=["time_s"])["time_s"]
+        else:
+            col = pd.read_csv(path, usecols=["time_s"], comment="#")["time_s"]
+        col = pd.to_numeric(col, errors="coerce").dropna()
+        if col.empty:
+            return None
+        return float(col.iloc[-1] - col.iloc[0])
+    except Exception:  # the trajectory reader reports bad files precisely later
+        return None
+
+
+def _suggest(name: str, choices: tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _tname(v: object) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "a table"}.get(type(v), type(v).__name__)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def to_toml(d: Mapping[str, Any]) -> str:
+    """Minimal TOML writer for problem dicts (scalars, lists, inline tables, one level of tables)."""
+    def val(x: Any) -> str:
+        if isinstance(x, bool):
+            return "true" if x else "false"
+        if isinstance(x, int | float):
+            return repr(x)
+        if isinstance(x, str):
+            return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(x, list | tuple):
+            return "[" + ", ".join(val(e) for e in x) + "]"
+        if isinstance(x, dict):
+            return "{" + ", ".join(f"{_key(k)} = {val(e)}" for k, e in x.items()) + "}"
+        raise InputError(f"cannot write {x!r} as TOML")
+
+    lines = [f"{_key(k)} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines.append("")
+            lines.append(f"[{_key(k)}]")
+            lines.extend(f"{_key(kk)} = {val(vv)}" for kk, vv in v.items())
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else val_str(k)
+
+
+def val_str(k: str) -> str:
+    return '"' + k.replace('"', '\\"') + '"'

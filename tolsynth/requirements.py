@@ -1,0 +1,337 @@
+"""Requirements (tolerances) → normalised constraint rows in κ-space (NOTES §4).
+
+Every requirement turns the maps of a :class:`tolsynth.maps.MapSet` into *rows*: for each kept
+epoch i a matrix G_i (2 × m, or 1 × m padded with a zero row) such that the requirement at
+that epoch reads
+
+    ||G_i κ||₂ ≤ 1,        κ = D z (paper eq. 3.1),  G_i = M_i D⁻¹ / R_i
+
+with M_i the physical error map per SI unit of z (F_i position [m], V_i velocity [m/s], A_i
+attitude [rad]) and R_i the tolerance at t_i. For the circular position tolerance
+G_i = N_i / ρ*_i with ρ*_i = R(t_i)/R* (paper 3.2); "dimensionless" results (ball radius,
+κ half-widths) are therefore exactly the paper's. A 1-row block (square tolerance per
+axis, azimuth) is |g_i κ| ≤ 1: for a box it is linear, Σ_j |g_ij| h_j ≤ 1.
+
+Each requirement also offers its own exact NumPy check (:meth:`Requirement.check_box`,
+:meth:`Requirement.check_point`) and its own CVXPY piece (:meth:`Requirement.box_constraints`);
+the solvers in :mod:`tolsynth.solve` use the concatenated :class:`Rows` of all requirements.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import earth, zonotope
+from .errors import InputError
+
+RadiusFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(eq=False)
+class Rows:
+    """Normalised constraint rows ``||G[k] κ|| ≤ 1`` (κ-space).
+
+    ``G`` (K, 2, m); ``linear`` (K,) True for 1-row blocks (second row is zero); ``epoch``
+    (K,) index into the MapSet epochs; ``block`` (K,) index into ``labels``/``units``;
+    ``tol`` (K,) the physical tolerance R_i of the row (``units[block]``).
+    """
+
+    G: np.ndarray
+    linear: np.ndarray
+    epoch: np.ndarray
+    block: np.ndarray
+    tol: np.ndarray
+    labels: list[str] = field(default_factory=list)
+    units: list[str] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
+
+    @property
+    def K(self) -> int:
+        return int(self.G.shape[0])
+
+    @property
+    def m(self) -> int:
+        return int(self.G.shape[2])
+
+    def take(self, idx: np.ndarray) -> Rows:
+        return Rows(self.G[idx], self.linear[idx], self.epoch[idx], self.block[idx],
+                    self.tol[idx], self.labels, self.units, self.kinds)
+
+    # ---- exact checks -------------------------------------------------------------
+    def box_ratio(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact max_{|κ|≤h} ||G_k κ|| per row (K,) and the maximising vertex (K, m)."""
+        vals = np.empty(self.K)
+        verts = np.empty((self.K, self.m))
+        lin = self.linear
+        if (~lin).any():
+            v, x = zonotope.max_norm_box(self.G[~lin], h)
+            vals[~lin], verts[~lin] = v, x
+        if lin.any():
+            g = self.G[lin, 0, :]
+            vals[lin] = np.abs(g) @ np.asarray(h, float)
+            verts[lin] = np.where(g < 0, -1.0, 1.0) * h
+        return vals, verts
+
+    def point_ratio(self, kappa: np.ndarray) -> np.ndarray:
+        """||G_k κ|| per row (K,) for one point κ (m,)."""
+        return np.linalg.norm(self.G @ np.asarray(kappa, float), axis=1)
+
+    def sigma(self) -> tuple[np.ndarray, np.ndarray]:
+        """σ₁ (K,) and the first right singular vector v₁ (K, m) of every G_k (closed form).
+
+        GᵀG has the same nonzero eigenvalues as the 2×2 Gram matrix P = G Gᵀ; with
+        λ₁ its largest eigenvalue and w its eigenvector, v₁ = Gᵀw/σ₁.
+        """
+        G = self.G
+        P = np.einsum("kim,kjm->kij", G, G)
+        a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
+        disc = np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
+        lam1 = np.maximum(0.5 * (a + c) + disc, 0.0)
+        s1 = np.sqrt(lam1)
+        # eigenvector of P for λ₁ (robust choice of the two formulas)
+        w1 = np.stack([b, lam1 - a], axis=1)
+        w2 = np.stack([lam1 - c, b], axis=1)
+        use2 = np.linalg.norm(w2, axis=1) > np.linalg.norm(w1, axis=1)
+        w = np.where(use2[:, None], w2, w1)
+        nw = np.linalg.norm(w, axis=1)
+        w = np.where(nw[:, None] > 0, w / np.where(nw > 0, nw, 1.0)[:, None], [1.0, 0.0])
+        v = np.einsum("kim,ki->km", G, w)
+        nv = np.linalg.norm(v, axis=1)
+        v = np.where(nv[:, None] > 0, v / np.where(nv > 0, nv, 1.0)[:, None], 0.0)
+        return s1, v
+
+
+def concat_rows(parts: Sequence[Rows]) -> Rows:
+    labels, units, kinds, blocks = [], [], [], []
+    for p in parts:
+        blocks.append(p.block + len(labels))
+        labels += p.labels
+        units += p.units
+        kinds += p.kinds
+    return Rows(np.concatenate([p.G for p in parts]), np.concatenate([p.linear for p in parts]),
+                np.concatenate([p.epoch for p in parts]), np.concatenate(blocks),
+                np.concatenate([p.tol for p in parts]), labels, units, kinds)
+
+
+class Requirement:
+    """Base class: a tolerance on some error, over epochs 0 < t ≤ horizon on a stride grid."""
+
+    kind = "requirement"
+
+    def __init__(self, horizon_s: float | None = None, stride_s: float | None = None) -> None:
+        if horizon_s is not None and not horizon_s > 0:
+            raise InputError(f"{self.kind}: horizon_s must be > 0, got {horizon_s}")
+        if stride_s is not None and not stride_s >= 0:
+            raise InputError(f"{self.kind}: stride_s must be ≥ 0, got {stride_s}")
+        self.horizon_s = horizon_s
+        self.stride_s = stride_s
+
+    # ---- epoch selection -------------------------------------------------------------
+    def epochs(self, mapset) -> np.ndarray:
+        """Indices of the MapSet epochs this requirement constrains."""
+        t = np.asarray(mapset.t, float)
+        keep = np.ones(t.shape, bool)
+        if self.horizon_s is not None:
+            keep &= t <= self.horizon_s + 1e-9
+        if self.stride_s:
+            ph = np.mod(t + 1e-6, self.stride_s)
+            keep &= ph < 2e-6 + 1e-9 * self.stride_s
+        return np.flatnonzero(keep)
+
+    def rows(self, mapset) -> Rows:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _block(self, M: np.ndarray, scale: np.ndarray, tol: np.ndarray, idx: np.ndarray,
+               label: str, unit: str) -> Rows:
+        """Rows G = M D⁻¹ / tol for the physical map M (n, p, m), p ∈ {1, 2}."""
+        G = M / scale[None, None, :] / tol[:, None, None]
+        linear = np.full(len(idx), M.shape[1] == 1)
+        if M.shape[1] == 1:
+            G = np.concatenate([G, np.zeros_like(G)], axis=1)
+        return Rows(G, linear, idx.astype(np.int64), np.zeros(len(idx), np.int64),
+                    tol.astype(float), [label], [unit], [self.kind])
+
+    # ---- per-requirement exact checks and CVXPY pieces ---------------------------------
+    def check_box(self, mapset, h_kappa: np.ndarray) -> float:
+        """Exact max over epochs of max_{|κ|≤h} error/tolerance (≤ 1 means met)."""
+        r = self.rows(mapset)
+        return float(r.box_ratio(h_kappa)[0].max(initial=0.0))
+
+    def check_point(self, mapset, kappa: np.ndarray) -> float:
+        """Exact max over epochs of error/tolerance for one point κ."""
+        r = self.rows(mapset)
+        return float(r.point_ratio(kappa).max(initial=0.0))
+
+    def box_constraints(self, mapset, h, rows_idx: np.ndarray | None = None) -> list:
+        """CVXPY constraints 'box |κ| ≤ h meets the requirement' on the given rows (all if None).
+
+        ``h`` is a CVXPY expression of shape (m,) in κ units (exact, via sign patterns).
+        """
+        from .solve import box_cones
+
+        r = self.rows(mapset)
+        if rows_idx is not None:
+            r = r.take(rows_idx)
+        return box_cones(r, h)
+
+
+def _tolerance_values(name: str, value: float | None, fn, t: np.ndarray) -> np.ndarray:
+    if fn is None:
+        if value is None:
+            raise InputError(f"{name}: give a tolerance value or a radius_fn")
+        vals = np.full(t.shape, float(value))
+    elif callable(fn):
+        vals = np.asarray(fn(t), float) * np.ones(t.shape)
+    else:
+        tab = np.asarray(fn, float)
+        if tab.ndim != 2 or tab.shape[1] != 2 or len(tab) < 1:
+            raise InputError(f"{name}: radius_fn table must be rows (time_s, value)")
+        order = np.argsort(tab[:, 0])
+        vals = np.interp(t, tab[order, 0], tab[order, 1])
+    if not np.all(np.isfinite(vals)) or np.any(vals <= 0):
+        bad = int(np.flatnonzero(~(np.isfinite(vals) & (vals > 0)))[0])
+        raise InputError(f"{name}: tolerance must be finite and > 0 (got {vals[bad]} at "
+                         f"t = {t[bad]:g} s)")
+    return vals
+
+
+class CircularTolerance(Requirement):
+    """Circular horizontal position error ||δr(t_i)|| ≤ R (or R(t_i)), metres.
+
+    ``radius_fn``: callable t[s] → R[m] or a table of rows (time_s, radius_m) (linear
+    interpolation). Rows: G_i = N_i / ρ*_i, ρ*_i = R_i/R*.
+    """
+
+    kind = "circular"
+
+    def __init__(self, radius_m: float | None = None, horizon_s: float | None = None,
+                 stride_s: float | None = None, radius_fn: RadiusFn | np.ndarray | None = None
+                 ) -> None:
+        super().__init__(horizon_s, stride_s)
+        if radius_m is not None and not (np.isfinite(radius_m) and radius_m > 0):
+            raise InputError(f"circular tolerance: radius_m must be > 0, got {radius_m}")
+        self.radius_m, self.radius_fn = radius_m, radius_fn
+
+    def __repr__(self) -> str:
+        return (f"CircularTolerance(radius_m={self.radius_m}, horizon_s={self.horizon_s}, "
+                f"stride_s={self.stride_s})")
+
+    def rows(self, mapset) -> Rows:
+        idx = self.epochs(mapset)
+        tol = _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
+                                np.asarray(mapset.t, float)[idx])
+        return self._block(np.asarray(mapset.F)[idx], mapset.model.scale, tol, idx,
+                           "position circular", "m")
+
+    def rho_star(self, t: np.ndarray) -> np.ndarray:
+        """ρ*(t) = R(t)/R* (paper 3.2)."""
+        return _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
+                                 np.asarray(t, float)) / earth.R_STAR
+
+
+class SquareTolerance(Requirement):
+    """|δr₁(t_i)| ≤ a and |δr₂(t_i)| ≤ a (model-frame axes), metres: two 1-row blocks."""
+
+    kind = "square"
+
+    def __init__(self, halfwidth_m: float | None = None, horizon_s: float | None = None,
+                 stride_s: float | None = None, radius_fn: RadiusFn | np.ndarray | None = None
+                 ) -> None:
+        super().__init__(horizon_s, stride_s)
+        if halfwidth_m is not None and not (np.isfinite(halfwidth_m) and halfwidth_m > 0):
+            raise InputError(f"square tolerance: halfwidth_m must be > 0, got {halfwidth_m}")
+        self.halfwidth_m, self.radius_fn = halfwidth_m, radius_fn
+
+    def __repr__(self) -> str:
+        return (f"SquareTolerance(halfwidth_m={self.halfwidth_m}, horizon_s={self.horizon_s}, "
+                f"stride_s={self.stride_s})")
+
+    def rows(self, mapset) -> Rows:
+        idx = self.epochs(mapset)
+        tol = _tolerance_values("square tolerance", self.halfwidth_m, self.radius_fn,
+                                np.asarray(mapset.t, float)[idx])
+        F = np.asarray(mapset.F)[idx]
+        a = self._block(F[:, :1], mapset.model.scale, tol, idx, "position axis 1", "m")
+        b = self._block(F[:, 1:2], mapset.model.scale, tol, idx, "position axis 2", "m")
+        return concat_rows([a, b])
+
+
+class VelocityTolerance(Requirement):
+    """Horizontal velocity error ||δV(t_i)|| ≤ radius_mps: G_i = V_i D⁻¹ / radius."""
+
+    kind = "velocity"
+
+    def __init__(self, radius_mps: float | None = None, horizon_s: float | None = None,
+                 stride_s: float | None = None, radius_fn: RadiusFn | np.ndarray | None = None
+                 ) -> None:
+        super().__init__(horizon_s, stride_s)
+        if radius_mps is not None and not (np.isfinite(radius_mps) and radius_mps > 0):
+            raise InputError(f"velocity tolerance: radius_mps must be > 0, got {radius_mps}")
+        self.radius_mps, self.radius_fn = radius_mps, radius_fn
+
+    def __repr__(self) -> str:
+        return f"VelocityTolerance(radius_mps={self.radius_mps}, horizon_s={self.horizon_s})"
+
+    def rows(self, mapset) -> Rows:
+        idx = self.epochs(mapset)
+        tol = _tolerance_values("velocity tolerance", self.radius_mps, self.radius_fn,
+                                np.asarray(mapset.t, float)[idx])
+        return self._block(np.asarray(mapset.V)[idx], mapset.model.scale, tol, idx,
+                           "velocity circular", "m/s")
+
+
+class AttitudeTolerance(Requirement):
+    """Tilt ||(α₁, α₂)|| ≤ tilt_rad and/or azimuth |β₃| ≤ azimuth_rad: G_i = A_i D⁻¹ / tol."""
+
+    kind = "attitude"
+
+    def __init__(self, tilt_rad: float | None = None, azimuth_rad: float | None = None,
+                 horizon_s: float | None = None, stride_s: float | None = None) -> None:
+        super().__init__(horizon_s, stride_s)
+        if tilt_rad is None and azimuth_rad is None:
+            raise InputError("attitude tolerance: give tilt_rad and/or azimuth_rad")
+        for nm, v in (("tilt_rad", tilt_rad), ("azimuth_rad", azimuth_rad)):
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise InputError(f"attitude tolerance: {nm} must be > 0, got {v}")
+        self.tilt_rad, self.azimuth_rad = tilt_rad, azimuth_rad
+
+    def __repr__(self) -> str:
+        return f"AttitudeTolerance(tilt_rad={self.tilt_rad}, azimuth_rad={self.azimuth_rad})"
+
+    def rows(self, mapset) -> Rows:
+        idx = self.epochs(mapset)
+        A = np.asarray(mapset.A)[idx]
+        parts = []
+        if self.tilt_rad is not None:
+            parts.append(self._block(A[:, :2], mapset.model.scale,
+                                     np.full(len(idx), float(self.tilt_rad)), idx,
+                                     "attitude tilt", "rad"))
+        if self.azimuth_rad is not None:
+            parts.append(self._block(A[:, 2:3], mapset.model.scale,
+                                     np.full(len(idx), float(self.azimuth_rad)), idx,
+                                     "attitude azimuth", "rad"))
+        return concat_rows(parts)
+
+
+def as_requirements(req) -> list[Requirement]:
+    """A requirement or a sequence of them → list (all must hold simultaneously)."""
+    if isinstance(req, Requirement):
+        return [req]
+    if isinstance(req, Sequence) and req and all(isinstance(r, Requirement) for r in req):
+        return list(req)
+    raise InputError(f"expected a requirement (CircularTolerance, SquareTolerance, "
+                     f"VelocityTolerance, AttitudeTolerance) or a list of them, got {req!r}")
+
+
+def build_rows(mapset, req) -> Rows:
+    """Concatenated normalised rows of one or several requirements on a MapSet."""
+    reqs = as_requirements(req)
+    rows = concat_rows([r.rows(mapset) for r in reqs])
+    if rows.K == 0:
+        raise InputError("requirement: no epoch of the maps lies within the horizon/stride")
+    if not np.all(np.isfinite(rows.G)):
+        raise InputError("maps contain non-finite values (NaN/inf)")
+    return rows

@@ -1,0 +1,329 @@
+"""Result objects of the guaranteed-set solvers, tables (pandas / CSV / XLSX) and summaries.
+
+Every result carries the problem that produced it (``mapset``, ``requirement``, ``options``)
+and a :class:`Certificate`. Tables have one row per parameter with unit-bearing column names
+(``*_si`` in SI units given by ``si_unit``, ``*_nav`` in ``nav_unit``, ``*_dimensionless`` = κ
+of paper eq. 3.1).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+SI_UNIT = {"rate": "rad/s", "acceleration": "m/s^2", "ratio": "1", "angle": "rad",
+           "rate_per_g": "rad/s/(m/s^2)"}
+
+
+def _f(x: Any) -> Any:
+    """JSON-safe float (None for NaN/inf)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass
+class Certificate:
+    """What was proved and how well.
+
+    ``status`` solver status of the last reduced problem; ``primal_objective`` /
+    ``dual_objective`` Clarabel's objectives of that conic problem (minimisation form) and
+    ``duality_gap`` = |p − d| / max(1, |p|); ``gap`` = (upper − lower)/|upper| of the
+    constraint-generation bounds in objective terms; ``max_violation`` = max over ALL
+    epochs of (error/tolerance − 1) for the reported result, from the exact NumPy check;
+    ``guaranteed`` True only if that full check passed.
+    """
+
+    status: str
+    primal_objective: float | None = None
+    dual_objective: float | None = None
+    duality_gap: float | None = None
+    gap: float = 0.0
+    max_violation: float = 0.0
+    rounds: int = 0
+    active_epochs: int = 0
+    active_cones: int = 0
+    n_epochs: int = 0
+    guaranteed: bool = False
+    timings: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation"):
+            d[k] = _f(d[k])
+        d["timings"] = {k: _f(v) for k, v in self.timings.items()}
+        return d
+
+
+def parameter_table(model, kappa: np.ndarray, prefix: str) -> pd.DataFrame:
+    """One row per parameter: value in κ, SI and navigation units (column names carry units)."""
+    kappa = np.asarray(kappa, float)
+    si = kappa / model.scale
+    return pd.DataFrame({
+        "parameter": list(model.names),
+        "group": [p.group for p in model.params],
+        f"{prefix}_si": si,
+        "si_unit": [SI_UNIT[p.dimension] for p in model.params],
+        f"{prefix}_nav": model.to_display(si),
+        "nav_unit": [p.display_unit for p in model.params],
+        f"{prefix}_dimensionless": kappa,
+    })
+
+
+def _si_dict(model, kappa: np.ndarray) -> dict[str, float]:
+    return {n: _f(v) for n, v in zip(model.names, np.asarray(kappa) / model.scale, strict=True)}
+
+
+class _Result:
+    kind = "result"
+
+    def _plot(self, fn: str, ax=None):
+        from . import plots  # lazy: plotting is optional
+
+        return getattr(plots, fn)(self, ax=ax)
+
+
+@dataclass(eq=False)
+class BallResult(_Result):
+    """Largest ball |κ| ≤ r inside the guaranteed set (paper §3–4).
+
+    ``radius`` closed form r = ρ*/max σ₁(N_i) (κ-space); ``radius_cvx`` the CVXPY free-centre
+    cross-check and ``radius_difference`` = radius_cvx − radius; ``tangent_kappa`` = r v₁ at
+    the maximising epoch (sign: largest-magnitude component positive).
+    """
+
+    radius: float
+    radius_cvx: float | None
+    radius_difference: float | None
+    tangent_kappa: np.ndarray
+    trajectory: str
+    time_s: float
+    epoch: int
+    per_trajectory: dict
+    certificate: Certificate
+    mapset: Any = None
+    requirement: Any = None
+    options: dict = field(default_factory=dict)
+    kind = "ball"
+
+    @property
+    def tangent_si(self) -> np.ndarray:
+        return self.tangent_kappa / self.mapset.model.scale
+
+    @property
+    def tangent_nav(self) -> np.ndarray:
+        return self.mapset.model.to_display(self.tangent_si)
+
+    def to_pandas(self) -> pd.DataFrame:
+        return parameter_table(self.mapset.model, self.tangent_kappa, "tangent")
+
+    def summary(self) -> dict:
+        return {"radius": _f(self.radius), "radius_cvx": _f(self.radius_cvx),
+                "radius_difference": _f(self.radius_difference),
+                "worst_point_si": _si_dict(self.mapset.model, self.tangent_kappa),
+                "worst_point_dimensionless": [_f(v) for v in self.tangent_kappa],
+                "trajectory": self.trajectory, "time_s": _f(self.time_s),
+                "per_trajectory": {k: {kk: (_f(vv) if not isinstance(vv, str) else vv)
+                                       for kk, vv in v.items()}
+                                   for k, v in self.per_trajectory.items()},
+                "certificate": self.certificate.to_dict()}
+
+    def plot(self, ax=None):
+        return self._plot("plot_ball", ax)
+
+
+@dataclass(eq=False)
+class BoxResult(_Result):
+    """Axis-aligned box |κ_j| ≤ h_j inside the guaranteed set (exact via sign patterns).
+
+    ``halfwidth_kappa`` the reported, exactly feasible half-widths (κ); ``upper_kappa`` the
+    relaxation's optimum; ``objective`` the objective name; ``objective_value`` /
+    ``objective_upper`` its value at the reported box / the relaxation bound (uniform: scale
+    t; logvolume: weighted geometric mean of the free half-widths in their scaled units);
+    ``uniform_closed_form`` t from the closed form (uniform objective without fixed values).
+    ``binding`` DataFrame of active cones (row, epoch, trajectory, time_s, dual).
+    """
+
+    halfwidth_kappa: np.ndarray
+    upper_kappa: np.ndarray
+    objective: str
+    objective_value: float
+    objective_upper: float
+    uniform_closed_form: float | None
+    scale_t: float | None
+    certificate: Certificate
+    binding: pd.DataFrame | None = None
+    worst_trajectory: str = ""
+    worst_time_s: float = float("nan")
+    mapset: Any = None
+    requirement: Any = None
+    options: dict = field(default_factory=dict)
+    kind = "box"
+
+    @property
+    def halfwidth_si(self) -> np.ndarray:
+        return self.halfwidth_kappa / self.mapset.model.scale
+
+    @property
+    def halfwidth_nav(self) -> np.ndarray:
+        return self.mapset.model.to_display(self.halfwidth_si)
+
+    def to_pandas(self) -> pd.DataFrame:
+        return parameter_table(self.mapset.model, self.halfwidth_kappa, "halfwidth")
+
+    def summary(self) -> dict:
+        c = self.certificate
+        return {"objective": self.objective,
+                "halfwidth_si": _si_dict(self.mapset.model, self.halfwidth_kappa),
+                "halfwidth_dimensionless": {n: _f(v) for n, v in
+                                            zip(self.mapset.model.names, self.halfwidth_kappa,
+                                                strict=True)},
+                "halfwidth_nav": {n: _f(v) for n, v in
+                                  zip(self.mapset.model.names, self.halfwidth_nav, strict=True)},
+                "nav_unit": {p.name: p.display_unit for p in self.mapset.model.params},
+                "objective_value": _f(self.objective_value),
+                "objective_upper": _f(self.objective_upper),
+                "uniform_closed_form": _f(self.uniform_closed_form),
+                "scale_t": _f(self.scale_t),
+                "gap": _f(c.gap), "max_violation": _f(c.max_violation),
+                "guaranteed": bool(c.guaranteed),
+                "worst_trajectory": self.worst_trajectory, "worst_time_s": _f(self.worst_time_s),
+                "certificate": c.to_dict()}
+
+    def plot(self, ax=None):
+        return self._plot("plot_box", ax)
+
+
+@dataclass(eq=False)
+class WorstCaseResult(_Result):
+    """Exact worst error of a spec (box, ball or point) over all epochs and trajectories.
+
+    ``max_ratio`` max of error/tolerance; ``max_error`` the physical error at that row in
+    ``error_unit``; ``max_error_m`` the largest position error [m] (position rows only; NaN
+    if the requirement has none); ``combination_kappa`` the maximising κ; ``curves`` dict of
+    arrays along the maximising trajectory: ``time_s``, ``error_m`` (circular position error
+    of the combination), ``error_axis1_m``, ``error_axis2_m``, ``envelope_m`` (max over the
+    spec at each epoch), ``tolerance`` (the block's tolerance), ``ratio`` (combination's
+    error/tolerance on the block). ``bound_upper`` (≥ true max) when only a grid bound exists.
+    """
+
+    spec_kind: str
+    max_ratio: float
+    max_error: float
+    error_unit: str
+    block: str
+    max_error_m: float
+    combination_kappa: np.ndarray
+    trajectory: str
+    time_s: float
+    epoch: int
+    curves: dict
+    certificate: Certificate
+    bound_upper: float | None = None
+    spec_kappa: np.ndarray | None = None
+    mapset: Any = None
+    requirement: Any = None
+    options: dict = field(default_factory=dict)
+    kind = "worst_case"
+
+    @property
+    def combination_si(self) -> np.ndarray:
+        return self.combination_kappa / self.mapset.model.scale
+
+    def to_pandas(self) -> pd.DataFrame:
+        df = parameter_table(self.mapset.model, self.combination_kappa, "combination")
+        if self.spec_kappa is not None and self.spec_kind == "box":
+            spec = parameter_table(self.mapset.model, self.spec_kappa, "spec_halfwidth")
+            for c in ("spec_halfwidth_si", "spec_halfwidth_nav", "spec_halfwidth_dimensionless"):
+                df[c] = spec[c]
+        return df
+
+    def summary(self) -> dict:
+        return {"spec_kind": self.spec_kind, "max_error_m": _f(self.max_error_m),
+                "max_ratio": _f(self.max_ratio), "max_error": _f(self.max_error),
+                "error_unit": self.error_unit, "block": self.block,
+                "trajectory": self.trajectory, "time_s": _f(self.time_s),
+                "combination_si": _si_dict(self.mapset.model, self.combination_kappa),
+                "combination_dimensionless": [_f(v) for v in self.combination_kappa],
+                "bound_upper": _f(self.bound_upper),
+                "certificate": self.certificate.to_dict()}
+
+    def plot(self, ax=None):
+        return self._plot("plot_worst_case", ax)
+
+
+@dataclass(eq=False)
+class EllipsoidResult(_Result):
+    """Max-volume centred ellipsoid {B u : ||u|| ≤ 1} ⊂ guaranteed set, κ-space.
+
+    ``shape_kappa`` X = B Bᵀ (m, m); ``semi_axes`` (m,) and ``axes`` (m, m) columns = principal
+    directions (κ); ``geo_mean_radius`` = det(B)^{1/m}; ``geo_mean_upper`` the relaxation bound.
+    """
+
+    shape_kappa: np.ndarray
+    semi_axes: np.ndarray
+    axes: np.ndarray
+    geo_mean_radius: float
+    geo_mean_upper: float
+    certificate: Certificate
+    mapset: Any = None
+    requirement: Any = None
+    options: dict = field(default_factory=dict)
+    kind = "ellipsoid"
+
+    @property
+    def B(self) -> np.ndarray:
+        w, U = np.linalg.eigh(self.shape_kappa)
+        return (U * np.sqrt(np.maximum(w, 0.0))) @ U.T
+
+    def to_pandas(self) -> pd.DataFrame:
+        """Per parameter: the ellipsoid's extent along that axis, sqrt(X_jj) (κ, SI, nav)."""
+        return parameter_table(self.mapset.model, np.sqrt(np.maximum(np.diag(self.shape_kappa),
+                                                                     0.0)), "extent")
+
+    def summary(self) -> dict:
+        return {"geo_mean_radius": _f(self.geo_mean_radius),
+                "geo_mean_upper": _f(self.geo_mean_upper),
+                "semi_axes_dimensionless": [_f(v) for v in self.semi_axes],
+                "extent_si": _si_dict(self.mapset.model,
+                                      np.sqrt(np.maximum(np.diag(self.shape_kappa), 0.0))),
+                "gap": _f(self.certificate.gap),
+                "max_violation": _f(self.certificate.max_violation),
+                "guaranteed": bool(self.certificate.guaranteed),
+                "certificate": self.certificate.to_dict()}
+
+    def plot(self, ax=None):
+        return self._plot("plot_ellipsoid", ax)
+
+
+def write_tables(results: dict, out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``tolerances.csv`` (all problems, a ``problem`` column) and ``tolerances.xlsx``
+    (one sheet per problem; column names carry the units). Returns the two paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    frames = {}
+    for name, res in results.items():
+        df = res.to_pandas().copy()
+        df.insert(0, "problem", str(name))
+        frames[str(name)] = df
+    csv_path, xlsx_path = out / "tolerances.csv", out / "tolerances.xlsx"
+    pd.concat(list(frames.values()), ignore_index=True).to_csv(csv_path, index=False)
+    with pd.ExcelWriter(xlsx_path, engine="openpyxl") as xw:
+        for name, df in frames.items():
+            sheet = "".join(ch for ch in name if ch not in "[]:*?/\\")[:31] or "problem"
+            df.to_excel(xw, sheet_name=sheet, index=False)
+    return csv_path, xlsx_path
+
+
+def write_summary(results: dict, path: str | Path) -> Path:
+    """summary.json: {problem: result.summary()}."""
+    p = Path(path)
+    p.write_text(json.dumps({k: v.summary() for k, v in results.items()}, indent=2))
+    return p
