@@ -133,7 +133,7 @@ def test_read_formats(tmp_path: Path, fmt: str) -> None:
     got = adsb.read_recording(p)
     assert len(got) == len(recs)
     traj, rep = adsb.import_adsb(p, return_report=True)
-    assert traj.time[0] == 0.0 and traj.n == int((len(recs) - 1) * 5) + 1
+    assert traj.time[0] == 20.0 and traj.n == int((len(recs) - 1) * 5) + 1 - 40   # edge_s = 20
     # level 1.5 deg/s turn at 100 m/s → coordinated bank atan(V ω / g) ≈ 15°
     g = earth.gravity(np.radians(45), 1000.0)
     expect = np.degrees(np.arctan(100.0 * np.radians(1.5) / g))
@@ -160,8 +160,8 @@ def test_cleaning_counts(tmp_path: Path) -> None:
     assert c["position_spikes"] + c["fit_outliers"] >= 1
     assert c["velocity_outliers"] >= 1
     assert c["ground"] == 12 and c["gaps"] == 1 and len(rep.segments) == 2
-    assert rep.t_start_s == 60.0            # first airborne fix, counted from the first fix
-    assert traj.time[0] == 60.0 and rep.track_rms_m < 30.0
+    assert rep.t_start_s == 80.0     # first airborne fix + edge_s, counted from the first fix
+    assert traj.time[0] == 80.0 and rep.track_rms_m < 30.0
     assert traj.meta["alignment_default"] == "none" and "alignment_note" in traj.meta
 
 

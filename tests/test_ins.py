@@ -180,13 +180,18 @@ def test_error_free_static_stays_put():
         assert np.abs(r.vel_err).max() < 1e-9
 
 
-def test_error_free_manoeuvring_flight_reproduces_trajectory():
-    tr = flight(0, 50.0, 20.0)
-    r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "none")
-    # measured: ~? m after 1 h with linear IMU interpolation, 1 s epochs
-    assert r.circular_error[0, -1] < 50.0
-    r2 = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
-    assert r2.circular_error[0, -1] < 50.0
+def test_error_free_manoeuvring_flight_converges_with_sampling():
+    """z = 0 on a consistent trajectory: the only error is the IMU interpolation between
+    epochs, so it must shrink like Δt⁴ (cubic) when the same flight is sampled finer."""
+    drift = {}
+    for dt in (1.0, 0.5):
+        tr = manoeuvring_trajectory(50.0, 20.0, 0, duration=900.0, dt=dt)
+        r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
+        drift[dt] = r.circular_error[0, -1]
+        assert np.abs(r.att_err).max() < 1e-3
+    # measured: 3.5 m → 0.2 m at 900 s (two 60°/45° roll-ins)
+    assert drift[1.0] < 10.0
+    assert drift[0.5] < drift[1.0] / 8.0
 
 
 def test_input_errors():
@@ -199,3 +204,155 @@ def test_input_errors():
     with pytest.raises(AlignmentError) as exc:
         ins.fly(moving, MODEL, np.zeros(MODEL.m), "ground")
     assert "\n" not in str(exc.value) and "at rest" in str(exc.value)
+
+
+# ----------------------------------------------------------------------------------------
+# (b) static error dynamics against closed forms
+# ----------------------------------------------------------------------------------------
+
+def _level_north(lat_deg: float, duration: float = 3600.0) -> Trajectory:
+    """At rest, body x = North, y = Up, z = East (heading = pitch = roll = 0)."""
+    return static_trajectory(lat_deg, 0.0, 0.0, 0.0, duration=duration)
+
+
+def test_schuler_equator_closed_form():
+    """Equator, alignment 'none', north accelerometer bias b: with perfect gyros the
+    ψ-angle stays 0 and u_U = 0, so the exact static answer is the pure Schuler
+    oscillation Δr_N = (b/ω_s²)(1 − cos ω_s t), ω_s² = g/(R_M + h)."""
+    tr = _level_north(0.0)
+    b = 1e-4
+    z = np.zeros(MODEL.m)
+    z[MODEL.index("df0_1")] = b
+    r = ins.fly(tr, MODEL, z, "none")
+    _, r_north = earth.principal_radii(tr.lat[0], tr.alt[0])
+    ws2 = earth.gravity(tr.lat[0], tr.alt[0]) / r_north
+    closed = b / ws2 * (1.0 - np.cos(np.sqrt(ws2) * r.time))
+    amp = 2 * b / ws2                                   # ≈ 130 m
+    assert np.abs(r.pos_err_enu[0, :, 1] - closed).max() < 1e-6 * amp   # measured 1e-10
+    assert np.abs(r.pos_err_enu[0, :, 0]).max() < 1e-5 * amp            # measured 1e-6
+
+
+def test_schuler_foucault_midlatitude():
+    """55°, same bias: the exact static answer is the Foucault-modulated Schuler oscillator
+    r̈_E = 2u_U ṙ_N − (g/R_E) r_E, r̈_N = −2u_U ṙ_E − (g/R_N) r_N + b (ψ ≡ 0, so the
+    attitude error equals the position angle δθ). The pure Schuler form then differs
+    from Δr_N at second order in u_U t (Δr_E at first order): ≤ (u_U t)²/2 and u_U t of
+    the amplitude (measured 0.53 of each bound; 0.6 % of the amplitude at 1 h)."""
+    tr = _level_north(55.0)
+    b = 1e-4
+    z = np.zeros(MODEL.m)
+    z[MODEL.index("df0_1")] = b
+    r = ins.fly(tr, MODEL, z, "none")
+    lat, alt = tr.lat[0], tr.alt[0]
+    r_east, r_north = earth.principal_radii(lat, alt)
+    g = earth.gravity(lat, alt)
+    uu = earth.RATE * np.sin(lat)
+    t = r.time
+    de, dn = r.pos_err_enu[0, :, 0], r.pos_err_enu[0, :, 1]
+    # exact linear static answer (augmented constant-coefficient system)
+    a = np.zeros((5, 5))
+    a[0, 2] = a[1, 3] = 1.0
+    a[2, 0], a[2, 3] = -g / r_east, 2 * uu
+    a[3, 1], a[3, 2], a[3, 4] = -g / r_north, -2 * uu, b
+    ex = np.array([expm(a * ti)[:, 4] for ti in t[::120]])
+    ws2 = g / r_north
+    amp = 2 * b / ws2
+    assert np.abs(dn[::120] - ex[:, 1]).max() < 1e-5 * amp            # measured 1.2e-7
+    assert np.abs(de[::120] - ex[:, 0]).max() < 1e-5 * amp            # measured 5.8e-7
+    closed = b / ws2 * (1.0 - np.cos(np.sqrt(ws2) * t))
+    ut = uu * t
+    assert np.all(np.abs(dn - closed) <= amp * ut**2 / 2 + 1e-6 * amp)
+    assert np.all(np.abs(de) <= amp * ut + 1e-6 * amp)
+    assert np.abs(dn - closed).max() < 0.01 * amp
+    dtheta = np.stack([-dn / r_north, de / r_east, np.tan(lat) * de / r_east], -1)
+    assert np.abs(r.att_err[0] - dtheta).max() < 1e-4 * np.abs(dtheta).max()
+
+
+def test_ground_alignment_cancels_accelerometer_bias():
+    """At rest a pure accelerometer bias is absorbed by leveling: α₁ = −Δf₂/g,
+    α₂ = Δf₁/g, β₃ = Δf₁ tg φ/g (paper 1.4) and the position error stays ≈ 0."""
+    lat = 55.0
+    tr = _level_north(lat)
+    bn, bu, be = 80 * UG, 50 * UG, -120 * UG
+    z = np.zeros(MODEL.m)
+    z[MODEL.index("df0_1")], z[MODEL.index("df0_2")], z[MODEL.index("df0_3")] = bn, bu, be
+    r = ins.fly(tr, MODEL, z, "ground")
+    g = earth.gravity(tr.lat[0], tr.alt[0])
+    expect = np.array([-bn / g, be / g, be * np.tan(lat * DEG) / g])
+    assert np.abs(r.att_err[0] - expect).max() < 1e-3 * np.abs(expect).max()
+    assert r.circular_error.max() < 0.01          # metres; Schuler amplitude would be ~100 m
+
+
+def test_ground_alignment_east_drift_gives_azimuth_error():
+    """East gyro drift ν_E at rest: gyrocompassing points north along the measured
+    horizontal rate, β₃ = ν₁/(u cos φ) with ν = −Cν_z, and nothing moves afterwards."""
+    lat = 55.0
+    tr = _level_north(lat)
+    nu_e = 0.01 * DEG_H
+    z = np.zeros(MODEL.m)
+    z[MODEL.index("nu0_3")] = nu_e                 # body z = East
+    r = ins.fly(tr, MODEL, z, "ground")
+    beta = -nu_e / (earth.RATE * np.cos(lat * DEG))
+    assert np.abs(r.att_err[0, :, 2] - beta).max() < 1e-3 * abs(beta)
+    assert np.abs(r.att_err[0, :, :2]).max() < 1e-3 * abs(beta)
+    assert r.circular_error.max() < 0.01
+
+
+def test_ground_alignment_north_drift_equator_closed_form():
+    """Equator, north gyro drift ν after ground alignment: the tilt grows as ψ_N = −ν t
+    (u ∥ ψ, no Earth-rate coupling; u_U = 0, no Foucault), hence
+    Δr_E = (R_E + h) ν (t − sin(ω t)/ω), ω² = g/(R_E + h)."""
+    tr = _level_north(0.0)
+    nu = 0.01 * DEG_H
+    z = np.zeros(MODEL.m)
+    z[MODEL.index("nu0_1")] = nu                   # body x = North
+    r = ins.fly(tr, MODEL, z, "ground")
+    r_east, _ = earth.principal_radii(tr.lat[0], tr.alt[0])
+    w = np.sqrt(earth.gravity(tr.lat[0], tr.alt[0]) / r_east)
+    t = r.time
+    closed = r_east * nu * (t - np.sin(w * t) / w)
+    assert abs(closed[-1]) > 500.0
+    assert np.abs(r.pos_err_enu[0, :, 0] - closed).max() < 1e-4 * np.abs(closed).max()
+    assert np.abs(r.pos_err_enu[0, :, 1]).max() < 1e-4 * np.abs(closed).max()
+
+
+# ----------------------------------------------------------------------------------------
+# finite differences
+# ----------------------------------------------------------------------------------------
+
+def test_fd_step_insensitive_and_shapes():
+    """Nonlinearity and round-off negligible: steps ×10 and ÷10 give the same maps."""
+    tr = manoeuvring_trajectory(40.0, 100.0, 1, duration=1200.0)
+    fd = ins.fd_maps(tr, MODEL, "ground")
+    assert fd.F.shape == (tr.n, 2, MODEL.m) and fd.V.shape == (tr.n, 2, MODEL.m)
+    assert fd.A.shape == (tr.n, 3, MODEL.m)
+    big = ins.finite_difference_maps(tr, MODEL, "ground", rel_step=10 * ins.DEFAULT_KAPPA_STEP)
+    small = ins.finite_difference_maps(tr, MODEL, "ground",
+                                       rel_step=0.1 * ins.DEFAULT_KAPPA_STEP)
+    n0 = np.linalg.norm(fd.N[1:], axis=(0, 1))
+    for other in (big, small):
+        d = np.linalg.norm((other - fd.F)[1:] / (earth.R_STAR * MODEL.scale), axis=(0, 1))
+        assert np.all(d < 1e-4 * n0)
+
+
+def test_error_history_matches_fd_map():
+    """Flying a combination z gives the same circular error as ||F z|| (linearity)."""
+    tr = manoeuvring_trajectory(40.0, 100.0, 1, duration=1200.0)
+    fd = ins.fd_maps(tr, MODEL, "ground")
+    rng = np.random.default_rng(3)
+    z = rng.standard_normal(MODEL.m) * 3 * ins.DEFAULT_KAPPA_STEP / MODEL.scale
+    t, ce = ins.error_history(tr, MODEL, z, "ground")
+    pred = np.linalg.norm(fd.F @ z, axis=-1)
+    assert t.shape == ce.shape == (tr.n,)
+    assert np.abs(ce - pred)[1:].max() < 1e-4 * pred.max()
+
+
+def test_batch_performance():
+    """42 runs × 3601 epochs in one batch: measured ≈ 2.5–3 s on the shared machine."""
+    import time
+    tr = static_trajectory(duration=3600.0)
+    t0 = time.perf_counter()
+    r = ins.fly(tr, MODEL, np.zeros((42, MODEL.m)), "ground")
+    elapsed = time.perf_counter() - t0
+    assert r.lat.shape == (42, tr.n)
+    assert elapsed < 30.0

@@ -290,14 +290,17 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
                     lat_deg: float | None = None, lon_deg: float | None = None,
                     heading_deg: float | None = None, bank_limit_deg: float = 60.0,
                     name: str = "synthetic", alt_m: float | None = None,
-                    aoa_deg: float = 0.0) -> Trajectory:
+                    aoa_deg: float = 0.0, min_ramp_s: float = 8.0) -> Trajectory:
     """One seeded manoeuvring flight (see the module docstring); exact IMU.
 
     ``rng`` drives every random choice (same state → identical arrays). Unset
     ``lat_deg`` (|φ| <= 75°), ``lon_deg``, ``heading_deg`` (initial heading ψ₀) and
     ``alt_m`` (field elevation, 0–1500 m) are drawn from it. ``aoa_deg``: angle of attack
-    added to the pitch after rotation (pitch = ϑ + α). Output epochs every ``dt`` from 0 to
-    ``duration_s``; the first 60–120 s are at rest (for ground alignment).
+    added to the pitch after rotation (pitch = ϑ + α). ``min_ramp_s``: shortest smooth step
+    of bank, flight-path angle, speed (times max(1, dt)); longer ramps make the flight
+    easier for 1-s integrators (a 1-s RK4 INS on the exact IMU drifts ~ (8 s / ramp)⁵).
+    Output epochs every ``dt`` from 0 to ``duration_s``; the first 60–120 s are at rest
+    (for ground alignment).
     """
     lat0 = np.radians(float(rng.uniform(-75.0, 75.0)) if lat_deg is None else float(lat_deg))
     lon0 = np.radians(float(rng.uniform(-180.0, 180.0)) if lon_deg is None else float(lon_deg))
@@ -309,7 +312,8 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
     if not 0.0 < bank_limit_deg < 85.0:
         raise ValueError(f"bank_limit_deg must be in (0, 85) (got {bank_limit_deg:g})")
     sched, log, t_align = _plan_flight(rng, float(duration_s), np.radians(bank_limit_deg),
-                                       np.radians(aoa_deg), 8.0 * max(1.0, float(dt)))
+                                       np.radians(aoa_deg),
+                                       float(min_ramp_s) * max(1.0, float(dt)))
     time = _time_grid(float(duration_s), float(dt))
     fine = max(4, int(np.ceil(dt / 0.1 - 1e-9)))
     st = _fly(sched, time, lat0, lon0, alt0, psi0, fine)

@@ -15,6 +15,7 @@ import json
 import platform
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -230,6 +231,18 @@ def run(problem: Problem, out_dir: str | Path, quiet: bool = False, *, plots: bo
     ``plots``/``report``/``verify`` override the problem's [output] flags when not None.
     Returns the summary dict (also written to ``out_dir/summary.json``).
     """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="geo_mean is being approximated")
+        return _run(problem, out_dir, quiet, plots, report, verify)
+
+
+def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
+         report: bool | None, verify: bool | None) -> dict:
+    """Solve ``problem`` and write summary.json, tolerances.csv/.xlsx, PNG plots, report.html.
+
+    ``plots``/``report``/``verify`` override the problem's [output] flags when not None.
+    Returns the summary dict (also written to ``out_dir/summary.json``).
+    """
     from . import maps as mp
     from . import results as rs
     from . import solve
@@ -406,9 +419,16 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset, reqs, r
              if n.startswith("box_")}
     ball = (float(results["ball"].radius), fac) if "ball" in results else None
     pair = (0, 2) if model.m >= 3 else (0, 1)
+    ang = np.linspace(0.0, 2.0 * np.pi, 361)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    nr = np.zeros(len(ang))
+    for a in range(0, G.shape[0], 4096):
+        gij = G[a:a + 4096][:, :, list(pair)]
+        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
+    section = d / np.where(nr > 0, nr, np.nan)[:, None] * fac[list(pair)]
     figs["projection"] = plots.projection(pts, out / "projection.png", i=pair[0], j=pair[1],
                                           names=names, units=disp_unit, box=boxes or None,
-                                          ball=ball).name
+                                          ball=ball, section=section).name
     if "ball" in results and len(mapset.names) > 1:
         per = results["ball"].per_trajectory
         labels = [n for n in mapset.names if n in per]

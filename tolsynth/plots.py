@@ -36,7 +36,8 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
     return path
 
 
-def error_vs_time(curves: Sequence[dict], path: str | Path, *, radius_m: float | np.ndarray,
+def error_vs_time(curves: Sequence[dict], path: str | Path, *,
+                  radius_m: float | np.ndarray | None,
                   radius_t: np.ndarray | None = None, horizon_s: float | None = None,
                   title: str = "Circular position error of the worst combinations") -> Path:
     """Circular error ||δr(t)|| [km] vs time [min] (paper Fig. 3).
@@ -50,13 +51,15 @@ def error_vs_time(curves: Sequence[dict], path: str | Path, *, radius_m: float |
         col = colors[k % len(colors)]
         t = np.asarray(c["t"], float)
         if c.get("linear") is not None:
-            ax.plot(t / 60.0, np.asarray(c["linear"]) / 1e3, color=col, lw=1.8,
-                    label=f"{c['label']} — linear model")
+            ax.plot(t / 60.0, np.asarray(c["linear"]) / 1e3, color=col, lw=4.0, alpha=0.45,
+                    label=f"{c['label']} — linear model", zorder=2)
         if c.get("ins") is not None:
             ti = np.asarray(c.get("t_ins", t), float)
-            ax.plot(ti / 60.0, np.asarray(c["ins"]) / 1e3, color=col, lw=1.0, ls="--",
-                    label=f"{c['label']} — nonlinear INS")
-    if radius_t is not None and np.ndim(radius_m) > 0:
+            ax.plot(ti / 60.0, np.asarray(c["ins"]) / 1e3, color=col, lw=1.1, ls="--",
+                    label=f"{c['label']} — nonlinear INS", zorder=3)
+    if radius_m is None:
+        pass
+    elif radius_t is not None and np.ndim(radius_m) > 0:
         ax.plot(np.asarray(radius_t) / 60.0, np.asarray(radius_m) / 1e3, "k-", lw=1.2,
                 label="tolerance R(t)")
     else:
@@ -161,19 +164,23 @@ def cylinders(N: np.ndarray, t: np.ndarray, rho: float | np.ndarray, path: str |
 
 def projection(points: np.ndarray, path: str | Path, *, i: int, j: int, names: Sequence[str],
                units: Sequence[str], box: dict[str, np.ndarray] | None = None,
-               ball: tuple[float, np.ndarray] | None = None,
+               ball: tuple[float, np.ndarray] | None = None, section: np.ndarray | None = None,
                title: str = "Monte-Carlo projection of the guaranteed set") -> Path:
     """Projection of sample points of Z on the (i, j) plane (paper Fig. 2).
 
     ``points`` (k, m) display units; ``box``: {label: half-widths (m,) display units};
     ``ball``: (radius κ, per-parameter display factor (m,)) — drawn as an ellipse with
-    semi-axes r·factor.
+    semi-axes r·factor; ``section`` (k, 2) display units: the exact boundary of Z ∩ the plane.
     """
     pts = np.asarray(points, float)
     fig, ax = plt.subplots(figsize=(6.4, 5.6))
     if len(pts):
         ax.scatter(pts[:, i], pts[:, j], s=2, alpha=0.35, color="0.4", lw=0,
                    label=f"points of Z (Monte Carlo, {len(pts)})")
+    if section is not None:
+        sec = np.asarray(section, float)
+        ax.plot(sec[:, 0], sec[:, 1], color="k", lw=1.0, ls="--",
+                label="exact section of Z by the plane")
     if box:
         for (lab, h), col in zip(box.items(), ("C3", "C1", "C4", "C5"), strict=False):
             hi, hj = float(h[i]), float(h[j])

@@ -381,7 +381,7 @@ class _Validator:
         ball_t = self.table(d, "ball")
         ball_cc = False
         if ball_t is not None:
-            ball_cc = self.boolean(ball_t, "ball", "cross_check", False)
+            ball_cc = self.boolean(ball_t, "ball", "cross_check", True)
         box_t = self.table(d, "box")
         box = self.box(box_t, model) if box_t is not None else None
         wc_t = self.table(d, "worst_case")

@@ -1,0 +1,33 @@
+"""Shared fixtures: small hand-built trajectories that do not depend on the flight generator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tolsynth import attitude, earth
+from tolsynth.trajectory import Trajectory
+
+
+def static_trajectory(duration_s: float = 3600.0, dt: float = 1.0, lat_deg: float = 45.0,
+                      heading_deg: float = 30.0, pitch_deg: float = 0.0, roll_deg: float = 0.0,
+                      alt_m: float = 100.0) -> Trajectory:
+    """A vehicle at rest with its exact IMU: f = Cᵀ(0, 0, g), ω = Cᵀ u."""
+    t = np.arange(0.0, duration_s + dt / 2, dt)
+    n = t.size
+    ones = np.ones(n)
+    lat = np.radians(lat_deg) * ones
+    alt = alt_m * ones
+    hd, pt, rl = (np.radians(a) * ones for a in (heading_deg, pitch_deg, roll_deg))
+    c = attitude.body_to_enu(hd, pt, rl)
+    g = earth.gravity(lat, alt)
+    f_enu = np.stack([0 * g, 0 * g, g], axis=-1)
+    f_body = np.einsum("nji,nj->ni", c, f_enu)
+    w_body = np.einsum("nji,nj->ni", c, earth.earth_rate_enu(lat))
+    return Trajectory(t, lat, 0.3 * ones, alt, np.zeros((n, 3)), hd, pt, rl, f_body, w_body,
+                      name=f"static_{lat_deg:g}")
+
+
+@pytest.fixture
+def static45() -> Trajectory:
+    return static_trajectory()
