@@ -151,3 +151,22 @@ def test_static():
     u = earth.RATE * np.array([0.0, np.cos(np.radians(-33.0)), np.sin(np.radians(-33.0))])
     np.testing.assert_allclose(tr.omega_body, np.tile(c.T @ u, (601, 1)), atol=1e-18)
     assert is_at_rest(tr, 300.0)
+
+
+def test_same_flight_at_any_dt_and_ins_reproduces_it():
+    """dt = 0.1 flight subsampled = dt = 1 flight; a fine-step nonlinear INS flies it."""
+    coarse = flights.generate_flight(np.random.default_rng(8), duration_s=600.0)
+    fine = flights.generate_flight(np.random.default_rng(8), duration_s=600.0, dt=0.1)
+    sub = fine._take(slice(None, None, 10))
+    np.testing.assert_allclose(sub.lat, coarse.lat, atol=1e-11)
+    np.testing.assert_allclose(sub.f_body, coarse.f_body, atol=1e-8)
+    np.testing.assert_allclose(sub.omega_body, coarse.omega_body, atol=1e-11)
+    try:
+        from tolsynth import ins
+        from tolsynth.errormodel import ErrorModel
+    except ImportError as exc:  # pragma: no cover
+        pytest.skip(f"tolsynth.ins not importable yet: {exc}")
+    model = ErrorModel.named("biases")
+    res = ins.fly(fine, model, np.zeros(model.m), alignment="ground")
+    assert res.circular_error[0].max() < 1.0          # metres after 10 min of manoeuvres
+    assert np.abs(res.att_err[0]).max() < 1e-5        # rad

@@ -7,8 +7,6 @@ kinematics, built here from analytic profiles), and central finite differences.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 
 import numpy as np
 import pytest
@@ -268,19 +266,83 @@ def test_schuler_foucault_midlatitude():
     assert np.abs(r.att_err[0] - dtheta).max() < 1e-4 * np.abs(dtheta).max()
 
 
-def test_ground_alignment_cancels_accelerometer_bias():
-    """At rest a pure accelerometer bias is absorbed by leveling: α₁ = −Δf₂/g,
-    α₂ = Δf₁/g, β₃ = Δf₁ tg φ/g (paper 1.4) and the position error stays ≈ 0."""
+def _psi_model_static(lat: float, alt: float, df_enu: np.ndarray, nu_enu: np.ndarray,
+                      psi0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Exact static solution of the ψ-angle error model (textbook, ENU, vertical aided):
+
+        δṙ = δv,  δv̇_E = −g ψ_N + 2u_U δv_N − (g/R_E) δr_E + Δf_E,
+                  δv̇_N =  g ψ_E − 2u_U δv_E − (g/R_N) δr_N + Δf_N,
+        ψ̇ = −u × ψ − ν  (ν = Cν_z, gyro drift in ENU).
+
+    Returns (len(times), 7): δr_E, δr_N, δv_E, δv_N, ψ_E, ψ_N, ψ_U."""
+    r_east, r_north = earth.principal_radii(lat, alt)
+    g = float(earth.gravity(lat, alt))
+    u = earth.earth_rate_enu(lat)
+    a = np.zeros((8, 8))
+    a[0, 2] = a[1, 3] = 1.0
+    a[2, 5], a[2, 3], a[2, 0], a[2, 7] = -g, 2 * u[2], -g / r_east, df_enu[0]
+    a[3, 4], a[3, 2], a[3, 1], a[3, 7] = g, -2 * u[2], -g / r_north, df_enu[1]
+    a[4:7, 4:7] = -attitude.skew(u)
+    a[4:7, 7] = -nu_enu
+    x0 = np.concatenate([np.zeros(4), psi0, [1.0]])
+    return np.array([expm(a * ti) @ x0 for ti in times])[:, :7]
+
+
+def test_ground_alignment_initial_errors_are_paper_1_4():
+    """TRIAD self-alignment reproduces (1.4) with the total errors: α₁ = −Δf₂/g,
+    α₂ = Δf₁/g, β₃ = ν₁/(u cos φ) + Δf₁ tg φ/g, ν = −Cν_z (NOTES E3, E4)."""
+    tr = static_trajectory(48.0, 37.0, 3.0, -2.0, duration=5.0)
+    rng = np.random.default_rng(1)
+    z = rng.standard_normal(MODEL.m) * 0.3 * ins.DEFAULT_KAPPA_STEP / MODEL.scale
+    r = ins.fly(tr, MODEL, z, "ground")
+    c = tr.c_body_to_enu()[0]
+    jf, jw = MODEL.sensor_jacobians(tr.f_body[:1], tr.omega_body[:1])
+    df, nu = c @ (jf[0] @ z), -(c @ (jw[0] @ z))
+    g = earth.gravity(tr.lat[0], tr.alt[0])
+    lat = tr.lat[0]
+    expect = np.array([-df[1] / g, df[0] / g,
+                       nu[0] / (earth.RATE * np.cos(lat)) + df[0] * np.tan(lat) / g])
+    assert np.abs(r.att_err[0, 0] - expect).max() < 1e-4 * np.abs(expect).max()
+
+
+def test_ground_alignment_cancels_east_and_up_accelerometer_bias():
+    """At rest an east/up accelerometer bias is absorbed exactly by leveling: ψ₀ =
+    (0, Δf_E/g, Δf_E tg φ/g) is parallel to u, a static equilibrium → Δr ≈ 0 for ever."""
     lat = 55.0
     tr = _level_north(lat)
-    bn, bu, be = 80 * UG, 50 * UG, -120 * UG
     z = np.zeros(MODEL.m)
-    z[MODEL.index("df0_1")], z[MODEL.index("df0_2")], z[MODEL.index("df0_3")] = bn, bu, be
+    z[MODEL.index("df0_2")], z[MODEL.index("df0_3")] = 50 * UG, -120 * UG   # up, east
     r = ins.fly(tr, MODEL, z, "ground")
-    g = earth.gravity(tr.lat[0], tr.alt[0])
-    expect = np.array([-bn / g, be / g, be * np.tan(lat * DEG) / g])
+    assert r.circular_error.max() < 0.01          # metres; Schuler amplitude would be ~700 m
+    expect = np.array([0.0, z[MODEL.index("df0_3")], 0.0]) / earth.gravity(tr.lat[0], 150.0)
+    expect[2] = expect[1] * np.tan(lat * DEG)
     assert np.abs(r.att_err[0] - expect).max() < 1e-3 * np.abs(expect).max()
-    assert r.circular_error.max() < 0.01          # metres; Schuler amplitude would be ~100 m
+
+
+def test_static_biases_match_exact_psi_model():
+    """All six biases at once, ground alignment, 1 h at 55°: the nonlinear INS equals the
+    exact static ψ-model solution (includes the slow Earth-rate rotation of a north tilt:
+    a north accelerometer bias is NOT cancelled for ever, Δr grows ~ g u sinφ α₁ t³/6)."""
+    lat = 55.0
+    tr = _level_north(lat)
+    z = np.zeros(MODEL.m)
+    vals = {"df0_1": 80 * UG, "df0_2": 30 * UG, "df0_3": -60 * UG,
+            "nu0_1": 0.004 * DEG_H, "nu0_2": -0.003 * DEG_H, "nu0_3": 0.005 * DEG_H}
+    for k, v in vals.items():
+        z[MODEL.index(k)] = v
+    r = ins.fly(tr, MODEL, z, "ground")
+    # body x = N, y = U, z = E
+    df_enu = np.array([vals["df0_3"], vals["df0_1"], vals["df0_2"]])
+    nu_enu = np.array([vals["nu0_3"], vals["nu0_1"], vals["nu0_2"]])
+    lat_r, g = tr.lat[0], earth.gravity(tr.lat[0], tr.alt[0])
+    psi0 = np.array([-df_enu[1] / g, df_enu[0] / g,
+                     -nu_enu[0] / (earth.RATE * np.cos(lat_r)) + df_enu[0] * np.tan(lat_r) / g])
+    idx = np.arange(0, tr.n, 120)
+    ex = _psi_model_static(lat_r, tr.alt[0], df_enu, nu_enu, psi0, r.time[idx])
+    scale = np.abs(ex[:, :2]).max()
+    assert scale > 300.0
+    assert np.abs(r.pos_err_enu[0, idx] - ex[:, :2]).max() < 1e-4 * scale
+    assert np.abs(r.vel_err[0, idx] - ex[:, 2:4]).max() < 1e-4 * np.abs(ex[:, 2:4]).max()
 
 
 def test_ground_alignment_east_drift_gives_azimuth_error():

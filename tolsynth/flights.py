@@ -9,7 +9,7 @@ point), so the lateral specific force f_z ≈ 0. Then
     V_ENU = V (sin ψ cos ϑ, cos ψ cos ϑ, sin ϑ),
     ψ = ψ₀ + ∫ψ̇,  h = h₀ + ∫V_U,  φ = φ₀ + ∫V_N/(R_M + h),  λ = λ₀ + ∫V_E/((R_N + h) cos φ)
 
-integrated on a fine grid (step <= 0.1 s) with a fourth-order cumulative quadrature (φ by
+integrated on a fine grid (step <= 0.05 s) with a fourth-order cumulative quadrature (φ by
 fixed-point iteration, which converges to machine precision in a few sweeps because R_M
 depends on φ only weakly). Attitude: heading = ψ (track), pitch = ϑ + α, roll = γ.
 The IMU is evaluated analytically from the state and its exact time derivatives
@@ -18,7 +18,11 @@ The IMU is evaluated analytically from the state and its exact time derivatives
 A flight: rest on the ground for the alignment (60–120 s), a take-off run, rotation and
 climb, then a random sequence of coordinated turns (up to the bank limit), S-turns,
 climbs, descents, climbing turns, speed changes and straight legs; speeds 0 → 60–250 m/s,
-altitudes kept >= 500 m above the field after the climb.
+altitudes kept >= 500 m above the field after the climb. Ramps last >= ``min_ramp_s``
+(8 s) × max(1, dt), so for dt <= 1 the same rng state gives the same flight at any dt:
+``generate_flight(rng, dt=0.1)`` sampled every 10th epoch equals the dt = 1 flight to
+quadrature accuracy (a 0.1-s RK4 INS reproduces it to ~0.2 m in 30 min; at 1-s steps the
+INS's own interpolation of the IMU samples dominates).
 """
 
 from __future__ import annotations
@@ -315,7 +319,7 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
                                        np.radians(aoa_deg),
                                        float(min_ramp_s) * max(1.0, float(dt)))
     time = _time_grid(float(duration_s), float(dt))
-    fine = max(4, int(np.ceil(dt / 0.1 - 1e-9)))
+    fine = max(4, int(np.ceil(dt / 0.05 - 1e-9)))
     st = _fly(sched, time, lat0, lon0, alt0, psi0, fine)
     out = _assemble(sched, time, st)
     lon = (st["lon"] + np.pi) % (2.0 * np.pi) - np.pi

@@ -88,77 +88,85 @@ def _ellipse_2d(M: np.ndarray, rho: float, n: int = 200) -> np.ndarray | None:
 
 def cylinders(N: np.ndarray, t: np.ndarray, rho: float | np.ndarray, path: str | Path, *,
               scale: np.ndarray, unit: str = "deg/h", names: Sequence[str] = ("ν₁", "ν₂", "ν₃"),
-              n_show: int = 6, title: str = "Guaranteed set: intersection of cylinders") -> Path:
+              n_show: int = 5, title: str = "Guaranteed set: intersection of cylinders") -> Path:
     """Cylinders ||N_i κ|| ≤ ρ* of a 3-parameter model (paper Fig. 1).
 
     ``N`` (k, 2, 3) dimensionless maps at epochs ``t`` (k,) [s]; ``scale`` (3,) converts κ
-    to display units (display = κ · scale). Left: 3-D wireframes of ``n_show`` cylinders
-    (axis = null vector of N_i, cross-section ellipse with semi-axes ρ*/σ₁, ρ*/σ₂); right:
-    cross-sections with the three coordinate planes, all epochs (thin) and the binding ones.
+    to display units (display = κ · scale). Left: 3-D wireframes of ``n_show`` cylinders of
+    the second half of the flight (axis = null vector v₃ of N_i, cross-section ellipse with
+    semi-axes ρ*/σ₁, ρ*/σ₂ along v₁, v₂); right: the sections of the cylinders by the three
+    coordinate planes through 0 (thin, all epochs) and of their intersection (bold).
     """
     N = np.asarray(N, float)
+    t = np.asarray(t, float)
     k = N.shape[0]
     rho_v = np.broadcast_to(np.asarray(rho, float), (k,))
     scale = np.asarray(scale, float)
-    sel = np.unique(np.linspace(0, k - 1, min(n_show, k)).round().astype(int))
-    fig = plt.figure(figsize=(12.0, 4.8))
-    ax3 = fig.add_subplot(1, 4, (1, 2), projection="3d")
+    G = N / rho_v[:, None, None]
+    col_norm = np.linalg.norm(G, axis=1).max(axis=0)            # max_i ||G_i e_j||
+    limit = 1.0 / np.where(col_norm > 0, col_norm, np.nan)       # single-parameter limits (κ)
+    L = 2.2 * float(np.nanmax(limit))                            # plot half-size (κ)
+    live = np.flatnonzero(np.linalg.norm(G, axis=(1, 2)) > 0)
+    late = live[live >= live[len(live) // 2]] if len(live) else live
+    sel = late[np.unique(np.linspace(0, len(late) - 1, min(n_show, len(late))).round()
+                         .astype(int))] if len(late) else late
+    fig = plt.figure(figsize=(13.0, 4.8))
+    ax3 = fig.add_subplot(1, 5, (1, 2), projection="3d")
     cmap = plt.get_cmap("viridis")
-    ph = np.linspace(0.0, 2.0 * np.pi, 48)
-    ext = 0.0
-    for i in range(k):
-        s = np.linalg.svd(N[i], compute_uv=False)
-        if s[0] > 0:
-            ext = max(ext, rho_v[i] / s[0])
-    length = 3.0 * ext if ext > 0 else 1.0
+    ph = np.linspace(0.0, 2.0 * np.pi, 60)
+    Ld = L * np.abs(scale)
+
+    def clip(pts: np.ndarray) -> np.ndarray:
+        pts = pts.copy()
+        pts[np.any(np.abs(pts) > Ld * 1.0001, axis=1)] = np.nan
+        return pts
+
     for j, i in enumerate(sel):
-        _, s, vt = np.linalg.svd(N[i])
+        _, s, vt = np.linalg.svd(G[i])
         if s[1] <= 0:
             continue
         v1, v2, v3 = vt[0], vt[1], vt[2]
-        ring = (np.outer(np.cos(ph), v1) * rho_v[i] / s[0]
-                + np.outer(np.sin(ph), v2) * rho_v[i] / s[1])
+        ring = np.outer(np.cos(ph), v1) / s[0] + np.outer(np.sin(ph), v2) / s[1]
         col = cmap(j / max(len(sel) - 1, 1))
-        for a in np.linspace(-length, length, 5):
-            pts = (ring + a * v3) * scale
+        length = np.sqrt(3.0) * L
+        for a in np.linspace(-length, length, 9):
+            pts = clip((ring + a * v3) * scale)
             ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=col, lw=0.7)
-        for q in range(0, len(ph), 8):
-            seg = np.stack([ring[q] - length * v3, ring[q] + length * v3]) * scale
-            ax3.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=col, lw=0.4, alpha=0.6)
+        for q in range(0, len(ph), 6):
+            seg = np.linspace(ring[q] - length * v3, ring[q] + length * v3, 60) * scale
+            seg = clip(seg)
+            ax3.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=col, lw=0.35, alpha=0.6)
         ax3.plot([], [], color=col, label=f"t = {t[i] / 60:.0f} min")
-    lim = 1.5 * ext * np.abs(scale).max() if ext > 0 else 1.0
-    for setlim in (ax3.set_xlim, ax3.set_ylim, ax3.set_zlim):
-        setlim(-lim, lim)
-    ax3.set_xlabel(f"{names[0]} [{unit}]", fontsize=8)
-    ax3.set_ylabel(f"{names[1]} [{unit}]", fontsize=8)
-    ax3.set_zlabel(f"{names[2]} [{unit}]", fontsize=8)
+    ax3.set_xlim(-Ld[0], Ld[0])
+    ax3.set_ylim(-Ld[1], Ld[1])
+    ax3.set_zlim(-Ld[2], Ld[2])
+    for setl, nm in ((ax3.set_xlabel, names[0]), (ax3.set_ylabel, names[1]),
+                     (ax3.set_zlabel, names[2])):
+        setl(f"{nm} [{unit}]", fontsize=7)
     ax3.tick_params(labelsize=6)
     ax3.legend(fontsize=6, loc="upper left")
     ax3.set_title(title, fontsize=9)
-    ax2 = fig.add_subplot(1, 4, (3, 4))
-    planes = [(0, 1), (0, 2), (1, 2)]
-    styles = ["-", "--", ":"]
-    colors = ["C0", "C1", "C2"]
-    for (a, b), ls, col in zip(planes, styles, colors, strict=True):
-        best = None
-        for i in range(k):
-            e = _ellipse_2d(N[i][:, [a, b]], rho_v[i])
-            if e is None:
-                continue
-            e = e * scale[[a, b]]
-            ax2.plot(e[:, 0], e[:, 1], color=col, lw=0.3, alpha=0.25)
-            area = np.abs(np.cross(e[:-1], e[1:]).sum())
-            if best is None or area < best[0]:
-                best = (area, e, i)
-        if best is not None:
-            ax2.plot(best[1][:, 0], best[1][:, 1], color=col, lw=1.8, ls=ls,
-                     label=f"{names[a]}–{names[b]} plane (tightest: t = {t[best[2]] / 60:.0f} min)")
-    ax2.set_aspect("equal", adjustable="datalim")
-    ax2.set_xlabel(f"first parameter [{unit}]")
-    ax2.set_ylabel(f"second parameter [{unit}]")
-    ax2.set_title("Cross-sections by the coordinate planes (all epochs)", fontsize=9)
-    ax2.grid(alpha=0.3)
-    ax2.legend(fontsize=7)
+    ang = np.linspace(0.0, 2.0 * np.pi, 361)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    for panel, (a, b) in enumerate([(0, 1), (0, 2), (1, 2)]):
+        ax = fig.add_subplot(1, 5, 3 + panel)
+        for i in live[:: max(1, len(live) // 60)]:
+            e = _ellipse_2d(G[i][:, [a, b]], 1.0)
+            if e is not None:
+                ax.plot(e[:, 0] * scale[a], e[:, 1] * scale[b], color="C0", lw=0.4, alpha=0.3)
+        nr = np.linalg.norm(np.einsum("krc,ac->akr", G[:, :, [a, b]], d), axis=2).max(axis=1)
+        sec = d / np.where(nr > 0, nr, np.nan)[:, None]
+        ax.fill(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", alpha=0.35, lw=0)
+        ax.plot(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", lw=1.8)
+        ax.set_xlim(-Ld[a], Ld[a])
+        ax.set_ylim(-Ld[b], Ld[b])
+        ax.set_xlabel(f"{names[a]} [{unit}]", fontsize=8)
+        ax.set_ylabel(f"{names[b]} [{unit}]", fontsize=8)
+        ax.tick_params(labelsize=6)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"section {names[a]}–{names[b]}", fontsize=8)
+    fig.suptitle("thin: cylinders of the epochs cut by the plane; bold/filled: their "
+                 "intersection (the guaranteed set's section)", fontsize=8, y=0.02)
     return _save(fig, path)
 
 

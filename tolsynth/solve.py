@@ -20,6 +20,7 @@ primal and dual objectives (and hence the duality gap) are reported.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -60,7 +61,9 @@ def solve_clarabel(problem: cp.Problem, what: str = "problem", **opts) -> SolveI
     settings = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
                 "max_iter": 300}
     settings.update(opts)
-    data, chain, inv = problem.get_problem_data(cp.CLARABEL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # geo_mean's exact SOC approximation notice
+        data, chain, inv = problem.get_problem_data(cp.CLARABEL)
     for d in inv:
         if hasattr(d, "solver_options") and d.solver_options is None:
             d.solver_options = {}
@@ -80,7 +83,9 @@ def solve_clarabel(problem: cp.Problem, what: str = "problem", **opts) -> SolveI
     for d in inv:
         if hasattr(d, "solver_options"):
             d.solver_options = {"accept_unknown": True}
-    problem.unpack_results(sol, chain, inv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        problem.unpack_results(sol, chain, inv)
     if problem.status not in ("optimal", "optimal_inaccurate"):
         raise InaccurateError(f"{what}: solver stopped with status {st}")
     primal = float(sol.obj_val) if np.isfinite(sol.obj_val) else None
@@ -155,6 +160,28 @@ def _column_limits(G: np.ndarray) -> np.ndarray:
     cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
     with np.errstate(divide="ignore"):
         return np.where(cn > 0, 1.0 / np.where(cn > 0, cn, 1.0), np.inf)
+
+
+def _pick(rows: Rows, mapset, score: np.ndarray, cand: np.ndarray, n: int) -> np.ndarray:
+    """Up to n rows of ``cand`` with the largest score, preferring local maxima in time.
+
+    Neighbouring epochs of one trajectory are nearly identical constraints; taking local
+    maxima (per block and trajectory) keeps the reduced problem small and diverse.
+    """
+    if len(cand) == 0:
+        return cand
+    tr = np.asarray(mapset.traj)[rows.epoch]
+    same_prev = np.r_[False, (rows.block[1:] == rows.block[:-1]) & (tr[1:] == tr[:-1])]
+    same_next = np.r_[same_prev[1:], False]
+    prev = np.r_[-np.inf, score[:-1]]
+    nxt = np.r_[score[1:], -np.inf]
+    peak = (~same_prev | (score >= prev)) & (~same_next | (score >= nxt))
+    c_peak = cand[peak[cand]]
+    c_rest = cand[~peak[cand]]
+    out = c_peak[np.argsort(-score[c_peak])][:n]
+    if len(out) < n and len(c_rest):
+        out = np.r_[out, c_rest[np.argsort(-score[c_rest])][:n - len(out)]]
+    return out
 
 
 def _where(rows: Rows, mapset, k: int) -> tuple[str, float, int]:
@@ -422,10 +449,9 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
             ub, (t_cube if np.isfinite(t_cube) else 1.0) / np.max(T, axis=0))
     h_guess = T @ y_guess + h0
     r_all, _ = _check_rows(rows, h_guess)
-    order = nz[np.argsort(-r_all[nz])]
     cuts = _Cuts(m)
     lin_cut = []
-    init = order[:initial_rows]
+    init = _pick(rows, mapset, r_all, nz, initial_rows)
     nl = init[~rows.linear[init]]
     if len(nl):
         cuts.add(*_row_patterns(rows, nl, h_guess, patterns_per_row))
@@ -467,7 +493,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
         bad = np.flatnonzero(viol > tol)
         if len(bad) == 0:
             break
-        bad = bad[np.argsort(-viol[bad])][:batch]
+        bad = _pick(rows, mapset, viol, bad, batch)
         nlb = bad[~rows.linear[bad]]
         added = 0
         if len(nlb):
@@ -762,13 +788,19 @@ def ellipsoid(mapset, req, *, tol: float = TOL, max_rounds: int = 60, batch: int
     Gs = rows.G * cl[None, None, :]
     srows = Rows(Gs, rows.linear, rows.epoch, rows.block, rows.tol, rows.labels, rows.units,
                  rows.kinds)
+    nz = np.flatnonzero(np.any(Gs != 0, axis=(1, 2)))
     s1, _ = srows.sigma()
-    X0 = np.eye(m) / max(1.0, np.max(s1) ** 2)
-    r0 = _ell_ratio(srows, X0)
-    active = np.argsort(-r0)[:initial_rows]
-    # also the rows that bind each column alone
-    colmax = np.argmax(np.einsum("krj,krj->kj", Gs, Gs), axis=0)
-    active = np.union1d(active, colmax)
+    # initial rows: worst σ₁ (local maxima), each column's binding row, and the rows that
+    # bind random directions (the ellipsoid is anisotropic)
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(m, 4 * m))
+    d /= np.linalg.norm(d, axis=0)
+    dn = np.linalg.norm(np.einsum("krm,md->krd", Gs, d), axis=1)        # (K, dirs)
+    active = np.unique(np.r_[_pick(rows, mapset, s1, nz, initial_rows),
+                             np.argmax(np.einsum("krj,krj->kj", Gs, Gs), axis=0),
+                             np.argmax(dn, axis=0)])
+    iu = np.triu_indices(m)
+    mult = np.where(iu[0] == iu[1], 1.0, 2.0)
     info = None
     t_solve = 0.0
     history = []
@@ -776,15 +808,22 @@ def ellipsoid(mapset, req, *, tol: float = TOL, max_rounds: int = 60, batch: int
         X = cp.Variable((m, m), PSD=True)
         Ga = Gs[active]
         g1, g2 = Ga[:, 0, :], Ga[:, 1, :]
-        Q11 = np.einsum("ki,kj->kij", g1, g1).reshape(len(active), -1)
-        Q22 = np.einsum("ki,kj->kij", g2, g2).reshape(len(active), -1)
-        Q12 = np.einsum("ki,kj->kij", g1, g2).reshape(len(active), -1)
-        xv = cp.vec(X, order="C")
+        Q11 = g1[:, iu[0]] * g1[:, iu[1]] * mult
+        Q22 = g2[:, iu[0]] * g2[:, iu[1]] * mult
+        Q12 = 0.5 * (g1[:, iu[0]] * g2[:, iu[1]] + g2[:, iu[0]] * g1[:, iu[1]]) * mult
+        xv = X[iu]
         p11, p22, p12 = Q11 @ xv, Q22 @ xv, Q12 @ xv
         cons = [cp.SOC(2.0 - p11 - p22, cp.vstack([p11 - p22, 2.0 * p12]), axis=0)]
-        prob = cp.Problem(cp.Maximize(cp.log_det(X)), cons)
+        # det(X)^{1/m} via the lower-triangular certificate (Ben-Tal & Nemirovski):
+        # [[X, Z], [Zᵀ, Diag(Z)]] ⪰ 0, Z lower triangular, maximise geo_mean(diag Z)
+        # (second-order cones instead of exponential cones: more robust in Clarabel).
+        Z = cp.Variable((m, m))
+        cons += [cp.bmat([[X, Z], [Z.T, cp.diag(cp.diag(Z))]]) >> 0,
+                 Z[np.triu_indices(m, 1)] == 0]
+        prob = cp.Problem(cp.Maximize(cp.geo_mean(cp.diag(Z))), cons)
         ts = time.perf_counter()
-        info = solve_clarabel(prob, "ellipsoid")
+        info = solve_clarabel(prob, "ellipsoid", tol_gap_abs=1e-9, tol_gap_rel=1e-9,
+                              tol_feas=1e-9)
         t_solve += time.perf_counter() - ts
         Xv = np.asarray(X.value, float)
         Xv = 0.5 * (Xv + Xv.T)
@@ -794,7 +833,7 @@ def ellipsoid(mapset, req, *, tol: float = TOL, max_rounds: int = 60, batch: int
         bad = bad[~np.isin(bad, active)]
         if len(bad) == 0:
             break
-        active = np.union1d(active, bad[np.argsort(-r[bad])][:batch])
+        active = np.union1d(active, _pick(rows, mapset, r, bad, batch))
     w, U = np.linalg.eigh(Xv)
     w = np.maximum(w, 0.0)
     Xv = (U * w) @ U.T

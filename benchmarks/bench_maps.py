@@ -1,0 +1,128 @@
+"""Benchmark: per-epoch error maps for 40 flights × 1 h at 1 Hz and 10 Hz (21 parameters).
+
+Prints epochs/s and peak memory and writes ``results/bench/maps.json``. Each configuration
+runs in its own subprocess so that peak RSS belongs to it alone. The reference is a naive
+per-epoch Python loop (one trajectory at a time, A_i and G_i built per epoch with small NumPy
+operations), timed in the same run on a slice and reported as epochs/s and as a ratio.
+
+    python benchmarks/bench_maps.py [--flights 40] [--duration 3600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def naive_maps(traj, model) -> np.ndarray:
+    """Reference implementation: Euler step with a Python loop over epochs (paper 2.2)."""
+    from tolsynth import earth
+    from tolsynth.maps import initial_state
+
+    c_all = traj.c_body_to_model()
+    v_all, u_all, w_all = traj.v_model(), traj.earth_rate_model(), traj.omega_model()
+    y = initial_state(traj, model, "ground")
+    out = np.empty((traj.n, 2, model.m))
+    out[0] = y[:2]
+    eps = traj.wander()
+    for i in range(traj.n - 1):
+        h = traj.time[i + 1] - traj.time[i]
+        c, v, u, w = c_all[i], v_all[i], u_all[i], w_all[i]
+        g = float(earth.gravity(traj.lat[i], traj.alt[i]))
+        r_e, r_n = earth.principal_radii(traj.lat[i], traj.alt[i])
+        k1 = np.cos(eps[i]) ** 2 / r_e + np.sin(eps[i]) ** 2 / r_n
+        k2 = np.sin(eps[i]) ** 2 / r_e + np.cos(eps[i]) ** 2 / r_n
+        a = np.zeros((7, 7))
+        a[0, 2], a[0, 6], a[1, 3], a[1, 6] = 1.0, v[1], 1.0, -v[0]
+        a[2, 5], a[2, 3], a[3, 4], a[3, 2] = -g, 2 * u[2], g, -2 * u[2]
+        a[4, 3], a[4, 0], a[4, 5], a[4, 6] = -k2, -u[2] * k1, w[2], -u[1]
+        a[5, 2], a[5, 1], a[5, 4], a[5, 6] = k1, -u[2] * k2, -w[2], u[0]
+        a[6, 0], a[6, 1], a[6, 4], a[6, 5] = w[0] * k1, w[1] * k2, w[1], -w[0]
+        jf, jw = model.sensor_jacobians(traj.f_body[i], traj.omega_body[i])
+        gf, gw = c @ jf, -(c @ jw)
+        gm = np.zeros((7, model.m))
+        gm[2] = gf[0] - v[1] * gw[2]
+        gm[3] = gf[1] + v[0] * gw[2]
+        gm[4:7] = gw
+        y = y + h * (a @ y + gm)
+        out[i + 1] = y[:2]
+    return out
+
+
+def child(flights: int, duration: float, dt: float, step: str, outputs: str) -> dict:
+    from tolsynth.errormodel import ErrorModel
+    from tolsynth.flights import generate_set
+    from tolsynth.maps import compute_maps_many
+
+    trajs = generate_set(flights, seed=7, duration_s=duration, dt=dt)
+    model = ErrorModel.named("standard21")
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    maps = compute_maps_many(trajs, model, step=step, outputs=outputs)
+    elapsed = time.perf_counter() - t0
+    epochs = sum(mp.n for mp in maps)
+    res = {"flights": flights, "duration_s": duration, "dt_s": dt, "step": step,
+           "outputs": outputs, "epochs": epochs, "seconds": elapsed,
+           "epochs_per_s": epochs / elapsed,
+           "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "rss_before_mib": rss0 / 1024,
+           "output_mib": sum(mp.states[:, :2].size * 8 for mp in maps) / 2**20}
+    if dt == 1.0 and step == "euler" and outputs == "position":
+        sub = trajs[0].until(600.0)
+        t0 = time.perf_counter()
+        ref = naive_maps(sub, model)
+        naive_s = time.perf_counter() - t0
+        fast = compute_maps_many([sub], model, step="euler", outputs="position")[0].F
+        res["naive_epochs_per_s"] = sub.n / naive_s
+        res["naive_max_rel_diff"] = float(np.abs(fast - ref).max() / np.abs(ref).max())
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--flights", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=3600.0)
+    ap.add_argument("--child", nargs=4, metavar=("DT", "STEP", "OUTPUTS", "X"))
+    args = ap.parse_args()
+    if args.child:
+        dt, step, outputs, _ = args.child
+        print(json.dumps(child(args.flights, args.duration, float(dt), step, outputs)))
+        return
+    rows = []
+    for dt in (1.0, 0.1):
+        for step in ("euler", "heun"):
+            for outputs in ("position", "all"):
+                cmd = [sys.executable, __file__, "--flights", str(args.flights), "--duration",
+                       str(args.duration), "--child", str(dt), step, outputs, "-"]
+                out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+                row = json.loads(out.strip().splitlines()[-1])
+                rows.append(row)
+                extra = ""
+                if "naive_epochs_per_s" in row:
+                    extra = (f"  naive loop {row['naive_epochs_per_s']:.0f} epochs/s "
+                             f"(ratio {row['epochs_per_s'] / row['naive_epochs_per_s']:.0f}x, "
+                             f"max rel diff {row['naive_max_rel_diff']:.1e})")
+                print(f"{row['flights']} flights x {row['duration_s']:.0f} s at {1 / dt:g} Hz, "
+                      f"{step:5s} {outputs:8s}: {row['seconds']:6.2f} s, "
+                      f"{row['epochs_per_s'] / 1e6:5.2f} M epochs/s, peak RSS "
+                      f"{row['peak_rss_mib']:.0f} MiB{extra}", flush=True)
+    out_dir = ROOT / "results" / "bench"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meta = {"machine": platform.platform(), "python": platform.python_version(),
+            "numpy": np.__version__, "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+    (out_dir / "maps.json").write_text(json.dumps({"meta": meta, "runs": rows}, indent=2))
+    print(f"wrote {out_dir / 'maps.json'}")
+
+
+if __name__ == "__main__":
+    main()
