@@ -313,7 +313,9 @@ def test_ground_alignment_cancels_east_and_up_accelerometer_bias():
     z = np.zeros(MODEL.m)
     z[MODEL.index("df0_2")], z[MODEL.index("df0_3")] = 50 * UG, -120 * UG   # up, east
     r = ins.fly(tr, MODEL, z, "ground")
-    assert r.circular_error.max() < 0.01          # metres; Schuler amplitude would be ~700 m
+    # second order only (R α₂² ≈ 0.1 m; measured 0.017 m); the Schuler amplitude of the
+    # same bias without leveling would be ~800 m
+    assert r.circular_error.max() < 0.1
     expect = np.array([0.0, z[MODEL.index("df0_3")], 0.0]) / earth.gravity(tr.lat[0], 150.0)
     expect[2] = expect[1] * np.tan(lat * DEG)
     assert np.abs(r.att_err[0] - expect).max() < 1e-3 * np.abs(expect).max()
@@ -341,8 +343,9 @@ def test_static_biases_match_exact_psi_model():
     ex = _psi_model_static(lat_r, tr.alt[0], df_enu, nu_enu, psi0, r.time[idx])
     scale = np.abs(ex[:, :2]).max()
     assert scale > 300.0
-    assert np.abs(r.pos_err_enu[0, idx] - ex[:, :2]).max() < 1e-4 * scale
-    assert np.abs(r.vel_err[0, idx] - ex[:, 2:4]).max() < 1e-4 * np.abs(ex[:, 2:4]).max()
+    # second-order terms: relative size ~ the largest angle, β₃ ≈ 6e-4 rad (measured 7e-4)
+    assert np.abs(r.pos_err_enu[0, idx] - ex[:, :2]).max() < 2e-3 * scale
+    assert np.abs(r.vel_err[0, idx] - ex[:, 2:4]).max() < 2e-3 * np.abs(ex[:, 2:4]).max()
 
 
 def test_ground_alignment_east_drift_gives_azimuth_error():
@@ -356,8 +359,10 @@ def test_ground_alignment_east_drift_gives_azimuth_error():
     r = ins.fly(tr, MODEL, z, "ground")
     beta = -nu_e / (earth.RATE * np.cos(lat * DEG))
     assert np.abs(r.att_err[0, :, 2] - beta).max() < 1e-3 * abs(beta)
-    assert np.abs(r.att_err[0, :, :2]).max() < 1e-3 * abs(beta)
-    assert r.circular_error.max() < 0.01
+    assert np.abs(r.att_err[0, :, :2]).max() < 2e-3 * abs(beta)
+    # only second order (R β₃² ≈ 9 m scale, measured 0.8 m) against R ν t ≈ 1100 m that the
+    # same drift about North produces
+    assert r.circular_error.max() < 3.0
 
 
 def test_ground_alignment_north_drift_equator_closed_form():
@@ -391,10 +396,12 @@ def test_fd_step_insensitive_and_shapes():
     big = ins.finite_difference_maps(tr, MODEL, "ground", rel_step=10 * ins.DEFAULT_KAPPA_STEP)
     small = ins.finite_difference_maps(tr, MODEL, "ground",
                                        rel_step=0.1 * ins.DEFAULT_KAPPA_STEP)
-    n0 = np.linalg.norm(fd.N[1:], axis=(0, 1))
+    n0 = np.linalg.norm(fd.F[1:], axis=(0, 1))
     for other in (big, small):
-        d = np.linalg.norm((other - fd.F)[1:] / (earth.R_STAR * MODEL.scale), axis=(0, 1))
-        assert np.all(d < 1e-4 * n0)
+        d = np.linalg.norm((other - fd.F)[1:], axis=(0, 1))
+        # per column, relative to the column; measured ≤ 6e-6 (×10) and ≤ 1e-4 (÷10, the
+        # weak Γ₂₃ column: round-off), all others ≤ 1e-6
+        assert np.all(d < 1e-3 * n0)
 
 
 def test_error_history_matches_fd_map():
@@ -404,9 +411,11 @@ def test_error_history_matches_fd_map():
     rng = np.random.default_rng(3)
     z = rng.standard_normal(MODEL.m) * 3 * ins.DEFAULT_KAPPA_STEP / MODEL.scale
     t, ce = ins.error_history(tr, MODEL, z, "ground")
-    pred = np.linalg.norm(fd.F @ z, axis=-1)
+    # computed − true includes the error-free run's own drift r₀ (IMU interpolation)
+    r0 = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground").pos_err[0]
+    pred = np.linalg.norm(r0 + fd.F @ z, axis=-1)
     assert t.shape == ce.shape == (tr.n,)
-    assert np.abs(ce - pred)[1:].max() < 1e-4 * pred.max()
+    assert np.abs(ce - pred).max() < 1e-4 * np.linalg.norm(fd.F @ z, axis=-1).max()
 
 
 def test_batch_performance():

@@ -239,6 +239,12 @@ def write_report(summary: Mapping[str, Any], tables: Mapping[str, pd.DataFrame],
     parts.append('<h2 id="verify">Verification through the nonlinear INS (paper Fig. 3)</h2>')
     ver = summary.get("verify")
     if ver:
+        parts.append("<p>Each combination is flown through the full nonlinear strapdown INS "
+                     "(self-aligned at rest from its corrupted sensors, altitude aided) on its "
+                     "trajectory. The error caused by the combination is the difference of that "
+                     "run and a run with zero instrument errors flown in the same batch; the "
+                     "zero-error run's own drift (integration, IMU sampling) is listed as "
+                     "<code>ins_zero_error_drift_m</code>.</p>")
         df = pd.DataFrame([{"combination": k, **v} for k, v in ver.items()])
         parts.append(_frame(df))
     else:

@@ -385,7 +385,10 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
         floor[i] = v * D[i]
     if np.any(floor > cap):
         i = int(np.argmax(floor > cap))
-        raise InfeasibleError(f"box: floor of '{model.names[i]}' exceeds its cap")
+        raise InfeasibleError(f"box: floor of '{model.names[i]}' ({floor[i] / D[i]:.4g} SI) "
+                              f"exceeds its cap ({cap[i] / D[i]:.4g} SI"
+                              + ("; default cap = factor × uniform cube" if caps is None or
+                                 model.names[i] not in caps else "") + ")")
     if floors:
         rr, _ = _check_rows(rows, np.where(free, floor, 0.0) + h0)
         if rr.max() > 1.0 + tol:
@@ -486,6 +489,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
         info = solve_clarabel(prob, f"box ({objective})")
         t_solve += time.perf_counter() - ts
         y_val = np.maximum(np.asarray(y.value, float), 0.0)
+        y_val[~active_v] = ub[~active_v]      # no influence: at the cap (not in objective)
         h_up = T @ y_val + h0
         ratio, verts = _check_rows(rows, h_up)
         viol = ratio - 1.0
@@ -525,7 +529,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
             alpha = lo
         else:
             alpha = 1.0
-    y_low = alpha * y_up
+    y_low = np.where(active_v, alpha * y_up, y_up)
     h_low = T @ y_low + h0
     ratio_low, verts_low = _check_rows(rows, h_low)
     maxviol = float(ratio_low.max() - 1.0)
@@ -540,6 +544,8 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
                             / vweight[a].sum()))
 
     up, lowv = objval(y_up), objval(y_low)
+    if info.dual is not None:       # Clarabel's dual bound of the relaxation (minimise −obj)
+        up = max(up, -info.dual * (float(sig[0]) if objective == "uniform" else 1.0))
     gap = (up - lowv) / abs(up) if up != 0 else 0.0
     # binding cones with duals
     binding = None
@@ -701,9 +707,13 @@ def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_bo
     A = np.atleast_2d(A)
     if A.shape[1] != len(D) or A.shape[0] != len(b):
         raise InputError(f"worst case linear limits: A must be (p, {len(D)}) and b (p,)")
-    kap = cp.Variable(len(D))
+    # scaled LP: κ = h ∘ x, |x| ≤ 1, rows of the limits normalised (numbers O(1))
+    Ah = (A / D[None, :]) * h[None, :]
+    nrm = np.linalg.norm(Ah, axis=1)
+    nrm = np.where(nrm > 0, nrm, 1.0)
+    x = cp.Variable(len(D))
     c = cp.Parameter(len(D))
-    prob = cp.Problem(cp.Maximize(c @ kap), [cp.abs(kap) <= h, (A / D[None, :]) @ kap <= b])
+    prob = cp.Problem(cp.Maximize(c @ x), [cp.abs(x) <= 1.0, (Ah / nrm[:, None]) @ x <= b / nrm])
     order = np.argsort(-ratio_box)
     best, best_k, best_x, best_ub = -1.0, int(order[0]), np.zeros(len(D)), 0.0
     for k in order[:max_rows]:
@@ -711,16 +721,19 @@ def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_bo
             break                          # box bound without the limits cannot beat best
         G = rows.G[k]
 
-        def support(th: float, G=G) -> tuple[float, np.ndarray]:
+        cs = max(float(np.abs(G).sum(axis=0) @ h), 1e-300)
+
+        def support(th: float, G=G, cs=cs) -> tuple[float, np.ndarray]:
             u = np.array([np.cos(th), np.sin(th)])
-            c.value = G.T @ u
+            c.value = (G.T @ u) * h / cs
             try:
                 prob.solve(solver=cp.CLARABEL)
             except cp.error.SolverError:
                 raise InaccurateError("worst case: LP support failed") from None
             if prob.status not in ("optimal", "optimal_inaccurate"):
                 raise InfeasibleError("worst case: the box with the linear limits is empty")
-            return float(prob.value), np.asarray(kap.value, float)
+            kv = np.asarray(x.value, float) * h
+            return float(prob.value) * cs, kv
 
         ths = list(np.linspace(0, 2 * np.pi, grid, endpoint=False))
         vals = [support(t) for t in ths]
@@ -765,7 +778,7 @@ def _ell_ratio(rows: Rows, X: np.ndarray) -> np.ndarray:
     return 0.5 * (a + c) + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
 
 
-def ellipsoid(mapset, req, *, tol: float = TOL, max_rounds: int = 60, batch: int = 200,
+def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: int = 100,
               initial_rows: int = 64) -> EllipsoidResult:
     """Max-volume centred ellipsoid {B u: ||u|| ≤ 1} inside the guaranteed set.
 
@@ -840,8 +853,11 @@ def ellipsoid(mapset, req, *, tol: float = TOL, max_rounds: int = 60, batch: int
     r = _ell_ratio(srows, Xv)
     lam = float(r.max())
     X_low = Xv / max(1.0, lam)
-    gm_up = float(np.exp(0.5 * np.sum(np.log(np.maximum(w, 1e-300))) / m))
-    gm_low = gm_up / np.sqrt(max(1.0, lam))
+    gm_sol = float(np.exp(0.5 * np.sum(np.log(np.maximum(w, 1e-300))) / m))
+    gm_low = gm_sol / np.sqrt(max(1.0, lam))
+    # the reduced problem is a relaxation; its dual objective bounds det(X)^{1/m} from above
+    gm_up = max(gm_sol, float(np.sqrt(max(-info.dual, 0.0)))) if info.dual is not None \
+        else gm_sol
     # back to κ: X_κ = C X C, C = diag(c)
     Xk = X_low * cl[:, None] * cl[None, :]
     wk, Uk = np.linalg.eigh(Xk)
