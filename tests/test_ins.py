@@ -7,6 +7,8 @@ kinematics, built here from analytic profiles), and central finite differences.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 
 import numpy as np
 import pytest
@@ -156,9 +158,15 @@ def manoeuvring_trajectory(lat_deg: float = 50.0, heading_deg: float = 20.0,
                       name=f"synthetic{kind}_lat{lat_deg:g}")
 
 
-def flight(kind: int, lat_deg: float, heading_deg: float) -> Trajectory:
-    """A manoeuvring 1-h flight: the project's generator when available, else the local one."""
-    return manoeuvring_trajectory(lat_deg, heading_deg, kind)
+def flight(seed: int, lat_deg: float, dt: float = 1.0) -> Trajectory:
+    """A manoeuvring 1-h flight: tolsynth.flights.generate_flight when available (seeded,
+    exact IMU, same flight at any dt <= 1), else the local generator above."""
+    if importlib.util.find_spec("tolsynth.flights") is not None:
+        flights = importlib.import_module("tolsynth.flights")
+        if hasattr(flights, "generate_flight"):
+            return flights.generate_flight(np.random.default_rng(seed), 3600.0, dt,
+                                           lat_deg=lat_deg, name=f"seed{seed}")
+    return manoeuvring_trajectory(lat_deg, 40.0 * seed, seed % 2, dt=dt)
 
 
 # ----------------------------------------------------------------------------------------
@@ -427,3 +435,84 @@ def test_batch_performance():
     elapsed = time.perf_counter() - t0
     assert r.lat.shape == (42, tr.n)
     assert elapsed < 30.0
+
+
+# ----------------------------------------------------------------------------------------
+# (c) THE KEY TEST: linear maps (tolsynth.maps) against finite differences of the INS
+# ----------------------------------------------------------------------------------------
+
+FTF_BOUND = 0.02      # ||FᵀF_lin − FᵀF_fd||_F / ||FᵀF_fd||_F at every epoch after 300 s
+SIGMA_BOUND = 0.01    # |σ₁_lin − σ₁_fd| / σ₁_fd
+
+
+def map_discrepancy(n_fd: np.ndarray, n_lin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-epoch relative differences of NᵀN (Frobenius) and of σ₁ (dimensionless maps)."""
+    g_fd = np.einsum("nim,nik->nmk", n_fd, n_fd)
+    g_lin = np.einsum("nim,nik->nmk", n_lin, n_lin)
+    ftf = np.linalg.norm(g_lin - g_fd, axis=(1, 2)) / np.linalg.norm(g_fd, axis=(1, 2))
+    s_fd = np.linalg.norm(n_fd, 2, axis=(1, 2))
+    s_lin = np.linalg.norm(n_lin, 2, axis=(1, 2))
+    return ftf, np.abs(s_lin - s_fd) / s_fd
+
+
+def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
+             ) -> dict[str, tuple[float, float, float, float]]:
+    """FD maps (on ``fd_traj`` sampled ``stride`` times finer, default ``tr``) vs the lead's
+    linear maps on ``tr`` (corrected and printed), epochs t > 300 s."""
+    maps = importlib.import_module("tolsynth.maps")
+    fd = ins.fd_maps(tr if fd_traj is None else fd_traj, MODEL, "ground")
+    n_fd, t_fd = fd.N[::stride], fd.t[::stride]
+    out = {}
+    for eq in ("corrected", "printed"):
+        lin = maps.compute_maps(tr, MODEL, "ground", equations=eq)
+        assert np.allclose(lin.t, t_fd)
+        sel = lin.t > 300.0
+        ftf, sig = map_discrepancy(n_fd[sel], lin.N[sel])
+        out[eq] = (ftf.max(), float(np.median(ftf)), sig.max(), float(np.median(sig)))
+    print(tr.name, {k: tuple(round(float(x), 4) for x in v) for k, v in out.items()})
+    return out
+
+
+needs_maps = pytest.mark.skipif(
+    importlib.util.find_spec("tolsynth.maps") is None
+    or not hasattr(importlib.import_module("tolsynth.maps"), "compute_maps"),
+    reason="tolsynth.maps.compute_maps not available yet")
+
+
+@needs_maps
+def test_linear_maps_match_nonlinear_ins_one_flight():
+    """One 1-h manoeuvring flight, dt = 1 s, FD of the 1-s INS (cubic IMU interpolation).
+    Measured (seed 2, 50°): corrected FᵀF max 1.06 % (median 0.31 %), σ₁ max 0.53 %;
+    printed FᵀF max 272 %, σ₁ max 87 %."""
+    res = _compare(flight(2, 50.0))
+    ftf_max, _, sig_max, _ = res["corrected"]
+    assert ftf_max <= FTF_BOUND
+    assert sig_max <= SIGMA_BOUND
+    ftf_p, _, sig_p, _ = res["printed"]
+    assert ftf_p > FTF_BOUND and sig_p > SIGMA_BOUND
+
+
+@pytest.mark.slow
+@needs_maps
+@pytest.mark.parametrize(("seed", "lat"), [(1, 20.0), (2, 50.0), (3, 65.0), (4, -35.0)])
+def test_linear_maps_match_nonlinear_ins_fine_ground_truth(seed, lat):
+    """Several flights; the FD ground truth flies the same flight sampled at 0.1 s
+    (its error-free drift is ~1 m/h instead of km/h at 1 s), maps at the 1-s epochs."""
+    tr1 = flight(seed, lat, 1.0)
+    tr10 = flight(seed, lat, 0.1)
+    assert np.abs(tr10.lat[::10] - tr1.lat).max() < 1e-9
+    res = _compare(tr1, tr10, stride=10)
+    ftf_max, _, sig_max, _ = res["corrected"]
+    assert ftf_max <= FTF_BOUND
+    assert sig_max <= SIGMA_BOUND
+    assert res["printed"][0] > FTF_BOUND
+
+
+@pytest.mark.slow
+@needs_maps
+@pytest.mark.parametrize("kind", [0, 1])
+def test_linear_maps_match_nonlinear_ins_local_kinematics(kind):
+    """Independent kinematics (this file's generator, 60° bank, climbs), 1-s epochs."""
+    res = _compare(manoeuvring_trajectory(50.0 - 30.0 * kind, 20.0 + 150.0 * kind, kind))
+    assert res["corrected"][0] <= FTF_BOUND and res["corrected"][2] <= SIGMA_BOUND
+    assert res["printed"][0] > FTF_BOUND

@@ -15,8 +15,13 @@ from tolsynth import earth, solve
 from tolsynth.errormodel import ErrorModel
 from tolsynth.errors import InfeasibleError, InputError, UnboundedError
 from tolsynth.maps import MapSet
-from tolsynth.requirements import (AttitudeTolerance, CircularTolerance, SquareTolerance,
-                                   VelocityTolerance, build_rows)
+from tolsynth.requirements import (
+    AttitudeTolerance,
+    CircularTolerance,
+    SquareTolerance,
+    VelocityTolerance,
+    build_rows,
+)
 from tolsynth.results import write_summary, write_tables
 
 R = 2000.0

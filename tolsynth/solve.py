@@ -463,7 +463,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
     info = None
     y_val = None
     t_solve = 0.0
-    for rnd in range(1, max_rounds + 1):
+    for rnd in range(1, max_rounds + 1):  # noqa: B007 (rounds reported)
         y = cp.Variable(nv, nonneg=True)
         hexpr = T @ y + h0
         cons = []
@@ -748,9 +748,9 @@ def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_bo
             th2, hv2 = np.roll(th, -1), np.roll(hv, -1)
             dth = np.mod(th2 - th, 2 * np.pi)
             det = np.sin(dth)
-            x = (hv * np.sin(th2) - hv2 * np.sin(th)) / det
-            yv = (hv2 * np.cos(th) - hv * np.cos(th2)) / det
-            vn = np.hypot(x, yv)
+            px = (hv * np.sin(th2) - hv2 * np.sin(th)) / det
+            py = (hv2 * np.cos(th) - hv * np.cos(th2)) / det
+            vn = np.hypot(px, py)
             j = int(np.argmax(vn))
             upper = float(vn[j])
             if upper - lower <= grid_tol * upper or upper <= best:

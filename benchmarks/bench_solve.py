@@ -1,0 +1,188 @@
+"""Benchmark of the guaranteed-set solvers at full scale.
+
+36 synthetic flights × 1 h, 1 s epochs, model standard21 (21 parameters), circular 2 km
+tolerance: ball, uniform box, log-volume boxes, square box, worst case, ellipsoid — total
+time, rounds, active epochs, peak memory — and the same box as ONE CVXPY problem with all
+cones on growing epoch subsets (until it fails or exceeds a time budget): the ratio is the
+point. Writes results/bench/solve.json.
+
+    /work/venv/bin/python benchmarks/bench_solve.py [--flights 36] [--oneshot-budget 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import platform
+import resource
+import time
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import cvxpy as cp
+import numpy as np
+
+from tolsynth import earth, solve
+from tolsynth.errormodel import ErrorModel
+from tolsynth.maps import MapSet
+from tolsynth.requirements import CircularTolerance, SquareTolerance, build_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def build_mapset(n_flights: int, duration_s: float, seed: int) -> tuple[MapSet, str]:
+    model = ErrorModel.named("standard21")
+    try:
+        flights = importlib.import_module("tolsynth.flights")
+        maps = importlib.import_module("tolsynth.maps")
+        trajs = flights.generate_set(n_flights, seed=seed, duration_s=duration_s)
+        return MapSet.stack(maps.compute_maps_many(trajs, model)), "flights.generate_set + maps"
+    except (ImportError, AttributeError) as exc:  # fall back: clearly labelled random maps
+        print(f"!! flights/maps unavailable ({exc}); using RANDOM maps")
+        rng = np.random.default_rng(seed)
+        n = int(duration_s) + 1
+        t = np.tile(np.arange(n, dtype=float), n_flights)
+        N = rng.normal(size=(len(t), 2, model.m)) * (t[:, None, None] / duration_s) * 3.0
+        F = N * earth.R_STAR * model.scale
+        return (MapSet(t, np.repeat(np.arange(n_flights), n), F, F * 1e-3,
+                       np.concatenate([F, F[:, :1]], 1) * 1e-7, model,
+                       tuple(f"random{i}" for i in range(n_flights))), "RANDOM maps (fallback)")
+
+
+def measure(fn, *args, **kw) -> tuple[object, dict]:
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    t0 = time.perf_counter()
+    res = fn(*args, **kw)
+    dt = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return res, {"time_s": dt, "peak_traced_mb": peak / 2 ** 20}
+
+
+def cert_dict(res) -> dict:
+    c = res.certificate
+    return {"rounds": c.rounds, "active_epochs": c.active_epochs, "active_cones": c.active_cones,
+            "n_rows": c.n_epochs, "gap": c.gap, "max_violation": c.max_violation,
+            "duality_gap": c.duality_gap, "guaranteed": c.guaranteed, "status": c.status}
+
+
+def one_shot_box(mapset: MapSet, req, n_rows: int, budget_s: float) -> dict:
+    """Uniform cube as ONE CVXPY problem with every cone of n_rows (strided) rows."""
+    rows = build_rows(mapset, req)
+    nz = np.flatnonzero(np.any(rows.G != 0, axis=(1, 2)))
+    sel = nz[np.linspace(0, len(nz) - 1, min(n_rows, len(nz))).astype(int)]
+    sub = rows.take(sel)
+    t_ref = 1.0 / sub.box_ratio(np.ones(rows.m))[0].max()      # closed form on the subset
+    y = cp.Variable(nonneg=True)
+    t0 = time.perf_counter()
+    cons = solve.box_cones(sub, np.ones(rows.m) * t_ref * y)
+    prob = cp.Problem(cp.Maximize(y), cons)
+    n_cones = int(sum(c.size for c in cons) // 3)
+    out = {"rows": int(len(sel)), "cones": n_cones}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prob.solve(solver=cp.CLARABEL, time_limit=budget_s)
+        out.update(status=prob.status, value=float(y.value) if y.value is not None else None)
+    except Exception as exc:  # noqa: BLE001 - we record the failure
+        out.update(status=f"failed: {type(exc).__name__}: {exc}"[:200], value=None)
+    out["time_s"] = time.perf_counter() - t0
+    out["rel_error_vs_closed_form"] = (abs(out["value"] - 1.0) if out["value"] is not None
+                                       else None)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--flights", type=int, default=36)
+    ap.add_argument("--duration", type=float, default=3600.0)
+    ap.add_argument("--seed", type=int, default=2025)
+    ap.add_argument("--oneshot-budget", type=float, default=120.0)
+    ap.add_argument("--skip-ellipsoid", action="store_true")
+    ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "solve.json"))
+    a = ap.parse_args()
+
+    t0 = time.perf_counter()
+    ms, source = build_mapset(a.flights, a.duration, a.seed)
+    t_maps = time.perf_counter() - t0
+    print(f"maps: {source}: {len(ms)} epochs × {ms.m} parameters, {len(ms.names)} trajectories "
+          f"in {t_maps:.1f} s")
+    req = CircularTolerance(2000.0, horizon_s=a.duration)
+    out: dict = {"source": source, "flights": a.flights, "duration_s": a.duration,
+                 "epochs": len(ms), "parameters": ms.m, "maps_time_s": t_maps,
+                 "machine": {"python": platform.python_version(), "cpus": 2,
+                             "cvxpy": cp.__version__}, "problems": {}}
+    spec = {"nu0": "0.01 deg/h", "df0": "50 ug", "Gamma_scale": "50 ppm",
+            "Gamma_misalignment": "10 arcsec", "Theta_scale": "50 ppm",
+            "Theta_misalignment": "10 arcsec"}
+    problems = [
+        ("ball", solve.ball, (ms, req), {}),
+        ("box_uniform", solve.box, (ms, req), {}),
+        ("box_logvolume", solve.box, (ms, req), {"objective": "logvolume"}),
+        ("box_logvolume_groups", solve.box, (ms, req),
+         {"objective": "logvolume", "groups": ["nu0", "df0"]}),
+        ("box_square_logvolume", solve.box, (ms, SquareTolerance(2000.0)),
+         {"objective": "logvolume"}),
+        ("worst_case_spec", solve.worst_case, (ms, req, spec), {}),
+    ]
+    if not a.skip_ellipsoid:
+        problems.append(("ellipsoid", solve.ellipsoid, (ms, req), {}))
+    results = {}
+    for name, fn, args, kw in problems:
+        res, meas = measure(fn, *args, **kw)
+        results[name] = res
+        rec = {**meas, **cert_dict(res)}
+        if name == "ball":
+            rec.update(radius=res.radius, radius_difference=res.radius_difference,
+                       trajectory=res.trajectory, time_s_epoch=res.time_s)
+        elif name.startswith("box"):
+            rec.update(objective_value=res.objective_value, objective_upper=res.objective_upper,
+                       uniform_closed_form=res.uniform_closed_form,
+                       halfwidth_nav=dict(zip(ms.model.names, map(float, res.halfwidth_nav),
+                                              strict=True)))
+        elif name == "worst_case_spec":
+            rec.update(max_error_m=res.max_error_m, trajectory=res.trajectory,
+                       time_s_epoch=res.time_s)
+        elif name == "ellipsoid":
+            rec.update(geo_mean_radius=res.geo_mean_radius, geo_mean_upper=res.geo_mean_upper)
+        out["problems"][name] = rec
+        print(f"{name:22s} {meas['time_s']:8.2f} s  peak {meas['peak_traced_mb']:7.1f} MB  "
+              f"rounds {rec['rounds']:3d}  active epochs {rec['active_epochs']:5d}  "
+              f"cones {rec['active_cones']:6d}  gap {rec['gap']:.2e}  "
+              f"viol {rec['max_violation']:.2e}  guaranteed {rec['guaranteed']}")
+    # ---- the same uniform box as ONE CVXPY problem -------------------------------------
+    total_rows = build_rows(ms, req).K
+    shots = []
+    cg_time = out["problems"]["box_uniform"]["time_s"]
+    for n in (250, 1000, 4000, 16000, 64000, total_rows):
+        rec = one_shot_box(ms, req, n, a.oneshot_budget)
+        shots.append(rec)
+        print(f"one-shot uniform box on {rec['rows']:7d} rows ({rec['cones']:8d} cones): "
+              f"{rec['status']} in {rec['time_s']:.1f} s")
+        if rec["status"] != "optimal" or rec["time_s"] > a.oneshot_budget:
+            break
+    out["one_shot_uniform_box"] = shots
+    largest_ok = [s for s in shots if s["status"] == "optimal"]
+    out["summary"] = {
+        "all_rows": total_rows,
+        "cones_all_rows": total_rows * ms.m,
+        "cg_uniform_box_time_s": cg_time,
+        "one_shot_largest_solved_rows": largest_ok[-1]["rows"] if largest_ok else 0,
+        "one_shot_largest_solved_time_s": largest_ok[-1]["time_s"] if largest_ok else None,
+        "one_shot_first_failure": next((s for s in shots if s["status"] != "optimal"), None),
+        "ratio_one_shot_over_cg_at_largest_solved": (largest_ok[-1]["time_s"] / cg_time
+                                                     if largest_ok else None),
+        "process_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "total_time_s": time.perf_counter() - t0,
+    }
+    print(json.dumps(out["summary"], indent=2, default=str))
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(out, indent=2, default=str))
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
