@@ -69,19 +69,31 @@ def cert_dict(res) -> dict:
             "duality_gap": c.duality_gap, "guaranteed": c.guaranteed, "status": c.status}
 
 
-def one_shot_box(mapset: MapSet, req, n_rows: int, budget_s: float) -> dict:
-    """Uniform cube as ONE CVXPY problem with every cone of n_rows (strided) rows."""
+def one_shot_box(mapset: MapSet, req, n_rows: int, budget_s: float,
+                 objective: str = "uniform") -> dict:
+    """The box as ONE CVXPY problem with every cone of n_rows (evenly strided) rows.
+
+    'uniform': maximise the cube scale; 'logvolume': maximise geo_mean of the half-widths
+    with the same default caps as :func:`tolsynth.solve.box` (10 × the cube).
+    """
     rows = build_rows(mapset, req)
     nz = np.flatnonzero(np.any(rows.G != 0, axis=(1, 2)))
     sel = nz[np.linspace(0, len(nz) - 1, min(n_rows, len(nz))).astype(int)]
     sub = rows.take(sel)
     t_ref = 1.0 / sub.box_ratio(np.ones(rows.m))[0].max()      # closed form on the subset
-    y = cp.Variable(nonneg=True)
     t0 = time.perf_counter()
-    cons = solve.box_cones(sub, np.ones(rows.m) * t_ref * y)
-    prob = cp.Problem(cp.Maximize(y), cons)
+    if objective == "uniform":
+        y = cp.Variable(nonneg=True)
+        cons = solve.box_cones(sub, np.ones(rows.m) * t_ref * y)
+        prob = cp.Problem(cp.Maximize(y), cons)
+    else:
+        t_all = 1.0 / rows.box_ratio(np.ones(rows.m))[0].max()
+        x = cp.Variable(rows.m, nonneg=True)
+        cons = solve.box_cones(sub, t_all * x) + [x <= 10.0]
+        prob = cp.Problem(cp.Maximize(cp.geo_mean(x)), cons)
+        y = cp.geo_mean(x)
     n_cones = int(sum(c.size for c in cons) // 3)
-    out = {"rows": int(len(sel)), "cones": n_cones}
+    out = {"objective": objective, "rows": int(len(sel)), "cones": n_cones}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -90,8 +102,9 @@ def one_shot_box(mapset: MapSet, req, n_rows: int, budget_s: float) -> dict:
     except Exception as exc:  # noqa: BLE001 - we record the failure
         out.update(status=f"failed: {type(exc).__name__}: {exc}"[:200], value=None)
     out["time_s"] = time.perf_counter() - t0
-    out["rel_error_vs_closed_form"] = (abs(out["value"] - 1.0) if out["value"] is not None
-                                       else None)
+    if objective == "uniform":
+        out["rel_error_vs_closed_form"] = (abs(out["value"] - 1.0) if out["value"] is not None
+                                           else None)
     return out
 
 
@@ -153,31 +166,34 @@ def main() -> None:
               f"rounds {rec['rounds']:3d}  active epochs {rec['active_epochs']:5d}  "
               f"cones {rec['active_cones']:6d}  gap {rec['gap']:.2e}  "
               f"viol {rec['max_violation']:.2e}  guaranteed {rec['guaranteed']}")
-    # ---- the same uniform box as ONE CVXPY problem -------------------------------------
+    # ---- the same boxes as ONE CVXPY problem ------------------------------------------
     total_rows = build_rows(ms, req).K
-    shots = []
-    cg_time = out["problems"]["box_uniform"]["time_s"]
-    for n in (250, 1000, 4000, 16000, 64000, total_rows):
-        rec = one_shot_box(ms, req, n, a.oneshot_budget)
-        shots.append(rec)
-        print(f"one-shot uniform box on {rec['rows']:7d} rows ({rec['cones']:8d} cones): "
-              f"{rec['status']} in {rec['time_s']:.1f} s")
-        if rec["status"] != "optimal" or rec["time_s"] > a.oneshot_budget:
-            break
-    out["one_shot_uniform_box"] = shots
-    largest_ok = [s for s in shots if s["status"] == "optimal"]
-    out["summary"] = {
-        "all_rows": total_rows,
-        "cones_all_rows": total_rows * ms.m,
-        "cg_uniform_box_time_s": cg_time,
-        "one_shot_largest_solved_rows": largest_ok[-1]["rows"] if largest_ok else 0,
-        "one_shot_largest_solved_time_s": largest_ok[-1]["time_s"] if largest_ok else None,
-        "one_shot_first_failure": next((s for s in shots if s["status"] != "optimal"), None),
-        "ratio_one_shot_over_cg_at_largest_solved": (largest_ok[-1]["time_s"] / cg_time
-                                                     if largest_ok else None),
-        "process_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "total_time_s": time.perf_counter() - t0,
-    }
+    out["summary"] = {"all_rows": total_rows, "cones_all_rows": total_rows * ms.m}
+    for objective in ("uniform", "logvolume"):
+        shots = []
+        cg_time = out["problems"][f"box_{objective}"]["time_s"]
+        for n in (250, 1000, 4000, 16000, 64000, total_rows):
+            n = min(n, total_rows)
+            rec = one_shot_box(ms, req, n, a.oneshot_budget, objective)
+            shots.append(rec)
+            print(f"one-shot {objective} box on {rec['rows']:7d} rows ({rec['cones']:8d} cones):"
+                  f" {rec['status']} in {rec['time_s']:.1f} s")
+            if rec["status"] != "optimal" or rec["time_s"] > a.oneshot_budget or n >= total_rows:
+                break
+        out[f"one_shot_{objective}_box"] = shots
+        ok = [s for s in shots if s["status"] == "optimal"]
+        out["summary"][objective] = {
+            "cg_time_s": cg_time,
+            "one_shot_largest_solved_rows": ok[-1]["rows"] if ok else 0,
+            "one_shot_largest_solved_cones": ok[-1]["cones"] if ok else 0,
+            "one_shot_largest_solved_time_s": ok[-1]["time_s"] if ok else None,
+            "one_shot_first_failure": next((s for s in shots if s["status"] != "optimal"), None),
+            "ratio_one_shot_over_cg_at_largest_solved": (ok[-1]["time_s"] / cg_time
+                                                         if ok else None),
+        }
+    out["summary"].update(
+        process_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        total_time_s=time.perf_counter() - t0)
     print(json.dumps(out["summary"], indent=2, default=str))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=2, default=str))

@@ -271,7 +271,7 @@ def test_schuler_foucault_midlatitude():
     assert np.all(np.abs(de) <= amp * ut + 1e-6 * amp)
     assert np.abs(dn - closed).max() < 0.01 * amp
     dtheta = np.stack([-dn / r_north, de / r_east, np.tan(lat) * de / r_east], -1)
-    assert np.abs(r.att_err[0] - dtheta).max() < 1e-4 * np.abs(dtheta).max()
+    assert np.abs(r.phi_err[0] - dtheta).max() < 1e-4 * np.abs(dtheta).max()
 
 
 def _psi_model_static(lat: float, alt: float, df_enu: np.ndarray, nu_enu: np.ndarray,
@@ -391,6 +391,19 @@ def test_ground_alignment_north_drift_equator_closed_form():
     assert np.abs(r.pos_err_enu[0, :, 1]).max() < 1e-4 * np.abs(closed).max()
 
 
+def test_initial_attitude_parameters():
+    """alpha0_1, alpha0_2, beta0_3 rotate the computed frame at t = 0 by (α₁, α₂, β₃)."""
+    model = ErrorModel.named("standard21+attitude0")
+    tr = static_trajectory(30.0, 10.0, duration=5.0)
+    z = np.zeros(model.m)
+    vals = np.array([10.0, -20.0, 30.0]) * DEG / 3600.0
+    for k, v in zip(("alpha0_1", "alpha0_2", "beta0_3"), vals, strict=True):
+        z[model.index(k)] = v
+    for alignment in ("none", "ground"):
+        r = ins.fly(tr, model, z, alignment)
+        assert np.allclose(r.phi_err[0, 0], vals, rtol=1e-6, atol=1e-12)
+
+
 # ----------------------------------------------------------------------------------------
 # finite differences
 # ----------------------------------------------------------------------------------------
@@ -419,11 +432,13 @@ def test_error_history_matches_fd_map():
     rng = np.random.default_rng(3)
     z = rng.standard_normal(MODEL.m) * 3 * ins.DEFAULT_KAPPA_STEP / MODEL.scale
     t, ce = ins.error_history(tr, MODEL, z, "ground")
-    # computed − true includes the error-free run's own drift r₀ (IMU interpolation)
-    r0 = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground").pos_err[0]
-    pred = np.linalg.norm(r0 + fd.F @ z, axis=-1)
+    pred = np.linalg.norm(fd.F @ z, axis=-1)
     assert t.shape == ce.shape == (tr.n,)
-    assert np.abs(ce - pred).max() < 1e-4 * np.linalg.norm(fd.F @ z, axis=-1).max()
+    assert np.abs(ce - pred).max() < 1e-4 * pred.max()
+    # raw computed − true includes the error-free run's own drift r₀ (IMU interpolation)
+    _, raw = ins.error_history(tr, MODEL, z, "ground", subtract_nominal=False)
+    r0 = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground").pos_err[0]
+    assert np.abs(raw - np.linalg.norm(r0 + fd.F @ z, axis=-1)).max() < 1e-4 * pred.max()
 
 
 def test_batch_performance():
@@ -445,16 +460,6 @@ FTF_BOUND = 0.02      # ||FᵀF_lin − FᵀF_fd||_F / ||FᵀF_fd||_F at every e
 SIGMA_BOUND = 0.01    # |σ₁_lin − σ₁_fd| / σ₁_fd
 
 
-def map_discrepancy(n_fd: np.ndarray, n_lin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-epoch relative differences of NᵀN (Frobenius) and of σ₁ (dimensionless maps)."""
-    g_fd = np.einsum("nim,nik->nmk", n_fd, n_fd)
-    g_lin = np.einsum("nim,nik->nmk", n_lin, n_lin)
-    ftf = np.linalg.norm(g_lin - g_fd, axis=(1, 2)) / np.linalg.norm(g_fd, axis=(1, 2))
-    s_fd = np.linalg.norm(n_fd, 2, axis=(1, 2))
-    s_lin = np.linalg.norm(n_lin, 2, axis=(1, 2))
-    return ftf, np.abs(s_lin - s_fd) / s_fd
-
-
 def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
              ) -> dict[str, tuple[float, float, float, float]]:
     """FD maps (on ``fd_traj`` sampled ``stride`` times finer, default ``tr``) vs the lead's
@@ -467,8 +472,12 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
         lin = maps.compute_maps(tr, MODEL, "ground", equations=eq)
         assert np.allclose(lin.t, t_fd)
         sel = lin.t > 300.0
-        ftf, sig = map_discrepancy(n_fd[sel], lin.N[sel])
+        ftf, sig = ins.map_discrepancy(n_fd[sel], lin.N[sel])
         out[eq] = (ftf.max(), float(np.median(ftf)), sig.max(), float(np.median(sig)))
+        # attitude maps (α₁, α₂, β₃), dimensionless columns, relative Frobenius per row
+        a_fd, a_lin = (x[sel] / MODEL.scale for x in (fd.A[::stride], lin.A))
+        out[eq + "_A"] = tuple(float(np.linalg.norm(a_lin[:, k] - a_fd[:, k])
+                                     / np.linalg.norm(a_fd[:, k])) for k in range(3))
     print(tr.name, {k: tuple(round(float(x), 4) for x in v) for k, v in out.items()})
     return out
 
@@ -488,6 +497,7 @@ def test_linear_maps_match_nonlinear_ins_one_flight():
     ftf_max, _, sig_max, _ = res["corrected"]
     assert ftf_max <= FTF_BOUND
     assert sig_max <= SIGMA_BOUND
+    assert max(res["corrected_A"]) < 0.02
     ftf_p, _, sig_p, _ = res["printed"]
     assert ftf_p > FTF_BOUND and sig_p > SIGMA_BOUND
 

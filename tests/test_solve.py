@@ -121,6 +121,9 @@ def test_uniform_box_closed_form_vs_brute_force() -> None:
     assert c.duality_gap <= 1e-6
     # Clarabel's primal objective is the scaled uniform factor (−1 at the optimum)
     assert -c.primal_objective == pytest.approx(1.0, rel=1e-6)
+    assert abs(res.summary()["uniform_relative_difference"]) <= 1e-6
+    fast = solve.box(ms, CircularTolerance(R), cross_check=False)
+    assert fast.scale_t == res.uniform_closed_form and fast.certificate.guaranteed
 
 
 def test_uniform_box_with_shape() -> None:

@@ -26,6 +26,10 @@ def test_max_norm_matches_brute_force(m: int) -> None:
     assert np.all(np.abs(np.abs(verts) - h) <= 1e-15)
     np.testing.assert_allclose(np.linalg.norm(np.einsum("erm,em->er", N, verts), axis=1), vals,
                                rtol=1e-13)
+    pv, pverts = zonotope.max_norm_box_patterns(N, h)           # O(m²) sign-pattern route
+    np.testing.assert_allclose(pv, ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(np.einsum("erm,em->er", N, pverts), axis=1), ref,
+                               rtol=1e-13)
 
 
 def test_degenerate_matrices() -> None:
@@ -41,8 +45,11 @@ def test_degenerate_matrices() -> None:
         np.r_[rng.normal(size=(1, m)), np.zeros((1, m))],            # one row only
     ]
     N = np.stack(cases)
-    vals, _ = zonotope.max_norm_box(N, h)
+    vals, verts = zonotope.max_norm_box(N, h)
     np.testing.assert_allclose(vals, _brute_all(N, h), rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(np.linalg.norm(np.einsum("erm,em->er", N, verts), axis=1), vals,
+                               rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(zonotope.max_norm_box_patterns(N, h)[0], vals, rtol=1e-13)
     assert vals[0] == 0.0
 
 
@@ -95,3 +102,4 @@ def test_property_brute_force(m: int, seed: int) -> None:
     ref, _ = zonotope.brute_force_max_norm(N, h)
     assert abs(v - ref) <= 1e-12 * max(ref, 1.0)
     assert abs(np.linalg.norm(N @ x) - v) <= 1e-12 * max(ref, 1.0)
+    assert abs(zonotope.max_norm_box_patterns(N, h)[0] - ref) <= 1e-12 * max(ref, 1.0)

@@ -20,10 +20,20 @@ Mechanisation (ENU navigation frame, WGS-84 via :mod:`tolsynth.earth`), per run:
 
 with u the Earth rate and Ω the transport rate (both in ENU). The vertical channel is
 AIDED: h and V_U are taken from the trajectory (the paper assumes zero vertical-channel
-errors), so only V_E, V_N are integrated. Classical RK4 between trajectory epochs with the
-IMU samples (instantaneous values at the epochs) interpolated linearly, optionally with
+errors), so only V_E, V_N are integrated. Classical RK4 between trajectory epochs, the
+IMU samples (instantaneous values at the epochs) interpolated in between, optionally with
 ``substeps`` RK4 steps per interval; C is re-orthonormalised after each step. All K runs
 of a batch z (K, m) are integrated together (one Python loop over epochs).
+
+Interpolation: ``interp='cubic'`` (default; Lagrange through 4 neighbouring samples, error
+O(Δt⁴)) or ``'linear'`` (O(Δt²)). With 1-s samples of a manoeuvring flight the
+interpolation error of the body rates during roll-in/out (coning-like, not cancelled over a
+ramp) dominates the error-free drift: on tolsynth.flights 1-h flights it is 0.9–18 km with
+cubic and 60–165 km with linear interpolation, versus 0.5–1.2 m for the same flights sampled
+at 0.1 s. For finite-difference maps this is a common-mode error (it moves the point of
+linearisation): FD maps from the 1-s cubic INS agree with those from a 0.1-s INS to ≲ 1 %
+in FᵀF, the linear interpolation ones only to 5–9 %. Prefer finely sampled trajectories for
+ground truth.
 
 Alignment: ``'ground'`` = self-alignment at rest at t = 0 from the corrupted sensors by
 TRIAD (up = f'/|f'|, north along the horizontal part of ω', east = north × up); to first
@@ -38,11 +48,17 @@ Error conventions of :class:`FlightResult` (computed − true):
   (exact via ECEF, :func:`earth.horizontal_offset_enu`) and in model-frame axes
   (ENU rotated by the trajectory's wander angle, ``traj.enu_to_model()``);
 * velocity error: ΔV = V_computed − V_true, horizontal, model-frame axes;
-* attitude error φ: rotation vector of the INS's computed navigation frame relative to the
-  true ENU frame, C_true C_computedᵀ ≈ I + [φ×], in model-frame axes. At ground alignment
-  φ = (α₁, α₂, β₃)(0) of the paper (1.4): a bias Δf₁ tilts the computed vertical by
-  α₂ = Δf₁/g about axis 2. (φ is the total attitude error, i.e. the error of the INS's
-  heading/pitch/roll outputs; it is not re-referenced to the computed position.)
+* total attitude error φ (``phi_err``): rotation vector of the INS's computed navigation
+  frame relative to the true ENU frame, C_true C_computedᵀ ≈ I + [φ×], in model-frame
+  axes — the error of the INS's heading/pitch/roll outputs. A bias Δf₁ at ground alignment
+  tilts the computed vertical by α₂ = Δf₁/g about axis 2.
+* the paper's (α₁, α₂, β₃) (``att_err``, comparable with :class:`tolsynth.maps.Maps` ``A``):
+  α₁, α₂ = φ₁, φ₂ and β₃ = φ₃ − tg φ Δr_E/(R_N + h), the azimuth error relative to the
+  geographic frame at the computed position (meridian convergence removed). Checked
+  against the linear maps: after this correction A agrees to 5e-5 (φ₃ itself differs by 6%).
+* the velocity error ΔV compares components: computed (in the ENU frame at the computed
+  position) − true. It differs from δV + β₃ × V' (paper) by the same meridian-convergence
+  rotation, tg φ Δr_E/(R_N + h) × V'.
 """
 
 from __future__ import annotations
@@ -76,8 +92,8 @@ class FlightResult:
     ``v_enu`` (K, n, 3) m/s (V_U aided); ``c_body_to_enu`` (K, n, 3, 3) computed attitude;
     ``pos_err_enu`` (K, n, 2) m and ``pos_err`` (K, n, 2) m in model-frame axes;
     ``circular_error`` (K, n) m; ``vel_err`` (K, n, 2) m/s model axes; ``att_err`` (K, n, 3)
-    rad model axes (α₁, α₂, β₃-like total attitude error φ, see module docstring);
-    ``z`` (K, m) SI.
+    rad: the paper's (α₁, α₂, β₃); ``phi_err`` (K, n, 3) rad: total attitude error φ in
+    model axes (see module docstring); ``z`` (K, m) SI.
     """
 
     time: np.ndarray
@@ -91,6 +107,7 @@ class FlightResult:
     circular_error: np.ndarray
     vel_err: np.ndarray
     att_err: np.ndarray
+    phi_err: np.ndarray
     z: np.ndarray
     model: ErrorModel
     trajectory: str = "trajectory"
@@ -111,13 +128,15 @@ class FDMaps:
 
     ``t`` (n,) s; ``F`` (n, 2, m) position error [m per SI unit], model-frame axes;
     ``V`` (n, 2, m) velocity error ΔV [m/s per SI unit]; ``A`` (n, 3, m) total attitude
-    error φ [rad per SI unit] (module docstring); ``N`` = F D⁻¹ / R* (paper 3.2).
+    errors (α₁, α₂, β₃) of the paper [rad per SI unit]; ``PHI`` (n, 3, m) total attitude
+    error φ (module docstring); ``N`` = F D⁻¹ / R* (paper 3.2).
     """
 
     t: np.ndarray
     F: np.ndarray
     V: np.ndarray
     A: np.ndarray
+    PHI: np.ndarray
     model: ErrorModel
     trajectory: str = "trajectory"
     options: dict = field(default_factory=dict)
@@ -235,8 +254,8 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
     """Fly the trajectory with a strapdown INS whose sensors carry the constant errors z.
 
     ``z`` SI, shape (m,) or (K, m) (K runs integrated together); the result always has a
-    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'linear' (default)
-    or 'cubic' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
+    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'cubic' (default)
+    or 'linear' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
     See the module docstring for the equations and error conventions.
     """
     if interp not in INTERPOLATIONS:
@@ -324,23 +343,35 @@ def _result(traj: Trajectory, model: ErrorModel, zb: np.ndarray, lat: np.ndarray
     anti = 0.5 * (m_rel - np.swapaxes(m_rel, -1, -2))
     phi_enu = np.stack([anti[..., 2, 1], anti[..., 0, 2], anti[..., 1, 0]], axis=-1)
     att_model = np.einsum("nij,knj->kni", traj.enu_to_model(), phi_enu)
+    r_east, _ = earth.principal_radii(traj.lat, traj.alt)
+    paper = att_model.copy()
+    paper[..., 2] -= np.tan(traj.lat) / r_east * pos_enu[..., 0]
     return FlightResult(
         time=traj.time - traj.time[0], lat=lat, lon=lon, alt=traj.alt.copy(), v_enu=v_enu,
         c_body_to_enu=c, pos_err_enu=pos_enu, pos_err=pos_model,
-        circular_error=np.linalg.norm(pos_enu, axis=-1), vel_err=vel_model, att_err=att_model,
+        circular_error=np.linalg.norm(pos_enu, axis=-1), vel_err=vel_model, att_err=paper,
+        phi_err=att_model,
         z=zb, model=model, trajectory=traj.name, options=options)
 
 
 def error_history(traj: Trajectory, model: ErrorModel, z: np.ndarray,
-                  alignment: str = "ground", substeps: int = 1, interp: str = "cubic"
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  alignment: str = "ground", substeps: int = 1, interp: str = "cubic",
+                  subtract_nominal: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Fly one error combination z (m,) SI: ``(t (n,) s, circular error (n,) m)``.
 
-    For a batch z (K, m) the circular error has shape (K, n).
+    For a batch z (K, m) the circular error has shape (K, n). ``subtract_nominal`` (default)
+    flies z = 0 in the same batch and returns ||Δr(z) − Δr(0)||: the error caused by the
+    instrument errors alone, without the error-free run's own drift from interpolating
+    coarse IMU samples (km per hour on 1-s manoeuvring flights, see the module docstring).
+    ``False`` returns the raw computed − true circular error.
     """
-    res = fly(traj, model, z, alignment, substeps, interp)
-    ce = res.circular_error
-    return res.time, (ce[0] if np.ndim(z) == 1 else ce)
+    zb = _as_batch(model, z)
+    if subtract_nominal:
+        res = fly(traj, model, np.vstack([zb, np.zeros(model.m)]), alignment, substeps, interp)
+        ce = np.linalg.norm(res.pos_err_enu[:-1] - res.pos_err_enu[-1:], axis=-1)
+    else:
+        ce = fly(traj, model, zb, alignment, substeps, interp).circular_error
+    return traj.time - traj.time[0], (ce[0] if np.ndim(z) == 1 else ce)
 
 
 def fd_steps(model: ErrorModel, rel_step: float | np.ndarray | None = None) -> np.ndarray:
@@ -363,8 +394,8 @@ def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
 
     All 2m runs (z = ±δ_j e_j) are flown in ONE vectorised batch. Returns
     :class:`FDMaps` with ``F`` (n, 2, m) m per SI unit (model-frame axes),
-    ``V`` (n, 2, m) true velocity error ΔV per SI unit, ``A`` (n, 3, m) total attitude
-    error φ per SI unit (see module docstring).
+    ``V`` (n, 2, m) velocity error ΔV per SI unit, ``A`` (n, 3, m) the paper's attitude
+    errors (α₁, α₂, β₃), ``PHI`` (n, 3, m) total attitude error φ (see module docstring).
     """
     m = model.m
     h = fd_steps(model, rel_step)
@@ -375,9 +406,10 @@ def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
     def diff(x: np.ndarray) -> np.ndarray:                   # (2m, n, d) → (n, d, m)
         return np.moveaxis((x[:m] - x[m:]), 0, -1) / den
 
-    return FDMaps(res.time, diff(res.pos_err), diff(res.vel_err), diff(res.att_err), model,
-                traj.name, {"alignment": alignment, "substeps": substeps, "interp": interp,
-                            "method": "fd", "steps_si": h})
+    return FDMaps(res.time, diff(res.pos_err), diff(res.vel_err), diff(res.att_err),
+                  diff(res.phi_err), model, traj.name,
+                  {"alignment": alignment, "substeps": substeps, "interp": interp,
+                   "method": "fd", "steps_si": h})
 
 
 def finite_difference_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
@@ -386,3 +418,18 @@ def finite_difference_maps(traj: Trajectory, model: ErrorModel, alignment: str =
     """F (n, 2, m): position-error maps [m per SI unit], model-frame axes, by central
     differences of the nonlinear INS (see :func:`fd_maps` for V and A as well)."""
     return fd_maps(traj, model, alignment, rel_step, substeps, interp).F
+
+
+def map_discrepancy(n_ref: np.ndarray, n_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-epoch relative differences of two map stacks (n, 2, m), rotation invariant.
+
+    Returns ``(ftf, sigma)``, each (n,): ||FᵀF_other − FᵀF_ref||_F / ||FᵀF_ref||_F and
+    |σ₁_other − σ₁_ref| / σ₁_ref. Use dimensionless maps N so that all parameters weigh
+    as in the paper's κ-space (FᵀF in SI would be dominated by the gyro columns).
+    """
+    g_ref = np.einsum("nim,nik->nmk", n_ref, n_ref)
+    g_oth = np.einsum("nim,nik->nmk", n_other, n_other)
+    ftf = np.linalg.norm(g_oth - g_ref, axis=(1, 2)) / np.linalg.norm(g_ref, axis=(1, 2))
+    s_ref = np.linalg.norm(n_ref, 2, axis=(1, 2))
+    s_oth = np.linalg.norm(n_other, 2, axis=(1, 2))
+    return ftf, np.abs(s_oth - s_ref) / s_ref

@@ -22,12 +22,15 @@ class Maps:
     (dimensionless, paper 3.2); ``V`` (n, 2, m) velocity error (computed − true, model axes)
     [m/s per unit]; ``A`` (n, 3, m) attitude errors (α₁, α₂, β₃) [rad per unit].
     ``states`` (n, r, m) holds rows of y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃) (r = 7, or 2
-    when only positions were kept); F, V, A are views/derived from it.
+    when only positions were kept); F, V, A are views/derived from it. ``v_model`` (n, 3)
+    is V' and ``convergence`` (n, 2) the row c with φ₃ = β₃ + c·Δr, the azimuth error of
+    the computed frame (meridian convergence of a position error: tg φ Δr_E / (R_E + h)).
     """
 
     t: np.ndarray
     states: np.ndarray
     v_model: np.ndarray
+    convergence: np.ndarray
     model: ErrorModel
     trajectory: str = "trajectory"
     options: dict = field(default_factory=dict)
@@ -47,10 +50,12 @@ class Maps:
 
     @property
     def V(self) -> np.ndarray:
+        """Velocity error ΔV = δV + φ₃ × V' (computed − true, model axes), (n, 2, m)."""
         self._full("velocity")
         y, v = self.states, self.v_model
-        return np.stack([y[:, 2] + v[:, 1, None] * y[:, 6],
-                         y[:, 3] - v[:, 0, None] * y[:, 6]], axis=1)
+        phi3 = y[:, 6] + np.einsum("nr,nrm->nm", self.convergence, y[:, 0:2])
+        return np.stack([y[:, 2] + v[:, 1, None] * phi3,
+                         y[:, 3] - v[:, 0, None] * phi3], axis=1)
 
     @property
     def A(self) -> np.ndarray:
@@ -169,6 +174,8 @@ def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
         # curvature of the model axes' normal sections (diagonal of the rotated tensor)
         "k1": ce**2 / r_east + se**2 / r_north,
         "k2": se**2 / r_east + ce**2 / r_north,
+        # φ₃ − β₃ = tg φ Δr_E / (R_E + h), Δr_E = cos ε Δr₁ − sin ε Δr₂
+        "conv": (np.tan(traj.lat) / r_east)[:, None] * np.stack([ce, -se], axis=-1),
         "f_body": traj.f_body, "omega_body": traj.omega_body,
     }
 
@@ -369,6 +376,7 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
             bar.update(stop - start)
     if bar is not None:
         bar.close()
-    return [Maps(t.time - t.time[0], states[: t.n, k], kin["v"][: t.n, k], model, t.name,
+    return [Maps(t.time - t.time[0], states[: t.n, k], kin["v"][: t.n, k],
+                 kin["conv"][: t.n, k], model, t.name,
                  {"alignment": alignment, "step": step, "equations": equations})
             for k, t in enumerate(trajs)]

@@ -130,7 +130,7 @@ class BallResult(_Result):
                 "worst_point_si": _si_dict(self.mapset.model, self.tangent_kappa),
                 "worst_point_dimensionless": [_f(v) for v in self.tangent_kappa],
                 "trajectory": self.trajectory, "time_s": _f(self.time_s),
-                "per_trajectory": {k: {kk: (_f(vv) if not isinstance(vv, str) else vv)
+                "per_trajectory": {k: {kk: (int(vv) if kk == "epoch" else _f(vv))
                                        for kk, vv in v.items()}
                                    for k, v in self.per_trajectory.items()},
                 "certificate": self.certificate.to_dict()}
@@ -191,6 +191,9 @@ class BoxResult(_Result):
                 "objective_value": _f(self.objective_value),
                 "objective_upper": _f(self.objective_upper),
                 "uniform_closed_form": _f(self.uniform_closed_form),
+                "uniform_relative_difference": (
+                    _f((self.scale_t - self.uniform_closed_form) / self.uniform_closed_form)
+                    if self.uniform_closed_form and self.scale_t is not None else None),
                 "scale_t": _f(self.scale_t),
                 "gap": _f(c.gap), "max_violation": _f(c.max_violation),
                 "guaranteed": bool(c.guaranteed),

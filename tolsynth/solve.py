@@ -372,7 +372,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
             raise UnboundedError("box: the shape's parameters never influence the constrained "
                                  "error, the uniform scale is unbounded")
     t_cube = None
-    cube_r, _ = _check_rows(rows, np.where(free, 1.0, 0.0))
+    cube_r = wr if shape is None else _check_rows(rows, np.where(free, 1.0, 0.0))[0]
     t_cube = 1.0 / cube_r.max() if cube_r.max() > 0 else np.inf
     # caps and floors (κ)
     cap = np.full(m, np.inf)
@@ -445,13 +445,35 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
     closed = None
     if objective == "uniform" and not fixed_si:
         closed = float(min(1.0, vcap[0])) * sig[0]
+    if closed is not None and np.any(closed * w < floor * (1 - 1e-12)):
+        i = int(np.argmax(floor - closed * w))
+        raise InfeasibleError(f"box: the uniform box cannot reach the floor of "
+                              f"'{model.names[i]}' ({floor[i] / D[i]:.4g} SI)")
+    if closed is not None and not cross_check:            # closed form only, exact check
+        h_c = closed * w + h0
+        rc, _ = _check_rows(rows, h_c)
+        kc = int(np.argmax(rc))
+        tr, tsec, _ = _where(rows, mapset, kc)
+        mv = float(rc.max() - 1.0)
+        cert = Certificate(status="closed form", gap=0.0, max_violation=mv, rounds=0,
+                           n_epochs=rows.K, guaranteed=bool(mv <= 1e-12),
+                           timings={"total_s": time.perf_counter() - t0})
+        return BoxResult(halfwidth_kappa=h_c, upper_kappa=h_c, objective=objective,
+                         objective_value=closed, objective_upper=closed,
+                         uniform_closed_form=closed, scale_t=closed, certificate=cert,
+                         worst_trajectory=tr, worst_time_s=tsec, mapset=mapset,
+                         requirement=req, options={"shape": shape, "caps": caps, "tol": tol,
+                                                   "t_cube": float(t_cube)})
     # ---- constraint generation ---------------------------------------------------------
     y_guess = np.minimum(np.where(np.isfinite(ub), ub, 1.0), 1.0)
     if objective == "logvolume":
         y_guess = np.minimum(np.full(nv, 1.0), ub) * 0.0 + np.minimum(
             ub, (t_cube if np.isfinite(t_cube) else 1.0) / np.max(T, axis=0))
     h_guess = T @ y_guess + h0
-    r_all, _ = _check_rows(rows, h_guess)
+    if objective == "uniform" and not fixed_si:
+        r_all = wr * (sig[0] * y_guess[0])          # homogeneous: no second full check
+    else:
+        r_all, _ = _check_rows(rows, h_guess)
     cuts = _Cuts(m)
     lin_cut = []
     init = _pick(rows, mapset, r_all, nz, initial_rows)
@@ -511,8 +533,7 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
             break
     t1 = time.perf_counter()
     # ---- exact feasible lower bound ------------------------------------------------------
-    y_up = y_val.copy()
-    ratio, verts = _check_rows(rows, T @ y_up + h0)
+    y_up = y_val.copy()                   # ratio: full exact check of the last round
     if not fixed_si:
         alpha = 1.0 / max(1.0, float(ratio.max()))
     else:
@@ -568,8 +589,6 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
         timings={"total_s": time.perf_counter() - t0, "solver_s": t_solve,
                  "generation_s": t1 - t0 - t_solve})
     scale_t = lowv if objective == "uniform" else None
-    if objective == "uniform" and closed is not None and not cross_check:
-        scale_t = closed
     return BoxResult(
         halfwidth_kappa=h_low, upper_kappa=T @ y_up + h0, objective=objective,
         objective_value=lowv, objective_upper=up, uniform_closed_form=closed, scale_t=scale_t,
@@ -817,9 +836,10 @@ def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: in
     info = None
     t_solve = 0.0
     history = []
+    L = np.eye(m)              # preconditioner: X = L Y Lᵀ with L from the previous round
     for rnd in range(1, max_rounds + 1):  # noqa: B007
-        X = cp.Variable((m, m), PSD=True)
-        Ga = Gs[active]
+        X = cp.Variable((m, m), PSD=True)      # this is Y in the preconditioned coordinates
+        Ga = Gs[active] @ L
         g1, g2 = Ga[:, 0, :], Ga[:, 1, :]
         Q11 = g1[:, iu[0]] * g1[:, iu[1]] * mult
         Q22 = g2[:, iu[0]] * g2[:, iu[1]] * mult
@@ -838,7 +858,8 @@ def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: in
         info = solve_clarabel(prob, "ellipsoid", tol_gap_abs=1e-9, tol_gap_rel=1e-9,
                               tol_feas=1e-9)
         t_solve += time.perf_counter() - ts
-        Xv = np.asarray(X.value, float)
+        Yv = np.asarray(X.value, float)
+        Xv = L @ (0.5 * (Yv + Yv.T)) @ L.T
         Xv = 0.5 * (Xv + Xv.T)
         r = _ell_ratio(srows, Xv)
         history.append(float(r.max() - 1.0))
@@ -847,6 +868,8 @@ def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: in
         if len(bad) == 0:
             break
         active = np.union1d(active, _pick(rows, mapset, r, bad, batch))
+        wv, Uv = np.linalg.eigh(Xv)
+        L = Uv * np.sqrt(np.maximum(wv, 1e-12 * wv.max()))
     w, U = np.linalg.eigh(Xv)
     w = np.maximum(w, 0.0)
     Xv = (U * w) @ U.T
@@ -855,11 +878,17 @@ def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: in
     X_low = Xv / max(1.0, lam)
     gm_sol = float(np.exp(0.5 * np.sum(np.log(np.maximum(w, 1e-300))) / m))
     gm_low = gm_sol / np.sqrt(max(1.0, lam))
-    # the reduced problem is a relaxation; its dual objective bounds det(X)^{1/m} from above
-    gm_up = max(gm_sol, float(np.sqrt(max(-info.dual, 0.0)))) if info.dual is not None \
-        else gm_sol
+    # the reduced problem is a relaxation; its dual objective bounds det(Y)^{1/m} from above
+    # (det X = det(L)² det Y for the last round's preconditioner L)
+    ldet = float(2.0 * np.sum(np.log(np.abs(np.diag(np.linalg.qr(L)[1])))) / m)
+    gm_up = max(gm_sol, float(np.sqrt(max(-info.dual, 0.0) * np.exp(ldet)))) \
+        if info.dual is not None else gm_sol
     # back to κ: X_κ = C X C, C = diag(c)
     Xk = X_low * cl[:, None] * cl[None, :]
+    lam_k = float(_ell_ratio(rows, Xk).max())      # re-check in κ (rounding of the rescaling)
+    if lam_k > 1.0:
+        Xk = Xk / lam_k
+        gm_low /= np.sqrt(lam_k)
     wk, Uk = np.linalg.eigh(Xk)
     sa = np.sqrt(np.maximum(wk, 0.0))
     maxviol = float(np.sqrt(_ell_ratio(rows, Xk).max()) - 1.0)
@@ -935,6 +964,7 @@ def sample_set(mapset, req, n: int, rng: np.random.Generator, box: np.ndarray | 
     X = rng.uniform(-1.0, 1.0, size=(n, m)) * box
     nzr = np.flatnonzero(np.any(rows.G != 0, axis=(1, 2)))
     Gf = rows.G[nzr].reshape(-1, m)                               # (2K, m)
+    chunk = max(1, min(chunk, int(4e6 // max(len(Gf), 1))))       # bounded memory
     ratio = np.empty(n)
     for a in range(0, n, chunk):
         Y = (X[a:a + chunk] @ Gf.T).reshape(-1, len(nzr), 2)

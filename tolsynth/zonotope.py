@@ -70,6 +70,11 @@ def max_norm_box(N: np.ndarray, h: np.ndarray, *, with_vertex: bool = True
 
     ``N`` (2, m) or (E, 2, m); ``h`` (m,) or (E, m) non-negative half-widths.
     Returns (values (E,) or scalar, vertices (E, m) or (m,) — None if not asked).
+
+    O(m log m) per epoch: the generators g_j = h_j N_j are flipped into the upper half-plane
+    (g'_j = ±g_j, angle in [0, π)) and sorted by angle; the boundary vertices of the zonotope
+    are then v_k = −Σ g' + 2 Σ_{i<k} g'_(i), k = 0 … m, and their negatives — the same
+    vertices as the sign patterns of :func:`sign_patterns` (tested against both).
     """
     Ns, single = _stack(N)
     E, _, m = Ns.shape
@@ -77,18 +82,50 @@ def max_norm_box(N: np.ndarray, h: np.ndarray, *, with_vertex: bool = True
     hE = np.broadcast_to(h, (E, m))
     vals = np.empty(E)
     verts = np.empty((E, m)) if with_vertex else None
+    step = CHUNK * 8
+    for a in range(0, E, step):
+        b = min(E, a + step)
+        c = b - a
+        g = Ns[a:b] * hE[a:b, None, :]                          # (c, 2, m)
+        ang = np.arctan2(g[:, 1, :], g[:, 0, :])
+        flip = (ang < 0.0) | (ang >= np.pi)
+        sgn = np.where(flip, -1.0, 1.0)
+        gp = g * sgn[:, None, :]
+        order = np.argsort(np.where(flip, ang + np.pi, ang) % np.pi, axis=1)
+        gs = np.take_along_axis(gp, order[:, None, :], axis=2)  # sorted by angle
+        cs = np.concatenate([np.zeros((c, 2, 1)), np.cumsum(gs, axis=2)], axis=2)
+        v = 2.0 * cs - cs[:, :, -1:]                            # (c, 2, m+1)
+        nrm = np.einsum("crk,crk->ck", v, v)
+        k = np.argmax(nrm, axis=1)
+        vals[a:b] = np.sqrt(nrm[np.arange(c), k])
+        if verts is not None:
+            rank = np.empty_like(order)
+            np.put_along_axis(rank, order, np.arange(m)[None, :].repeat(c, 0), axis=1)
+            s = np.where(rank < k[:, None], 1.0, -1.0) * sgn
+            verts[a:b] = s * hE[a:b]
+    if single:
+        return vals[0], (verts[0] if verts is not None else None)
+    return vals, verts
+
+
+def max_norm_box_patterns(N: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Same as :func:`max_norm_box` via the m sign patterns (O(m²) per epoch; reference)."""
+    Ns, single = _stack(N)
+    E, _, m = Ns.shape
+    hE = np.broadcast_to(np.asarray(h, dtype=float), (E, m))
+    vals = np.empty(E)
+    verts = np.empty((E, m))
     for a in range(0, E, CHUNK):
         b = min(E, a + CHUNK)
         s = _patterns(Ns[a:b])                                 # (c, m, m)
-        G = Ns[a:b] * hE[a:b, None, :]                         # (c, 2, m) generators
-        y = np.einsum("ckj,crj->ckr", s.astype(float), G)       # (c, m, 2) vertices
+        G = Ns[a:b] * hE[a:b, None, :]
+        y = np.einsum("ckj,crj->ckr", s.astype(float), G)
         nrm = np.einsum("ckr,ckr->ck", y, y)
         k = np.argmax(nrm, axis=1)
         vals[a:b] = np.sqrt(nrm[np.arange(b - a), k])
-        if verts is not None:
-            verts[a:b] = s[np.arange(b - a), k] * hE[a:b]
+        verts[a:b] = s[np.arange(b - a), k] * hE[a:b]
     if single:
-        return vals[0], (verts[0] if verts is not None else None)
+        return vals[0], verts[0]
     return vals, verts
 
 
