@@ -478,6 +478,9 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
         a_fd, a_lin = (x[sel] / MODEL.scale for x in (fd.A[::stride], lin.A))
         out[eq + "_A"] = tuple(float(np.linalg.norm(a_lin[:, k] - a_fd[:, k])
                                      / np.linalg.norm(a_fd[:, k])) for k in range(3))
+        # velocity maps ΔV = δV + φ₃ × V' (computed − true), dimensionless columns
+        vtf, vsig = ins.map_discrepancy(fd.V[::stride][sel] / MODEL.scale, lin.V[sel] / MODEL.scale)
+        out[eq + "_V"] = (vtf.max(), float(np.median(vtf)), vsig.max(), float(np.median(vsig)))
     print(tr.name, {k: tuple(round(float(x), 4) for x in v) for k, v in out.items()})
     return out
 
@@ -498,6 +501,7 @@ def test_linear_maps_match_nonlinear_ins_one_flight():
     assert ftf_max <= FTF_BOUND
     assert sig_max <= SIGMA_BOUND
     assert max(res["corrected_A"]) < 0.02
+    assert res["corrected_V"][0] <= FTF_BOUND and res["corrected_V"][2] <= SIGMA_BOUND
     ftf_p, _, sig_p, _ = res["printed"]
     assert ftf_p > FTF_BOUND and sig_p > SIGMA_BOUND
 
@@ -515,6 +519,7 @@ def test_linear_maps_match_nonlinear_ins_fine_ground_truth(seed, lat):
     ftf_max, _, sig_max, _ = res["corrected"]
     assert ftf_max <= FTF_BOUND
     assert sig_max <= SIGMA_BOUND
+    assert res["corrected_V"][0] <= FTF_BOUND and res["corrected_V"][2] <= SIGMA_BOUND
     assert res["printed"][0] > FTF_BOUND
 
 
