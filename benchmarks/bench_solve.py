@@ -116,6 +116,8 @@ def main() -> None:
     ap.add_argument("--oneshot-budget", type=float, default=120.0)
     ap.add_argument("--skip-ellipsoid", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "solve.json"))
+    ap.add_argument("--oneshot-from", default=None,
+                    help="reuse the one-shot runs of an earlier JSON (labelled as reused)")
     a = ap.parse_args()
 
     t0 = time.perf_counter()
@@ -169,10 +171,14 @@ def main() -> None:
     # ---- the same boxes as ONE CVXPY problem ------------------------------------------
     total_rows = build_rows(ms, req).K
     out["summary"] = {"all_rows": total_rows, "cones_all_rows": total_rows * ms.m}
+    prev = json.loads(Path(a.oneshot_from).read_text()) if a.oneshot_from else None
     for objective in ("uniform", "logvolume"):
         shots = []
         cg_time = out["problems"][f"box_{objective}"]["time_s"]
-        for n in (250, 1000, 4000, 16000, 64000, total_rows):
+        if prev is not None:
+            shots = prev[f"one_shot_{objective}_box"]
+            out["one_shot_reused_from"] = a.oneshot_from
+        for n in ((250, 1000, 4000, 16000, 64000, total_rows) if prev is None else ()):
             n = min(n, total_rows)
             rec = one_shot_box(ms, req, n, a.oneshot_budget, objective)
             shots.append(rec)
