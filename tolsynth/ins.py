@@ -69,13 +69,10 @@ import numpy as np
 
 from . import attitude, earth
 from .errormodel import ErrorModel
-from .errors import AlignmentError, InputError
-from .trajectory import Trajectory
+from .errors import InputError
+from .trajectory import Trajectory, require_rest
 
 ALIGNMENTS = ("ground", "none")
-#: Thresholds for "at rest" at epoch 0 (ground alignment); same as :mod:`tolsynth.maps`.
-REST_SPEED_MPS = 0.05
-REST_RATE_RADPS = 5.0 * np.pi / 180.0 / 3600.0
 #: Default finite-difference step in the paper's dimensionless units κ = D z (eq. 3.1).
 #: The inscribed ball of the paper has radius 1.1e-5 for a 2 km tolerance, i.e. the
 #: most sensitive direction gives ≈ 2000 m / 1.1e-5 per unit κ; a step of 5e-7 gives
@@ -150,18 +147,8 @@ class FDMaps:
         return self.model.names
 
 
-def check_rest(traj: Trajectory) -> None:
-    """Raise :class:`AlignmentError` unless the trajectory starts at rest (ground alignment)."""
-    speed = float(np.linalg.norm(traj.v_enu[0]))
-    w_earth = traj.c_body_to_enu()[0].T @ earth.earth_rate_enu(traj.lat[0])
-    dw = float(np.linalg.norm(traj.omega_body[0] - w_earth))
-    if speed > REST_SPEED_MPS or dw > REST_RATE_RADPS:
-        where = traj.source or traj.name
-        raise AlignmentError(
-            f"{where}: alignment 'ground' needs the flight to start at rest, but at t = "
-            f"{traj.time[0]:g} s the speed is {speed:.3g} m/s (limit {REST_SPEED_MPS} m/s) and "
-            f"the angular rate differs from the Earth rate by {np.degrees(dw) * 3600:.3g} deg/h "
-            f"(limit {np.degrees(REST_RATE_RADPS) * 3600:.3g} deg/h); use alignment 'none'")
+#: Ground alignment needs a start at rest (same test as the linear maps).
+check_rest = require_rest
 
 
 def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:

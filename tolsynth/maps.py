@@ -9,8 +9,8 @@ import numpy as np
 
 from . import attitude, earth
 from .errormodel import ErrorModel
-from .errors import AlignmentError, InputError
-from .trajectory import Trajectory
+from .errors import InputError
+from .trajectory import Trajectory, require_rest
 
 
 @dataclass(eq=False)
@@ -126,9 +126,6 @@ STATE = ("dr_1", "dr_2", "dV_1", "dV_2", "alpha_1", "alpha_2", "beta_3")
 STEPS = ("heun", "euler")
 EQUATIONS = ("corrected", "printed")
 ALIGNMENTS = ("ground", "none")
-#: Thresholds for "at rest" at epoch 0 (ground alignment).
-REST_SPEED_MPS = 0.05
-REST_RATE_RADPS = 5.0 * np.pi / 180.0 / 3600.0
 
 
 def _printed_c(traj: Trajectory) -> np.ndarray:
@@ -140,18 +137,6 @@ def _printed_c(traj: Trajectory) -> np.ndarray:
     c[:, 0, 2] = cp * cg + sp * st
     c[:, 1, 2] = -sp * cg + cp * st
     return c
-
-
-def _check_rest(traj: Trajectory) -> None:
-    speed = float(np.linalg.norm(traj.v_enu[0]))
-    w_expected = traj.c_body_to_enu()[0].T @ earth.earth_rate_enu(traj.lat[0])
-    dw = float(np.linalg.norm(traj.omega_body[0] - w_expected))
-    if speed > REST_SPEED_MPS or dw > REST_RATE_RADPS:
-        where = traj.source or traj.name
-        raise AlignmentError(
-            f"{where}: alignment 'ground' needs the flight to start at rest, but at t = "
-            f"{traj.time[0]:g} s the speed is {speed:.3g} m/s and the angular rate differs from "
-            f"the Earth rate by {np.degrees(dw) * 3600:.3g} deg/h; use alignment = 'none'")
 
 
 def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
@@ -261,7 +246,7 @@ def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground"
         return b
     if alignment != "ground":
         raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
-    _check_rest(traj)
+    require_rest(traj)
     first = traj._take(slice(0, 1))
     c = first.c_body_to_model()[0] if equations == "corrected" else _printed_c(first)[0]
     jf, jw = model.sensor_jacobians(traj.f_body[:1], traj.omega_body[:1])

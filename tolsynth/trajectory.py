@@ -52,7 +52,7 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 
 from . import attitude, earth
-from .errors import TrajectoryError
+from .errors import AlignmentError, TrajectoryError
 
 #: Required columns (contract, NOTES §6).
 COLUMNS: tuple[str, ...] = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps",
@@ -240,16 +240,35 @@ def imu_from_kinematics(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt:
                           rates[:, 0], rates[:, 1], rates[:, 2])
 
 
+def _rest_deviation(traj: Trajectory, k: int) -> tuple[float, float]:
+    """(speed [m/s], |ω_body − Cᵀu| [rad/s]) at epoch k."""
+    speed = float(np.linalg.norm(traj.v_enu[k]))
+    c = attitude.body_to_enu(traj.heading[k], traj.pitch[k], traj.roll[k])
+    dw = float(np.linalg.norm(traj.omega_body[k] - c.T @ earth.earth_rate_enu(traj.lat[k])))
+    return speed, dw
+
+
 def is_at_rest(traj: Trajectory, t_s: float = 0.0) -> bool:
     """True when at ``time[0] + t_s`` (nearest epoch) the vehicle is at rest.
 
     Speed < :data:`REST_SPEED_MPS` and |ω_body − Cᵀu| < :data:`REST_RATE_RADPS` (5 deg/h).
     """
     k = int(np.argmin(np.abs(traj.time - traj.time[0] - t_s)))
-    speed = float(np.linalg.norm(traj.v_enu[k]))
-    c = attitude.body_to_enu(traj.heading[k], traj.pitch[k], traj.roll[k])
-    dw = float(np.linalg.norm(traj.omega_body[k] - c.T @ earth.earth_rate_enu(traj.lat[k])))
+    speed, dw = _rest_deviation(traj, k)
     return speed < REST_SPEED_MPS and dw < REST_RATE_RADPS
+
+
+def require_rest(traj: Trajectory) -> None:
+    """Raise :class:`~tolsynth.errors.AlignmentError` (one line) unless the trajectory starts
+    at rest — ground self-alignment (paper 1.4) needs it."""
+    speed, dw = _rest_deviation(traj, 0)
+    if speed >= REST_SPEED_MPS or dw >= REST_RATE_RADPS:
+        raise AlignmentError(
+            f"{traj.source or traj.name}: alignment 'ground' needs the flight to start at rest, "
+            f"but at t = {traj.time[0]:g} s the speed is {speed:.3g} m/s (limit "
+            f"{REST_SPEED_MPS} m/s) and the angular rate differs from the Earth rate by "
+            f"{np.degrees(dw) * 3600:.3g} deg/h (limit {np.degrees(REST_RATE_RADPS) * 3600:.3g} "
+            f"deg/h); use alignment 'none'")
 
 
 # ====================================================================== reading and writing
