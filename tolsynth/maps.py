@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,8 +168,9 @@ def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
 
 def _sensor_columns(model: ErrorModel, f_body: np.ndarray, omega_body: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Sensor axis (m,) of each parameter and its signal (..., m): 1, f_body[col] or ω[col]."""
-    rows = np.array([p.row for p in model.params])
+    """Sensor channel (m,) of each parameter — 0–2 accelerometer axes, 3–5 gyro axes — and
+    its signal (..., m): 1 (bias), f_body[col] or ω_body[col]; 0 for initial-attitude ones."""
+    channel = np.array([p.row + (3 if p.sensor == "gyro" else 0) for p in model.params])
     signal = np.ones(f_body.shape[:-1] + (model.m,))
     for k, p in enumerate(model.params):
         if p.source == "f":
@@ -177,12 +179,13 @@ def _sensor_columns(model: ErrorModel, f_body: np.ndarray, omega_body: np.ndarra
             signal[..., k] = omega_body[..., p.col]
         elif p.source == "init":
             signal[..., k] = 0.0
-    return rows, signal
+    return channel, signal
 
 
-def _matrices(kin: dict[str, np.ndarray], model: ErrorModel, equations: str
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """A (..., 7, 7) and G (..., 7, m) from kinematics with any leading shape."""
+def _matrices(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
+    """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
+    leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
+    column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
     c, v, u, w, g, k1, k2 = (kin[k] for k in ("c", "v", "u", "w", "g", "k1", "k2"))
     a = np.zeros(g.shape + (7, 7))
     a[..., 0, 2] = 1.0
@@ -205,19 +208,23 @@ def _matrices(kin: dict[str, np.ndarray], model: ErrorModel, equations: str
     a[..., 6, 1] = w[..., 1] * k2
     a[..., 6, 4] = w[..., 1]
     a[..., 6, 5] = -w[..., 0]
-    # C' J without a dense product: column k of J has one entry, at its sensor axis
-    rows, signal = _sensor_columns(model, kin["f_body"], kin["omega_body"])
-    acc = np.array([p.sensor == "acc" for p in model.params])
-    gyro = np.array([p.sensor == "gyro" for p in model.params])
-    cj = c[..., :, rows] * signal[..., None, :]      # (..., 3, m)
-    gf = np.where(acc, cj, 0.0)                      # Δf = C' Δf_z
-    gw = np.where(gyro, -cj, 0.0)                    # ν = −C' ν_z
     sign = 1.0 if equations == "corrected" else -1.0  # misprint E2
-    gmat = np.zeros(g.shape + (7, model.m))
-    gmat[..., 2, :] = gf[..., 0, :] - sign * v[..., 1, None] * gw[..., 2, :]
-    gmat[..., 3, :] = gf[..., 1, :] + sign * v[..., 0, None] * gw[..., 2, :]
-    gmat[..., 4:7, :] = gw
-    return a, gmat
+    s = np.zeros(g.shape + (7, 6))
+    # accelerometer channels: Δf = C' Δf_z enters δV̇₁, δV̇₂
+    s[..., 2, 0:3] = c[..., 0, :]
+    s[..., 3, 0:3] = c[..., 1, :]
+    # gyro channels: ν = −C' ν_z enters α̇, β̇ and, through ν₃, δV̇ (E2)
+    s[..., 4:7, 3:6] = -c
+    s[..., 2, 3:6] = sign * v[..., 1, None] * c[..., 2, :]
+    s[..., 3, 3:6] = -sign * v[..., 0, None] * c[..., 2, :]
+    return a, s
+
+
+def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray) -> np.ndarray:
+    """G (..., 7, m) = S[:, channel] · signal."""
+    out = np.take(s, channel, axis=-1)
+    out *= signal[..., None, :]
+    return out
 
 
 def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "corrected"
@@ -228,7 +235,10 @@ def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "corre
     (NOTES §3): δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁, δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂,
     ν = −C'ν_z, Δf = C'Δf_z; ``'printed'`` reproduces (1.2) as printed (E1, E2).
     """
-    return _matrices(_kinematics(traj, equations), model, equations)
+    kin = _kinematics(traj, equations)
+    a, s = _matrices(kin, equations)
+    channel, signal = _sensor_columns(model, kin["f_body"], kin["omega_body"])
+    return a, _forcing(s, channel, signal)
 
 
 def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
@@ -265,19 +275,23 @@ def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground"
     return b
 
 
-def _discrete(a: np.ndarray, gmat: np.ndarray, dt: np.ndarray, step: str
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Transitions (M_i, Gd_i) of y_{i+1} = M_i y_i + Gd_i z; ``a``, ``gmat`` have a leading
-    epoch axis of length L+1, ``dt`` (L, ...) the steps; results have leading length L."""
+def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
+              dt: np.ndarray, step: str) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_i, Gd_i) of y_{i+1} = M_i y_i + Gd_i z. ``a``, ``s``, ``signal`` have a
+    leading epoch axis of length L+1, ``dt`` (L, ...) the steps; results have length L.
+
+    Heun: M = I + h(A₀ + A₁)/2 + h² A₁A₀/2, Gd = h(G₀ + G₁)/2 + h² A₁G₀/2, formed in the
+    6 sensor channels (A₁S₀ is 7×6) before spreading to the m parameters."""
     h = dt[..., None, None]
     eye = np.eye(a.shape[-1])
     if step == "euler":
-        return eye + a[:-1] * h, gmat[:-1] * h
+        return eye + a[:-1] * h, _forcing(h * s[:-1], channel, signal[:-1])
     if step == "heun":
         a0, a1 = a[:-1], a[1:]
         m = eye + 0.5 * h * (a0 + a1) + 0.5 * h**2 * (a1 @ a0)
-        # rows 0, 1 of G are zero: A₁ G₀ = A₁[..., 2:] G₀[..., 2:, :]
-        gd = 0.5 * h * (gmat[:-1] + gmat[1:]) + 0.5 * h**2 * (a1[..., 2:] @ gmat[:-1, ..., 2:, :])
+        p0 = 0.5 * h * (s[:-1] + h * (a1 @ s[:-1]))
+        gd = _forcing(p0, channel, signal[:-1])
+        gd += _forcing(0.5 * h * s[1:], channel, signal[1:])
         return m, gd
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
@@ -302,7 +316,8 @@ def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
     """Kinematics of all trajectories, (n_max, K, ...), padded by repeating the last epoch;
     and the steps dt (n_max − 1, K), zero on padding (so M = I, Gd = 0 there)."""
     n_max = max(t.n for t in trajs)
-    kins = [_kinematics(t, equations) for t in trajs]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        kins = list(pool.map(lambda t: _kinematics(t, equations), trajs))
     stacked = {}
     for key in kins[0]:
         arr = np.empty((n_max, len(trajs)) + kins[0][key].shape[1:])
@@ -348,17 +363,28 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n_max - 1, desc="maps", unit="epoch", leave=False)
-    for start in range(0, n_max - 1, chunk):
+    def transitions(start: int) -> tuple[np.ndarray, np.ndarray]:
         stop = min(n_max - 1, start + chunk)
         part = {key: val[start:stop + 1] for key, val in kin.items()}
-        a, gmat = _matrices(part, model, equations)
-        mc, gc = _discrete(a, gmat, dt[start:stop], step)
-        for i in range(stop - start):
-            np.matmul(mc[i], y, out=buf)
-            np.add(buf, gc[i], out=y)
-            states[start + i + 1] = y[:, :rows]
-        if bar is not None:
-            bar.update(stop - start)
+        a, s = _matrices(part, equations)
+        channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+        return _discrete(a, s, channel, signal, dt[start:stop], step)
+
+    # the transitions of the next chunk are built in a second thread (NumPy releases the
+    # GIL in the array work) while this one runs the recursion over the current chunk
+    starts = list(range(0, n_max - 1, chunk))
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pending = pool.submit(transitions, starts[0]) if starts else None
+        for j, start in enumerate(starts):
+            mc, gc = pending.result()
+            if j + 1 < len(starts):
+                pending = pool.submit(transitions, starts[j + 1])
+            for i in range(mc.shape[0]):
+                np.matmul(mc[i], y, out=buf)
+                np.add(buf, gc[i], out=y)
+                states[start + i + 1] = y[:, :rows]
+            if bar is not None:
+                bar.update(mc.shape[0])
     if bar is not None:
         bar.close()
     return [Maps(t.time - t.time[0], states[: t.n, k], kin["v"][: t.n, k],
