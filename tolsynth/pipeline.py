@@ -124,11 +124,16 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
     return trajs
 
 
-def build_requirements(problem: Problem) -> list:
-    """Requirement objects of :mod:`tolsynth.requirements` for the problem's [tolerance]."""
+def build_requirements(problem: Problem, *, stride: bool = True) -> list:
+    """Requirement objects of :mod:`tolsynth.requirements` for the problem's [tolerance].
+
+    ``stride=False`` drops the epoch stride: the requirements then cover every epoch (used
+    for the all-epoch certification of :func:`certify_all_epochs`)."""
+    from dataclasses import replace
+
     from . import requirements as rq
 
-    tol = problem.tolerance
+    tol = problem.tolerance if stride else replace(problem.tolerance, stride_s=None)
     table = np.array(tol.radius_table, float) if tol.radius_table else None
     reqs: list = []
     if tol.kind == "circular":
@@ -175,6 +180,44 @@ def _solve_box(solve, mapset, reqs, problem: Problem, objective: str):
 def _worst_case(solve, mapset, reqs, spec_si: np.ndarray):
     """Exact worst error of the spec box |z_j| <= spec_j (SI half-widths)."""
     return solve.worst_case(mapset, reqs, np.asarray(spec_si, float))
+
+
+def all_epoch_violation(task: str, result: Any, mapset_all, reqs_all: list) -> float:
+    """Exact max over EVERY epoch (no stride) of error/tolerance − 1 for a solved result."""
+    from . import solve
+    from .requirements import build_rows
+
+    rows = build_rows(mapset_all, reqs_all)
+    if task == "ball":
+        s1, _ = rows.sigma()
+        return float(s1.max() * result.radius - 1.0)
+    if task.startswith("box_"):
+        return float(rows.box_ratio(np.asarray(result.halfwidth_kappa))[0].max() - 1.0)
+    if task == "ellipsoid":
+        return float(np.sqrt(solve._ell_ratio(rows, result.shape_kappa).max()) - 1.0)
+    return 0.0
+
+
+def certify_all_epochs(task: str, result: Any, resolve, mapset_all, reqs_all: list
+                       ) -> tuple[Any, dict]:
+    """Check a result solved on the stride grid against every epoch of every trajectory;
+    if any epoch between the grid points violates the tolerance, solve again on all epochs
+    (constraint generation keeps that cheap). Returns the (possibly new) result and a record.
+    """
+    from . import solve
+
+    viol = all_epoch_violation(task, result, mapset_all, reqs_all)
+    record = {"epochs": len(mapset_all), "max_violation": viol, "resolved": False}
+    if viol > solve.TOL:
+        result = resolve(mapset_all, reqs_all)
+        record["max_violation_before"] = viol
+        record["max_violation"] = viol = all_epoch_violation(task, result, mapset_all, reqs_all)
+        record["resolved"] = True
+    cert = result.certificate
+    cert.max_violation = max(cert.max_violation, viol)
+    cert.guaranteed = bool(cert.guaranteed and viol <= solve.TOL)
+    record["guaranteed"] = cert.guaranteed
+    return result, record
 
 
 # ----------------------------------------------------------------------------- sampling
@@ -275,22 +318,35 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
         tasks.append("worst_case")
     if problem.ellipsoid:
         tasks.append("ellipsoid")
+    # every epoch up to the horizon: the guarantee covers them all, not only the stride grid
+    strided = bool(problem.tolerance.stride_s)
+    mapset_all = mp.MapSet.stack(maps, horizon) if strided else mapset
+    reqs_all = build_requirements(problem, stride=False) if strided else reqs
+
+    def solver(task: str):
+        if task == "ball":
+            return lambda ms_, rq_: solve.ball(ms_, rq_, cross_check=problem.ball_cross_check)
+        if task.startswith("box_"):
+            return lambda ms_, rq_: _solve_box(solve, ms_, rq_, problem, task[4:])
+        if task == "ellipsoid":
+            return lambda ms_, rq_: solve.ellipsoid(ms_, rq_)
+        assert problem.worst_case is not None
+        spec = _si_vector(model, problem.worst_case.spec)
+        return lambda ms_, rq_: _worst_case(solve, ms_, rq_, spec)
+
     results: dict[str, Any] = {}
+    all_epochs: dict[str, dict] = {}
     bar = _bar(len(tasks), "solving", quiet)
     for task in tasks:
         bar.set_postfix_str(task)
         with clock.step(task):
-            if task == "ball":
-                results[task] = solve.ball(mapset, reqs,
-                                           cross_check=problem.ball_cross_check)
-            elif task.startswith("box_"):
-                results[task] = _solve_box(solve, mapset, reqs, problem, task[4:])
-            elif task == "worst_case":
-                assert problem.worst_case is not None
-                results[task] = _worst_case(solve, mapset, reqs,
-                                            _si_vector(model, problem.worst_case.spec))
-            elif task == "ellipsoid":
-                results[task] = solve.ellipsoid(mapset, reqs)
+            if task == "worst_case":       # exact and cheap: directly over every epoch
+                results[task] = solver(task)(mapset_all, reqs_all)
+            else:
+                results[task] = solver(task)(mapset, reqs)
+                if strided:
+                    results[task], all_epochs[task] = certify_all_epochs(
+                        task, results[task], solver(task), mapset_all, reqs_all)
         bar.update()
     bar.close()
 
@@ -309,6 +365,8 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
     }
     for name, res in results.items():
         summary[name] = res.summary()
+        if name in all_epochs:
+            summary[name]["all_epochs_check"] = _jsonable(all_epochs[name])
     box_names = [n for n in results if n.startswith("box_")]
     if box_names:
         summary["box"] = dict(summary[box_names[0]])
