@@ -147,11 +147,12 @@ def test_radius_table_and_extra_tolerances(tmp_path: Path) -> None:
     tab = Problem.from_dict(dict(d, output={"plots": False, "report": False, "verify": False}),
                             source="<tab>")
     s = pipeline.run(tab, tmp_path / "b", quiet=True)
-    # independent: radius = 1 / max_i sigma1(F_i D^-1) / R(t_i)
+    # independent: radius = 1 / max_i sigma1(F_i D^-1) / R(t_i) over EVERY epoch (the
+    # guarantee covers the epochs between the 30-s grid points too)
     from tolsynth import maps as mp
 
     ms = mp.MapSet.stack(mp.compute_maps_many(pipeline.load_flights(tab), tab.error_model()),
-                         600.0, 30.0)
+                         600.0)
     s1 = np.linalg.svd(ms.F / tab.error_model().scale, compute_uv=False)[:, 0]
     R = np.interp(ms.t, [0, 600], [100.0, 300.0])
     assert s["ball"]["radius"] == pytest.approx(1.0 / np.max(s1 / R), rel=1e-9)
