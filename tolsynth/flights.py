@@ -334,14 +334,21 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
 
 def generate_set(count: int, seed: int, duration_s: float = 3600.0, dt: float = 1.0,
                  **kw: object) -> list[Trajectory]:
-    """``count`` flights named ``synthetic_000`` …, flight k seeded by SeedSequence(seed)
-    child k (so flight k does not depend on ``count``). Keyword arguments go to
+    """``count`` flights named ``synthetic_000`` …, flight k = :func:`generate_member`
+    (seed, k) (so flight k does not depend on ``count``). Keyword arguments go to
     :func:`generate_flight` (latitudes, headings, manoeuvres vary unless fixed there).
     """
-    children = np.random.SeedSequence(int(seed)).spawn(int(count))
-    return [generate_flight(np.random.default_rng(ss), duration_s=duration_s, dt=dt,
-                            name=f"synthetic_{k:03d}", **kw)  # type: ignore[arg-type]
-            for k, ss in enumerate(children)]
+    return [generate_member(seed, k, duration_s, dt, **kw) for k in range(int(count))]
+
+
+def generate_member(seed: int, k: int, duration_s: float = 3600.0, dt: float = 1.0,
+                    **kw: object) -> Trajectory:
+    """Flight k of the set ``seed``, seeded by child k of SeedSequence(seed). With dt ≤ 1 s
+    the manoeuvres do not depend on dt: the same flight can be had on a finer grid (used
+    to give the nonlinear INS densely sampled IMU data for verification)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(k),))
+    return generate_flight(np.random.default_rng(ss), duration_s=duration_s, dt=dt,
+                           name=f"synthetic_{int(k):03d}", **kw)  # type: ignore[arg-type]
 
 
 def write_set(trajs: list[Trajectory], directory: str | Path) -> list[Path]:
