@@ -256,6 +256,7 @@ class WorstCaseResult(_Result):
                 "combination_si": _si_dict(self.mapset.model, self.combination_kappa),
                 "combination_dimensionless": [_f(v) for v in self.combination_kappa],
                 "bound_upper": _f(self.bound_upper),
+                "meets_tolerance": bool(self.certificate.guaranteed),
                 "certificate": self.certificate.to_dict()}
 
     def plot(self, ax=None):

@@ -706,7 +706,9 @@ def worst_case(mapset, req, spec, *, kind: str | None = None, linear=None,
     cert = Certificate(status="exact" if bound_upper is None else "grid bound",
                        gap=0.0 if bound_upper is None else (bound_upper - max_ratio) / bound_upper,
                        max_violation=max_ratio - 1.0, rounds=1, active_epochs=1,
-                       n_epochs=rows.K, guaranteed=bound_upper is None,
+                       # guaranteed: the spec provably meets the requirement at every epoch
+                       n_epochs=rows.K,
+                       guaranteed=bool(bound_upper is None and max_ratio <= 1.0 + TOL),
                        timings={"total_s": time.perf_counter() - t0})
     return WorstCaseResult(spec_kind=kind, max_ratio=max_ratio, max_error=max_err,
                            error_unit=rows.units[blk], block=rows.labels[blk],
