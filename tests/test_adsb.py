@@ -64,9 +64,20 @@ def test_vendored_flight(path: Path) -> None:
         d = earth.horizontal_offset_enu(lat, lon, 0 * lat, np.radians(df.latitude[m]),
                                         np.radians(df.longitude[m]), 0 * lat)
         r = np.hypot(d[:, 0], d[:, 1])
-        # the raw files contain interpolation artefacts (fills across data gaps, garbled
-        # int8 tracks): all-fix RMS is 55-195 m; the median is robust to them
+        # time-matched, the raw fixes scatter ±150 m along track (5-s resampling of irregular
+        # updates, fills across gaps): RMS 55-195 m, median 31-99 m
         assert np.median(r) < 150.0, np.median(r)
+        # the track (ground path) against EVERY airborne fix: distance to the nearest point
+        # of the reconstructed path within ±30 s; measured RMS 31-122 m
+        t = df.t[m].to_numpy()
+        path = np.full(t.shape, np.inf)
+        for shift in range(-30, 31):
+            la = np.interp(t + shift, traj.time, traj.lat)
+            lo = np.interp(t + shift, traj.time, traj.lon)
+            dd = earth.horizontal_offset_enu(la, lo, 0 * la, np.radians(df.latitude[m]),
+                                             np.radians(df.longitude[m]), 0 * la)
+            path = np.minimum(path, np.hypot(dd[:, 0], dd[:, 1]))
+        assert np.sqrt(np.mean(path**2)) < 150.0, np.sqrt(np.mean(path**2))
         _, rep = adsb.import_adsb(RAW / f"{path.stem}.json.gz", max_duration_s=3600.0,
                                   return_report=True)
         assert rep.track_rms_m < 150.0, rep.track_rms_m   # RMS over the fixes kept
