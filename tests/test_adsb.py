@@ -70,14 +70,14 @@ def test_vendored_flight(path: Path) -> None:
         # the track (ground path) against EVERY airborne fix: distance to the nearest point
         # of the reconstructed path within ±30 s; measured RMS 31-122 m
         t = df.t[m].to_numpy()
-        path = np.full(t.shape, np.inf)
+        to_path = np.full(t.shape, np.inf)
         for shift in range(-30, 31):
             la = np.interp(t + shift, traj.time, traj.lat)
             lo = np.interp(t + shift, traj.time, traj.lon)
             dd = earth.horizontal_offset_enu(la, lo, 0 * la, np.radians(df.latitude[m]),
                                              np.radians(df.longitude[m]), 0 * la)
-            path = np.minimum(path, np.hypot(dd[:, 0], dd[:, 1]))
-        assert np.sqrt(np.mean(path**2)) < 150.0, np.sqrt(np.mean(path**2))
+            to_path = np.minimum(to_path, np.hypot(dd[:, 0], dd[:, 1]))
+        assert np.sqrt(np.mean(to_path**2)) < 150.0, np.sqrt(np.mean(to_path**2))
         _, rep = adsb.import_adsb(RAW / f"{path.stem}.json.gz", max_duration_s=3600.0,
                                   return_report=True)
         assert rep.track_rms_m < 150.0, rep.track_rms_m   # RMS over the fixes kept
