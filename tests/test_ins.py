@@ -531,3 +531,26 @@ def test_linear_maps_match_nonlinear_ins_local_kinematics(kind):
     res = _compare(manoeuvring_trajectory(50.0 - 30.0 * kind, 20.0 + 150.0 * kind, kind))
     assert res["corrected"][0] <= FTF_BOUND and res["corrected"][2] <= SIGMA_BOUND
     assert res["printed"][0] > FTF_BOUND
+
+
+@pytest.mark.slow
+@needs_maps
+@pytest.mark.parametrize("model_name", ["standard21+gsens", "standard21+attitude0"])
+def test_extension_models_match_nonlinear_ins(model_name):
+    """The model extensions (g-sensitive gyro drift; initial attitude errors as parameters)
+    agree with the INS like the standard model. Measured on this 30-min flight: FᵀF max
+    1.4 %, σ₁ max 0.2–0.4 %, the extension columns within 0.07–0.4 %."""
+    flights = importlib.import_module("tolsynth.flights")
+    maps = importlib.import_module("tolsynth.maps")
+    model = ErrorModel.named(model_name)
+    coarse = flights.generate_member(3, 0, 1800.0, 1.0)
+    fine = flights.generate_member(3, 0, 1800.0, 0.1)
+    lin = maps.compute_maps(coarse, model, "ground")
+    fd = ins.fd_maps(fine, model, "ground")
+    sel = lin.t > 300.0
+    ftf, sig = ins.map_discrepancy(fd.N[::10][sel], lin.N[sel])
+    assert ftf.max() <= FTF_BOUND and sig.max() <= SIGMA_BOUND
+    ext = slice(21, None)
+    col = (np.linalg.norm(lin.F[sel][..., ext] - fd.F[::10][sel][..., ext], axis=(0, 1))
+           / np.linalg.norm(fd.F[::10][sel][..., ext], axis=(0, 1)))
+    assert col.max() < 0.01
