@@ -376,7 +376,7 @@ def test_tables_and_summary(ms6: MapSet, tmp_path) -> None:
     np.testing.assert_allclose(box_rows["halfwidth_si"], results["box"].halfwidth_si, rtol=1e-12)
     assert {"halfwidth_nav", "nav_unit", "si_unit", "halfwidth_dimensionless"} <= set(df.columns)
     sheets = pd.read_excel(xlsx, sheet_name=None)
-    assert set(sheets) == set(results)
+    assert set(sheets) - {"tolerances", "certificates"} == set(results)
     np.testing.assert_allclose(sheets["ball"]["tangent_si"], results["ball"].tangent_si,
                                rtol=1e-12)
     summ = json.loads(write_summary(results, tmp_path / "summary.json").read_text())

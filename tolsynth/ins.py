@@ -164,7 +164,10 @@ def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:
     return np.stack([east, north, up], axis=-2)
 
 
-INTERPOLATIONS = ("linear", "cubic")
+INTERPOLATIONS = ("increments", "cubic", "linear")
+#: Corrector passes per epoch of the increments scheme (the implicit trapezoid terms
+#: contract by ~1e-4 per pass, so predictor + 2 passes are converged to round-off).
+_CORRECTOR_PASSES = 1
 
 
 def _interp_weights(time: np.ndarray, fracs: np.ndarray, interp: str
@@ -226,48 +229,155 @@ def _derivatives(lat: np.ndarray, vh: np.ndarray, c: np.ndarray, f_m: np.ndarray
     return vn / r_m, ve / (r_n * cl), dv, dc
 
 
-def _as_batch(model: ErrorModel, z: np.ndarray) -> np.ndarray:
-    z = np.asarray(z, dtype=float)
-    if z.ndim == 1:
-        z = z[None, :]
-    if z.ndim != 2 or z.shape[1] != model.m:
-        raise InputError(f"error vector z: expected shape (m,) or (K, m) with m = {model.m} "
-                         f"({', '.join(model.names)}), got {np.shape(z)}")
-    return z
+def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Rotation vector φ (…, 3) with exp([φ×]) = r for rotations r (…, 3, 3), |φ| < π.
 
-
-def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "ground",
-        substeps: int = 1, interp: str = "cubic") -> FlightResult:
-    """Fly the trajectory with a strapdown INS whose sensors carry the constant errors z.
-
-    ``z`` SI, shape (m,) or (K, m) (K runs integrated together); the result always has a
-    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'cubic' (default)
-    or 'linear' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
-    See the module docstring for the equations and error conventions.
+    θ = atan2(|a|, (tr r − 1)/2) with a = vee((r − rᵀ)/2) = sin θ · axis: accurate for
+    small angles (no arccos of a number near 1).
     """
-    if interp not in INTERPOLATIONS:
-        raise InputError(f"unknown interp '{interp}' (use one of: {', '.join(INTERPOLATIONS)})")
-    if alignment not in ALIGNMENTS:
-        raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
-    if int(substeps) < 1:
-        raise InputError(f"substeps must be a positive integer, got {substeps}")
-    substeps = int(substeps)
-    zb = _as_batch(model, z)
-    k_runs, n = zb.shape[0], traj.n
-    # Sensor errors along the trajectory on the true f, ω: (K, n, 3) each.
-    df, dw = model.sensor_errors(zb, traj.f_body, traj.omega_body)
-    f_m = traj.f_body[None] + df
-    w_m = traj.omega_body[None] + dw
-    c_true = traj.c_body_to_enu()
-    if alignment == "ground":
-        check_rest(traj)
-        c0 = triad_alignment(f_m[:, 0], w_m[:, 0])
-    else:
-        c0 = np.broadcast_to(c_true[0], (k_runs, 3, 3)).copy()
-    init = model.initial_attitude_columns() @ zb.T          # (3, K) rotation in ENU (= model at 0)
-    if np.any(init):
-        c0 = np.einsum("kij,kjl->kil", attitude.rotvec_to_matrix(-init.T), c0)
+    a = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
+                        r[..., 1, 0] - r[..., 0, 1]], axis=-1)
+    s = np.linalg.norm(a, axis=-1)
+    c = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
+    th = np.arctan2(s, c)
+    small = s < 1e-8
+    fac = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, s))
+    return a * fac[..., None]
 
+
+def _nav_rates(lat: np.ndarray, ve: np.ndarray, vn: np.ndarray, h: np.ndarray | float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """u + Ω (…, 3) and u (…, 3) in ENU, and (R_N + h, R_M + h), exactly as
+    :func:`_derivatives` (WGS-84 radii)."""
+    sl, cl = np.sin(lat), np.cos(lat)
+    d = 1.0 - earth.E2 * sl * sl
+    r_n = earth.A / np.sqrt(d) + h
+    r_m = earth.A * (1.0 - earth.E2) / d**1.5 + h
+    u = np.stack([np.zeros_like(lat), earth.RATE * cl, earth.RATE * sl], axis=-1)
+    w_in = np.stack([-vn / r_m, ve / r_n + u[..., 1], ve * sl / cl / r_n + u[..., 2]], axis=-1)
+    return w_in, u, np.stack([r_n, r_m], axis=-1)
+
+
+def _small_rotation(theta: np.ndarray) -> np.ndarray:
+    """exp([θ×]) (…, 3, 3) for |θ| ≲ 1e-3 rad (series Rodrigues, error ≲ |θ|⁵/120)."""
+    t2 = np.sum(theta * theta, axis=-1)[..., None, None]
+    k = attitude.skew(theta)
+    return np.eye(3) + (1.0 - t2 / 6.0) * k + (0.5 - t2 / 24.0) * (k @ k)
+
+
+def _frame_increment(w0: np.ndarray, w1: np.ndarray, dt: np.ndarray | float) -> np.ndarray:
+    """Rotation vector of a frame with angular rate w(t) (its own axes) over one interval
+    from the end-point rates: trapezoid + the coning term (Δt²/12) w₀ × w₁ (exact to
+    O(Δt³ ẅ) for a rate linear in t). For the ENU frame |w| ≲ 1.5e-4 rad/s, so the
+    neglected terms are ≲ 1e-12 rad per second."""
+    dt = np.asarray(dt, dtype=float)[..., None]
+    return 0.5 * dt * (w0 + w1) + (dt * dt / 12.0) * np.cross(w0, w1)
+
+
+def _specific_force_terms(w_in: np.ndarray, u: np.ndarray, v: np.ndarray, g: np.ndarray
+                          ) -> np.ndarray:
+    """(2u + Ω) × V − g_vec (…, 3): dV/dt = C f − this (g_vec = (0, 0, −g))."""
+    out = np.cross(w_in + u, v)
+    out[..., 2] += g
+    return out
+
+
+def _true_increments(traj: Trajectory, c_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact per-interval increments (n−1, 3) of the true motion from the kinematic samples.
+
+    Body rotation relative to inertial space Δφ_k: C_ib(t_{k+1}) = C_ib(t_k) exp([Δφ_k×])
+    with C_ib = C_in C_nb, i.e. exp([Δφ_k×]) = C_nb(t_k)ᵀ exp([Δθ_n,k×]) C_nb(t_{k+1}),
+    Δθ_n,k the rotation of the ENU frame (rate u + Ω along the true trajectory,
+    :func:`_frame_increment`). Velocity increment due to specific force (ENU):
+    Δv_f,k = ∫ C_nb f dt = V(t_{k+1}) − V(t_k) + ∫[(2u + Ω) × V − g_vec] dt (trapezoid).
+    """
+    dt = np.diff(traj.time)
+    w_in, u, _ = _nav_rates(traj.lat, traj.v_enu[:, 0], traj.v_enu[:, 1], traj.alt)
+    dth = _frame_increment(w_in[:-1], w_in[1:], dt)
+    rel = np.swapaxes(c_true[:-1], -1, -2) @ attitude.rotvec_to_matrix(dth) @ c_true[1:]
+    dphi = _rotvec_from_matrix(rel)
+    a = _specific_force_terms(w_in, u, traj.v_enu, earth.gravity(traj.lat, traj.alt))
+    dv = np.diff(traj.v_enu, axis=0) + 0.5 * dt[:, None] * (a[:-1] + a[1:])
+    return dphi, dv
+
+
+def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,
+                    dw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The increments mechanisation (module docstring) for K runs; returns per-epoch
+    (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3))."""
+    k_runs, n = c0.shape[0], traj.n
+    dt_all = np.diff(traj.time)
+    dphi, dvf = _true_increments(traj, c_true)
+    # gyro error increments δφ_k = ∫ν_z dt (trapezoid of the samples), (K, n−1, 3)
+    dphi_c = dphi[None] + 0.5 * dt_all[None, :, None] * (dw[:, :-1] + dw[:, 1:])
+    # computed body increments exp([(Δφ_k + δφ_k)×]), all intervals at once: (n−1, K, 3, 3)
+    e_body = attitude.rotvec_to_matrix(np.swapaxes(dphi_c, 0, 1))
+    df_n = np.swapaxes(df, 0, 1)                                   # (n, K, 3)
+    h_all, vu_all = traj.alt, traj.v_enu[:, 2]
+
+    lat = np.full(k_runs, traj.lat[0])
+    lon = np.full(k_runs, traj.lon[0])
+    vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
+    c = c0
+    out_lat = np.empty((n, k_runs))
+    out_lon = np.empty((n, k_runs))
+    out_vh = np.empty((n, k_runs, 2))
+    out_c = np.empty((n, k_runs, 3, 3))
+    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
+
+    def state_terms(lat_, vh_, h, vu):
+        """u + Ω, horizontal (2u + Ω) × V (g_vec is vertical) and (dφ/dt, dλ/dt)."""
+        w_in, u, radii = _nav_rates(lat_, vh_[:, 0], vh_[:, 1], h)
+        v3 = np.concatenate([vh_, np.broadcast_to(np.reshape(vu, (-1, 1)), (lat_.shape[0], 1))],
+                            axis=1)
+        cor = np.cross(w_in + u, v3)[:, :2]
+        rates = np.stack([vh_[:, 1] / radii[:, 1], vh_[:, 0] / (radii[:, 0] * np.cos(lat_))],
+                         axis=1)
+        return w_in, cor, rates
+
+    # the same smooth terms along the TRUE trajectory: the computed ones enter as
+    # differences from them, so that the exact true increments carry the motion
+    w_t, cor_t, rate_t = state_terms(traj.lat, traj.v_enu[:, :2], h_all, vu_all)
+    dpos_t = np.stack([np.diff(traj.lat), np.diff(traj.lon)], axis=1)
+    dpos_t[:, 1] = np.mod(dpos_t[:, 1] + np.pi, 2.0 * np.pi) - np.pi
+
+    w0, cor0, rate0 = state_terms(lat, vh, h_all[0], vu_all[0])
+    for i in range(n - 1):
+        dt = dt_all[i]
+        h1, vu1, ct1 = h_all[i + 1], vu_all[i + 1], c_true[i + 1]
+        pos0 = np.stack([lat, lon], axis=1)
+        r0 = c @ c_true[i].T                                 # R_err(t_k) = C_c C_trueᵀ
+        cdf0 = np.einsum("kij,kj->ki", c, df_n[i])
+        cb = c @ e_body[i]                                   # C_c(t_k) exp([(Δφ + δφ)×])
+        dcor0 = cor0 - cor_t[i]
+        drate0 = rate0 - rate_t[i]
+        # predictor: the computed − true smooth terms held constant over the interval
+        vh1 = (vh + (r0 @ dvf[i])[:, :2] + dt * cdf0[:, :2]
+               - 0.5 * dt * (cor_t[i] + cor_t[i + 1]) - dt * dcor0)
+        pos1 = pos0 + dpos_t[i] + dt * drate0
+        # corrector(s): trapezoid / midpoint, implicit in the state at t_{k+1}
+        for _ in range(_CORRECTOR_PASSES):
+            w1, cor1, rate1 = state_terms(pos1[:, 0], vh1, h1, vu1)
+            c1 = _small_rotation(-_frame_increment(w0, w1, dt)) @ cb
+            r_mid = 0.5 * (r0 + c1 @ ct1.T)
+            r_mid = 1.5 * r_mid - 0.5 * (r_mid @ np.swapaxes(r_mid, -1, -2) @ r_mid)
+            cdf1 = np.einsum("kij,kj->ki", c1, df_n[i + 1])
+            vh1 = (vh + (r_mid @ dvf[i])[:, :2]
+                   + 0.5 * dt * (cdf0[:, :2] + cdf1[:, :2] - cor0 - cor1))
+            pos1 = pos0 + dpos_t[i] + 0.5 * dt * (drate0 + rate1 - rate_t[i + 1])
+        lat, lon, vh = pos1[:, 0], pos1[:, 1], vh1
+        c = 1.5 * c1 - 0.5 * (c1 @ np.swapaxes(c1, -1, -2) @ c1)
+        w0, cor0, rate0 = state_terms(lat, vh, h1, vu1)
+        out_lat[i + 1], out_lon[i + 1], out_vh[i + 1], out_c[i + 1] = lat, lon, vh, c
+    return out_lat, out_lon, out_vh, out_c
+
+
+def _fly_rk4(traj: Trajectory, c0: np.ndarray, f_m: np.ndarray, w_m: np.ndarray,
+             substeps: int, interp: str
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Classical RK4 on the interpolated IMU samples ('cubic' / 'linear'); returns per-epoch
+    (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3))."""
+    k_runs, n = c0.shape[0], traj.n
     lat = np.full(k_runs, traj.lat[0])
     lon = np.full(k_runs, traj.lon[0])
     vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
@@ -307,6 +417,56 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
             c = 1.5 * c - 0.5 * (c @ np.swapaxes(c, -1, -2) @ c)
         out_lat[i + 1], out_lon[i + 1], out_vh[i + 1], out_c[i + 1] = lat, lon, vh, c
 
+    return out_lat, out_lon, out_vh, out_c
+
+
+def _as_batch(model: ErrorModel, z: np.ndarray) -> np.ndarray:
+    z = np.asarray(z, dtype=float)
+    if z.ndim == 1:
+        z = z[None, :]
+    if z.ndim != 2 or z.shape[1] != model.m:
+        raise InputError(f"error vector z: expected shape (m,) or (K, m) with m = {model.m} "
+                         f"({', '.join(model.names)}), got {np.shape(z)}")
+    return z
+
+
+def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "ground",
+        substeps: int = 1, interp: str = "increments") -> FlightResult:
+    """Fly the trajectory with a strapdown INS whose sensors carry the constant errors z.
+
+    ``z`` SI, shape (m,) or (K, m) (K runs integrated together); the result always has a
+    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'cubic' (default)
+    or 'linear' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
+    See the module docstring for the equations and error conventions.
+    """
+    if interp not in INTERPOLATIONS:
+        raise InputError(f"unknown interp '{interp}' (use one of: {', '.join(INTERPOLATIONS)})")
+    if alignment not in ALIGNMENTS:
+        raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
+    if int(substeps) < 1:
+        raise InputError(f"substeps must be a positive integer, got {substeps}")
+    substeps = int(substeps)
+    zb = _as_batch(model, z)
+    k_runs, n = zb.shape[0], traj.n
+    # Sensor errors along the trajectory on the true f, ω: (K, n, 3) each.
+    df, dw = model.sensor_errors(zb, traj.f_body, traj.omega_body)
+    f_m = traj.f_body[None] + df
+    w_m = traj.omega_body[None] + dw
+    c_true = traj.c_body_to_enu()
+    if alignment == "ground":
+        check_rest(traj)
+        c0 = triad_alignment(f_m[:, 0], w_m[:, 0])
+    else:
+        c0 = np.broadcast_to(c_true[0], (k_runs, 3, 3)).copy()
+    init = model.initial_attitude_columns() @ zb.T          # (3, K) rotation in ENU (= model at 0)
+    if np.any(init):
+        c0 = np.einsum("kij,kjl->kil", attitude.rotvec_to_matrix(-init.T), c0)
+
+    if interp == "increments":
+        out_lat, out_lon, out_vh, out_c = _fly_increments(traj, c_true, c0, df, dw)
+    else:
+        out_lat, out_lon, out_vh, out_c = _fly_rk4(traj, c0, f_m, w_m, substeps, interp)
+
     lat_k = out_lat.T.copy()
     lon_k = out_lon.T.copy()
     v_enu = np.concatenate([np.swapaxes(out_vh, 0, 1),
@@ -342,7 +502,7 @@ def _result(traj: Trajectory, model: ErrorModel, zb: np.ndarray, lat: np.ndarray
 
 
 def error_history(traj: Trajectory, model: ErrorModel, z: np.ndarray,
-                  alignment: str = "ground", substeps: int = 1, interp: str = "cubic",
+                  alignment: str = "ground", substeps: int = 1, interp: str = "increments",
                   subtract_nominal: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Fly one error combination z (m,) SI: ``(t (n,) s, circular error (n,) m)``.
 
@@ -376,7 +536,7 @@ def fd_steps(model: ErrorModel, rel_step: float | np.ndarray | None = None) -> n
 
 def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
             rel_step: float | np.ndarray | None = None, substeps: int = 1,
-            interp: str = "cubic") -> FDMaps:
+            interp: str = "increments") -> FDMaps:
     """Position, velocity and attitude maps by central differences of :func:`fly`.
 
     All 2m runs (z = ±δ_j e_j) are flown in ONE vectorised batch. Returns
@@ -401,7 +561,7 @@ def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
 
 def finite_difference_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
                            rel_step: float | np.ndarray | None = None, substeps: int = 1,
-                           interp: str = "cubic") -> np.ndarray:
+                           interp: str = "increments") -> np.ndarray:
     """F (n, 2, m): position-error maps [m per SI unit], model-frame axes, by central
     differences of the nonlinear INS (see :func:`fd_maps` for V and A as well)."""
     return fd_maps(traj, model, alignment, rel_step, substeps, interp).F

@@ -215,6 +215,7 @@ def certify_all_epochs(task: str, result: Any, resolve, mapset_all, reqs_all: li
         record["resolved"] = True
     cert = result.certificate
     cert.max_violation = max(cert.max_violation, viol)
+    cert.n_epochs = max(cert.n_epochs, len(mapset_all))
     cert.guaranteed = bool(cert.guaranteed and viol <= solve.TOL)
     record["guaranteed"] = cert.guaranteed
     return result, record

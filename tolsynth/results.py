@@ -307,9 +307,49 @@ class EllipsoidResult(_Result):
         return self._plot("plot_ellipsoid", ax)
 
 
+def tolerance_sheet(results: dict) -> pd.DataFrame | None:
+    """The sheet a requirement engineer sends on: one row per parameter, the guaranteed
+    half-width of every box result (± value, navigation unit), the reference spec of the
+    worst case and whether each box is guaranteed. ``None`` when there is no box."""
+    boxes = {n: r for n, r in results.items() if isinstance(r, BoxResult)}
+    if not boxes:
+        return None
+    model = next(iter(boxes.values())).mapset.model
+    df = pd.DataFrame({"parameter": list(model.names),
+                       "group": [p.group for p in model.params],
+                       "description": [p.description for p in model.params],
+                       "nav_unit": [p.display_unit for p in model.params]})
+    for name, r in boxes.items():
+        ok = "guaranteed" if r.certificate.guaranteed else "NOT guaranteed"
+        df[f"{name} ± [nav_unit] ({ok})"] = r.halfwidth_nav
+    for r in results.values():
+        if isinstance(r, WorstCaseResult) and r.spec_kappa is not None and np.ndim(
+                r.spec_kappa) == 1:
+            verdict = "meets" if r.certificate.guaranteed else "exceeds"
+            df[f"spec ± [nav_unit] ({verdict} the tolerance: {r.max_error_m:.6g} m)"] = (
+                model.to_display(np.asarray(r.spec_kappa) / model.scale))
+    return df
+
+
+def certificate_sheet(results: dict) -> pd.DataFrame:
+    """One row per problem: the certificate (status, gap, exact-check violation, …)."""
+    rows = []
+    for name, r in results.items():
+        c = getattr(r, "certificate", None)
+        if c is None:
+            continue
+        d = c.to_dict()
+        d.pop("timings", None)
+        rows.append({"problem": str(name), **d})
+    return pd.DataFrame(rows)
+
+
 def write_tables(results: dict, out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``tolerances.csv`` (all problems, a ``problem`` column) and ``tolerances.xlsx``
-    (one sheet per problem; column names carry the units). Returns the two paths."""
+    """Write ``tolerances.csv`` (all problems, a ``problem`` column) and ``tolerances.xlsx``:
+    a front sheet ``tolerances`` (the guaranteed per-parameter tolerances in navigation
+    units, :func:`tolerance_sheet`), one sheet per problem (column names carry the units:
+    ``*_si`` with ``si_unit``, ``*_nav`` with ``nav_unit``, ``*_dimensionless``) and a sheet
+    ``certificates``. Returns the two paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     frames = {}
@@ -319,10 +359,18 @@ def write_tables(results: dict, out_dir: str | Path) -> tuple[Path, Path]:
         frames[str(name)] = df
     csv_path, xlsx_path = out / "tolerances.csv", out / "tolerances.xlsx"
     pd.concat(list(frames.values()), ignore_index=True).to_csv(csv_path, index=False)
+    front = tolerance_sheet(results)
     with pd.ExcelWriter(xlsx_path, engine="openpyxl") as xw:
+        if front is not None:
+            front.to_excel(xw, sheet_name="tolerances", index=False)
         for name, df in frames.items():
             sheet = "".join(ch for ch in name if ch not in "[]:*?/\\")[:31] or "problem"
             df.to_excel(xw, sheet_name=sheet, index=False)
+        certificate_sheet(results).to_excel(xw, sheet_name="certificates", index=False)
+        for ws in xw.book.worksheets:
+            for col in ws.columns:
+                width = max(len(str(c.value)) if c.value is not None else 0 for c in col)
+                ws.column_dimensions[col[0].column_letter].width = min(max(10, width + 2), 60)
     return csv_path, xlsx_path
 
 
