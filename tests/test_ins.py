@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from scipy.linalg import expm
 from tolsynth import attitude, earth, ins
 from tolsynth.errormodel import ErrorModel
 from tolsynth.errors import AlignmentError, InputError
-from tolsynth.trajectory import Trajectory
+from tolsynth.trajectory import Trajectory, read_trajectory
 
 DEG = np.pi / 180.0
 DEG_H = DEG / 3600.0
@@ -187,17 +188,78 @@ def test_error_free_static_stays_put():
 
 
 def test_error_free_manoeuvring_flight_converges_with_sampling():
-    """z = 0 on a consistent trajectory: the only error is the IMU interpolation between
-    epochs, so it must shrink like Δt⁴ (cubic) when the same flight is sampled finer."""
+    """interp='cubic', z = 0 on a consistent trajectory: the only error is the IMU
+    interpolation between epochs, so it must shrink like Δt⁴ when the same flight is sampled
+    finer. (The default 'increments' mode has no such error: see the test below.)"""
     drift = {}
     for dt in (1.0, 0.5):
         tr = manoeuvring_trajectory(50.0, 20.0, 0, duration=900.0, dt=dt)
-        r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
+        r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground", interp="cubic")
         drift[dt] = r.circular_error[0, -1]
         assert np.abs(r.att_err).max() < 1e-3
     # measured: 3.5 m → 0.2 m at 900 s (two 60°/45° roll-ins)
     assert drift[1.0] < 10.0
     assert drift[0.5] < drift[1.0] / 8.0
+
+
+def test_error_free_increments_exact_on_coarse_samples():
+    """Default interp='increments', z = 0, a 1-h manoeuvring tolsynth.flights flight sampled
+    at 1 s (60° banks, roll rates up to ~20°/s): the body rotation and specific-force
+    increments are built exactly from the attitude/velocity samples and the computed smooth
+    terms (Coriolis, transport rate, position rates) equal the true ones when the state is
+    true, so the INS reproduces the trajectory up to round-off (measured: 0 m on this flight,
+    ≤ 4e-8 m on ADS-B flights, attitude ≤ 1e-14 rad). Bound 1 mm: round-off of ~1e-16 per
+    step in C and V cannot reach it in 3600 steps; any quadrature error in the true
+    increments would (the cubic RK4 on the same samples drifts ~10 km)."""
+    flights = importlib.import_module("tolsynth.flights")
+    tr = flights.generate_member(1, 0, 3600.0, 1.0)
+    r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
+    assert r.options["interp"] == "increments"
+    assert r.circular_error.max() < 1e-3
+    assert np.abs(r.vel_err).max() < 1e-6
+    assert np.abs(r.phi_err).max() < 1e-10
+    cubic = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground", interp="cubic")
+    assert cubic.circular_error.max() > 100.0
+    # airborne start, IMU derived from kinematics (alignment 'none')
+    path = Path(__file__).resolve().parents[1] / "problems" / "data" / "adsb" / "kiruna.csv"
+    if path.is_file():
+        adsb = read_trajectory(path)
+        r = ins.fly(adsb, MODEL, np.zeros(MODEL.m), "none")
+        assert r.circular_error.max() < 1e-3
+
+
+def test_fd_maps_increments_on_1s_match_fine_ins():
+    """FD maps of the 1-s increments INS against those of the same flight sampled at 0.1 s
+    flown with the independent RK4/cubic scheme (error-free drift ~0.5 m/h at 0.1 s; its
+    FD maps agree with the 0.1-s increments INS to FᵀF 5e-5). Measured: FᵀF max 1.5e-4,
+    σ₁ 5e-5, ΔV FᵀF 1.7e-4 (1-s cubic: 7.6e-3, 1.7e-3, 8.4e-3). The residual is the
+    second-order quadrature of the sensor-error terms over the 1-s roll-ins (O(Δt² ω̇²)
+    relative locally); bound 1e-3 (7× measured, 20× below FTF_BOUND, so the linear-map
+    comparisons keep their margin, and the 1-s cubic INS fails it)."""
+    flights = importlib.import_module("tolsynth.flights")
+    tr1 = flights.generate_member(2, 0, 1200.0, 1.0)
+    tr10 = flights.generate_member(2, 0, 1200.0, 0.1)
+    ref = ins.fd_maps(tr10, MODEL, "ground", interp="cubic")
+    inc = ins.fd_maps(tr1, MODEL, "ground")
+    sel = inc.t > 300.0
+    ftf, sig = ins.map_discrepancy(ref.N[::10][sel], inc.N[sel])
+    assert ftf.max() < 1e-3 and sig.max() < 5e-4
+    vtf, vsig = ins.map_discrepancy(ref.V[::10][sel] / MODEL.scale, inc.V[sel] / MODEL.scale)
+    assert vtf.max() < 1e-3 and vsig.max() < 5e-4
+    a_ref, a_inc = ref.A[::10][sel] / MODEL.scale, inc.A[sel] / MODEL.scale
+    assert np.linalg.norm(a_inc - a_ref) < 1e-3 * np.linalg.norm(a_ref)
+    cub = ins.fd_maps(tr1, MODEL, "ground", interp="cubic")
+    assert ins.map_discrepancy(ref.N[::10][sel], cub.N[sel])[0].max() > 1e-3
+
+
+def test_increments_rotvec_roundtrip():
+    """The matrix → rotation-vector map used for the exact body increments."""
+    rng = np.random.default_rng(5)
+    axis = rng.standard_normal((50, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    phi = axis * np.repeat([1e-12, 1e-6, 0.3, 2.0, 3.1], 10)[:, None]     # |φ| < π
+    back = ins._rotvec_from_matrix(attitude.rotvec_to_matrix(phi))
+    assert np.allclose(back, phi, rtol=1e-9, atol=1e-18)
 
 
 def test_input_errors():
@@ -206,6 +268,8 @@ def test_input_errors():
         ins.fly(tr, MODEL, np.zeros(5))
     with pytest.raises(InputError, match="alignment"):
         ins.fly(tr, MODEL, np.zeros(MODEL.m), alignment="magic")
+    with pytest.raises(InputError, match="interp"):
+        ins.fly(tr, MODEL, np.zeros(MODEL.m), interp="quintic")
     moving = manoeuvring_trajectory(duration=200.0)._take(slice(100, 201))
     with pytest.raises(AlignmentError) as exc:
         ins.fly(moving, MODEL, np.zeros(MODEL.m), "ground")
@@ -442,7 +506,8 @@ def test_error_history_matches_fd_map():
 
 
 def test_batch_performance():
-    """42 runs × 3601 epochs in one batch: measured ≈ 2.5–3 s on the shared machine."""
+    """42 runs × 3601 epochs in one batch: measured ≈ 1 s ('increments', static) on the
+    shared machine."""
     import time
     tr = static_trajectory(duration=3600.0)
     t0 = time.perf_counter()
@@ -493,9 +558,10 @@ needs_maps = pytest.mark.skipif(
 
 @needs_maps
 def test_linear_maps_match_nonlinear_ins_one_flight():
-    """One 1-h manoeuvring flight, dt = 1 s, FD of the 1-s INS (cubic IMU interpolation).
-    Measured (seed 2, 50°): corrected FᵀF max 1.06 % (median 0.31 %), σ₁ max 0.53 %;
-    printed FᵀF max 272 %, σ₁ max 87 %."""
+    """One 1-h manoeuvring flight, dt = 1 s, FD of the 1-s INS (default 'increments').
+    Measured (seed 2, 50°): corrected FᵀF max 0.83 % (median 0.15 %), σ₁ max 0.38 % — the
+    same as against the 0.1-s ground truth (with interp='cubic' at 1 s: 1.06 %, 0.53 %);
+    printed FᵀF max 273 %, σ₁ max 87 %."""
     res = _compare(flight(2, 50.0))
     ftf_max, _, sig_max, _ = res["corrected"]
     assert ftf_max <= FTF_BOUND

@@ -20,20 +20,54 @@ Mechanisation (ENU navigation frame, WGS-84 via :mod:`tolsynth.earth`), per run:
 
 with u the Earth rate and Ω the transport rate (both in ENU). The vertical channel is
 AIDED: h and V_U are taken from the trajectory (the paper assumes zero vertical-channel
-errors), so only V_E, V_N are integrated. Classical RK4 between trajectory epochs, the
-IMU samples (instantaneous values at the epochs) interpolated in between, optionally with
-``substeps`` RK4 steps per interval; C is re-orthonormalised after each step. All K runs
-of a batch z (K, m) are integrated together (one Python loop over epochs).
+errors), so only V_E, V_N are integrated. All K runs of a batch z (K, m) are integrated
+together (one Python loop over epochs). Two integration schemes (``interp``):
 
-Interpolation: ``interp='cubic'`` (default; Lagrange through 4 neighbouring samples, error
-O(Δt⁴)) or ``'linear'`` (O(Δt²)). With 1-s samples of a manoeuvring flight the
-interpolation error of the body rates during roll-in/out (coning-like, not cancelled over a
-ramp) dominates the error-free drift: on tolsynth.flights 1-h flights it is 0.9–18 km with
-cubic and 60–165 km with linear interpolation, versus 0.5–1.2 m for the same flights sampled
-at 0.1 s. For finite-difference maps this is a common-mode error (it moves the point of
-linearisation): FD maps from the 1-s cubic INS agree with those from a 0.1-s INS to ≲ 1 %
-in FᵀF, the linear interpolation ones only to 5–9 %. Prefer finely sampled trajectories for
-ground truth.
+**'increments' (default).** Real strapdown sensors deliver *increments* (integrated
+rate and integrated specific force over the sampling interval), not instantaneous
+values, and the attitude/velocity samples of a trajectory determine the true increments
+EXACTLY, whatever the body did between the epochs. Per interval [t_k, t_{k+1}]:
+
+* body rotation relative to inertial space, C_ib(t_{k+1}) = C_ib(t_k) exp([Δφ_k×]):
+  exp([Δφ_k×]) = C(t_k)ᵀ exp([Δθ_n,k×]) C(t_{k+1}), C = ``traj.c_body_to_enu()`` and
+  Δθ_n,k the rotation of the ENU frame (u + Ω along the true trajectory, ≲ 1.5e-4 rad/s):
+  trapezoid + coning term (Δt²/12) w_k × w_{k+1} (:func:`_frame_increment`);
+* velocity increment due to specific force, Δv_f,k = ∫ C f dt
+  = V(t_{k+1}) − V(t_k) + ∫[(2u + Ω) × V − g] dt (smooth terms by trapezoid).
+
+The corrupted INS then propagates, fully nonlinear in its attitude, velocity and position
+errors::
+
+    C_c(t_{k+1}) = exp(−[Δθ_c×]) C_c(t_k) exp([Δφ'_k×]),
+    V_c(t_{k+1}) = V_c(t_k) + R̄ Δv_f,k + ½Δt (C_c Δf_z|_k + C_c Δf_z|_{k+1})
+                   − ½Δt ([(2u + Ω) × V − g]_c,k + […]_c,k+1),
+    φ_c, λ_c:  true increment + trapezoid of the (computed − true) rates dφ/dt, dλ/dt,
+
+with Δθ_c the rotation of the COMPUTED ENU frame (its u + Ω at the computed position and
+velocity, same formula as Δθ_n), R̄ the re-orthonormalised mean of the exact error
+rotation R = C_c Cᵀ at t_k and t_{k+1} (so C_c f' ≈ R C f), and the measured body
+increment Δφ'_k = Δφ_k + Δt ν_z(f̄, ω̄) + cone(ω') − cone(ω): ∫ν_z dt from the model at the
+interval means f̄ (trapezoid) and ω̄ = (Δφ_k − cone(ω))/Δt (the model is affine in f, ω),
+cone(ω) = (Δt²/12) ω_k × ω_{k+1} the coning part of a rotation vector (a gyro integrates
+ω; Δφ = ∫ω dt + cone). The terms at t_{k+1} make the step implicit: explicit predictor
+(computed − true smooth terms held constant) and one corrector pass (a second pass
+changes the FD maps by ~5e-7 relative in FᵀF). Second order in Δt for the (slow) error
+dynamics; with z = 0 the INS reproduces the trajectory to round-off (≲ 1e-7 m, 1e-9″ in
+1 h, 1-s synthetic and ADS-B flights alike), since every true increment is exact and
+the computed smooth terms then equal the true ones. FD maps from 1-s increments agree
+with those from a 0.1-s RK4 INS to ~1e-4 in FᵀF.
+
+**'cubic' / 'linear'.** Classical RK4 between epochs on the IMU samples (instantaneous
+values at the epochs) interpolated in between, optionally with ``substeps`` RK4 steps per
+interval; C is re-orthonormalised after each step. ``'cubic'``: Lagrange through 4
+neighbouring samples, error O(Δt⁴); ``'linear'``: O(Δt²). With 1-s samples of a
+manoeuvring flight the interpolation error of the body rates during roll-in/out
+(coning-like, not cancelled over a ramp) dominates the error-free drift: on
+tolsynth.flights 1-h flights it is 0.9–18 km with cubic and 60–165 km with linear
+interpolation, versus 0.5–1.2 m for the same flights sampled at 0.1 s. For
+finite-difference maps this is a common-mode error (it moves the point of linearisation):
+FD maps from the 1-s cubic INS agree with those from a 0.1-s INS to ≲ 1 % in FᵀF, the
+linear interpolation ones only to 5–9 %. ``substeps`` applies to these modes only.
 
 Alignment: ``'ground'`` = self-alignment at rest at t = 0 from the corrupted sensors by
 TRIAD (up = f'/|f'|, north along the horizontal part of ω', east = north × up); to first
@@ -166,7 +200,8 @@ def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:
 
 INTERPOLATIONS = ("increments", "cubic", "linear")
 #: Corrector passes per epoch of the increments scheme (the implicit trapezoid terms
-#: contract by ~1e-4 per pass, so predictor + 2 passes are converged to round-off).
+#: contract fast and the predictor is exact for z = 0: a second pass changes the FD maps
+#: by ~5e-7 relative in FᵀF, a third by 1e-11).
 _CORRECTOR_PASSES = 1
 
 
@@ -302,14 +337,25 @@ def _true_increments(traj: Trajectory, c_true: np.ndarray) -> tuple[np.ndarray, 
 
 
 def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,
-                    dw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                    dw: np.ndarray, model: ErrorModel, zb: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The increments mechanisation (module docstring) for K runs; returns per-epoch
     (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3))."""
     k_runs, n = c0.shape[0], traj.n
     dt_all = np.diff(traj.time)
     dphi, dvf = _true_increments(traj, c_true)
-    # gyro error increments δφ_k = ∫ν_z dt (trapezoid of the samples), (K, n−1, 3)
-    dphi_c = dphi[None] + 0.5 * dt_all[None, :, None] * (dw[:, :-1] + dw[:, 1:])
+    # Measured body increments (K, n−1, 3): rotation vector of the corrupted rate ω' = ω + ν_z.
+    # Δφ = ∫ω dt + (Δt²/12) ω_k × ω_{k+1} (coning term, exact for a rate linear in t), so
+    # ∫ω dt = Δφ − cone(ω) and Δφ' = Δφ + ∫ν_z dt + cone(ω') − cone(ω); ∫ν_z dt = Δt ν_z(f̄, ω̄)
+    # with the interval means f̄ (trapezoid) and ω̄ = ∫ω dt / Δt (the model is affine in f, ω).
+    dtc = dt_all[:, None]
+    w_s = traj.omega_body
+    cone = (dtc * dtc / 12.0) * np.cross(w_s[:-1], w_s[1:])
+    f_bar = 0.5 * (traj.f_body[:-1] + traj.f_body[1:])
+    _, nu_bar = model.sensor_errors(zb, f_bar, (dphi - cone) / dtc)
+    w_c = w_s[None] + dw
+    dphi_c = (dphi[None] + dtc[None] * nu_bar
+              + (dtc * dtc / 12.0)[None] * np.cross(w_c[:, :-1], w_c[:, 1:]) - cone[None])
     # computed body increments exp([(Δφ_k + δφ_k)×]), all intervals at once: (n−1, K, 3, 3)
     e_body = attitude.rotvec_to_matrix(np.swapaxes(dphi_c, 0, 1))
     df_n = np.swapaxes(df, 0, 1)                                   # (n, K, 3)
@@ -325,23 +371,27 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
     out_c = np.empty((n, k_runs, 3, 3))
     out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
 
+    def pos_rates(lat_, vh_, radii):
+        """(dφ/dt, dλ/dt) (…, 2)."""
+        return np.stack([vh_[:, 1] / radii[:, 1], vh_[:, 0] / (radii[:, 0] * np.cos(lat_))],
+                        axis=1)
+
     def state_terms(lat_, vh_, h, vu):
-        """u + Ω, horizontal (2u + Ω) × V (g_vec is vertical) and (dφ/dt, dλ/dt)."""
+        """u + Ω, horizontal (2u + Ω) × V (g_vec is vertical), (R_N + h, R_M + h) and
+        (dφ/dt, dλ/dt)."""
         w_in, u, radii = _nav_rates(lat_, vh_[:, 0], vh_[:, 1], h)
         v3 = np.concatenate([vh_, np.broadcast_to(np.reshape(vu, (-1, 1)), (lat_.shape[0], 1))],
                             axis=1)
         cor = np.cross(w_in + u, v3)[:, :2]
-        rates = np.stack([vh_[:, 1] / radii[:, 1], vh_[:, 0] / (radii[:, 0] * np.cos(lat_))],
-                         axis=1)
-        return w_in, cor, rates
+        return w_in, cor, radii, pos_rates(lat_, vh_, radii)
 
     # the same smooth terms along the TRUE trajectory: the computed ones enter as
     # differences from them, so that the exact true increments carry the motion
-    w_t, cor_t, rate_t = state_terms(traj.lat, traj.v_enu[:, :2], h_all, vu_all)
+    _, cor_t, _, rate_t = state_terms(traj.lat, traj.v_enu[:, :2], h_all, vu_all)
     dpos_t = np.stack([np.diff(traj.lat), np.diff(traj.lon)], axis=1)
     dpos_t[:, 1] = np.mod(dpos_t[:, 1] + np.pi, 2.0 * np.pi) - np.pi
 
-    w0, cor0, rate0 = state_terms(lat, vh, h_all[0], vu_all[0])
+    w0, cor0, _, rate0 = state_terms(lat, vh, h_all[0], vu_all[0])
     for i in range(n - 1):
         dt = dt_all[i]
         h1, vu1, ct1 = h_all[i + 1], vu_all[i + 1], c_true[i + 1]
@@ -357,17 +407,18 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
         pos1 = pos0 + dpos_t[i] + dt * drate0
         # corrector(s): trapezoid / midpoint, implicit in the state at t_{k+1}
         for _ in range(_CORRECTOR_PASSES):
-            w1, cor1, rate1 = state_terms(pos1[:, 0], vh1, h1, vu1)
+            w1, cor1, radii1, _ = state_terms(pos1[:, 0], vh1, h1, vu1)
             c1 = _small_rotation(-_frame_increment(w0, w1, dt)) @ cb
             r_mid = 0.5 * (r0 + c1 @ ct1.T)
             r_mid = 1.5 * r_mid - 0.5 * (r_mid @ np.swapaxes(r_mid, -1, -2) @ r_mid)
             cdf1 = np.einsum("kij,kj->ki", c1, df_n[i + 1])
             vh1 = (vh + (r_mid @ dvf[i])[:, :2]
                    + 0.5 * dt * (cdf0[:, :2] + cdf1[:, :2] - cor0 - cor1))
+            rate1 = pos_rates(pos1[:, 0], vh1, radii1)
             pos1 = pos0 + dpos_t[i] + 0.5 * dt * (drate0 + rate1 - rate_t[i + 1])
         lat, lon, vh = pos1[:, 0], pos1[:, 1], vh1
         c = 1.5 * c1 - 0.5 * (c1 @ np.swapaxes(c1, -1, -2) @ c1)
-        w0, cor0, rate0 = state_terms(lat, vh, h1, vu1)
+        w0, cor0, _, rate0 = state_terms(lat, vh, h1, vu1)
         out_lat[i + 1], out_lon[i + 1], out_vh[i + 1], out_c[i + 1] = lat, lon, vh, c
     return out_lat, out_lon, out_vh, out_c
 
@@ -435,8 +486,10 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
     """Fly the trajectory with a strapdown INS whose sensors carry the constant errors z.
 
     ``z`` SI, shape (m,) or (K, m) (K runs integrated together); the result always has a
-    leading K axis. ``substeps`` RK4 steps per epoch interval; ``interp`` 'cubic' (default)
-    or 'linear' interpolation of the IMU samples between epochs (see :func:`_interp_weights`).
+    leading K axis. ``interp`` 'increments' (default: exact increments from the trajectory's
+    kinematics, module docstring) or RK4 on 'cubic' / 'linear' interpolation of the IMU
+    samples between epochs (see :func:`_interp_weights`) with ``substeps`` RK4 steps per
+    epoch interval (ignored by 'increments').
     See the module docstring for the equations and error conventions.
     """
     if interp not in INTERPOLATIONS:
@@ -463,7 +516,7 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
         c0 = np.einsum("kij,kjl->kil", attitude.rotvec_to_matrix(-init.T), c0)
 
     if interp == "increments":
-        out_lat, out_lon, out_vh, out_c = _fly_increments(traj, c_true, c0, df, dw)
+        out_lat, out_lon, out_vh, out_c = _fly_increments(traj, c_true, c0, df, dw, model, zb)
     else:
         out_lat, out_lon, out_vh, out_c = _fly_rk4(traj, c0, f_m, w_m, substeps, interp)
 
@@ -508,8 +561,9 @@ def error_history(traj: Trajectory, model: ErrorModel, z: np.ndarray,
 
     For a batch z (K, m) the circular error has shape (K, n). ``subtract_nominal`` (default)
     flies z = 0 in the same batch and returns ||Δr(z) − Δr(0)||: the error caused by the
-    instrument errors alone, without the error-free run's own drift from interpolating
-    coarse IMU samples (km per hour on 1-s manoeuvring flights, see the module docstring).
+    instrument errors alone, without the error-free run's own drift (round-off with the
+    default 'increments'; km per hour on 1-s manoeuvring flights with 'cubic' interpolation
+    of the IMU samples, see the module docstring).
     ``False`` returns the raw computed − true circular error.
     """
     zb = _as_batch(model, z)
