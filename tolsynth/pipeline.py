@@ -258,24 +258,6 @@ def _fly(traj, model: ErrorModel, z_si: np.ndarray, alignment: str) -> tuple[np.
         res.circular_error)[1]))
 
 
-#: IMU sampling of the trajectories flown by the nonlinear INS for verification. On 1-s
-#: samples of a manoeuvring flight the INS drifts km per hour with zero sensor errors (the
-#: IMU between samples is unknown); the same synthetic flight sampled at 0.1 s drifts ~1 m.
-VERIFY_DT_S = 0.1
-
-
-def _verification_trajectory(problem: Problem, k: int, traj):
-    """What the INS flies for trajectory k: for a synthetic set the same flight regenerated
-    with IMU samples every :data:`VERIFY_DT_S` (identical manoeuvres), else ``traj``."""
-    ts = problem.trajectories
-    if not ts.synthetic or float(ts.dt_s) <= VERIFY_DT_S:
-        return traj
-    from .flights import generate_member
-
-    fine = generate_member(int(ts.seed or 0), k, float(ts.duration_s or 0.0), VERIFY_DT_S)
-    return fine.until(traj.duration)
-
-
 def _contributions(maps, k_epoch: int, z_si: np.ndarray) -> np.ndarray:
     """Signed share of each parameter in the error F_i z along its direction [m]."""
     cols = maps.F[k_epoch] * z_si[None, :]           # (2, m)
@@ -412,7 +394,7 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
             c = {"label": label, "trajectory": tname, "t": mk.t, "linear": lin,
                  "z_si": z}
             if do_verify:
-                flown = _verification_trajectory(problem, k, cut[k])
+                flown = cut[k]
                 ins_err, drift0 = _fly(flown, model, z, ms.alignment)
                 c["ins"] = ins_err
                 c["t_ins"] = np.asarray(flown.time - flown.time[0])
@@ -698,7 +680,7 @@ def verify(problem: str | Path | Problem | None = None,
             if tname is not None and mk.trajectory != tname:
                 continue
             lin = _linear_curve(mk, z)
-            flown = cut[k] if prob is None else _verification_trajectory(prob, k, cut[k])
+            flown = cut[k]
             ins_err, drift0 = _fly(flown, em, z, align)
             t = np.asarray(flown.time - flown.time[0])
             curves.append({"label": f"{label} on {mk.trajectory}", "t": mk.t, "linear": lin,
