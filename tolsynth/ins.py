@@ -341,7 +341,7 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The increments mechanisation (module docstring) for K runs; returns per-epoch
     (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3))."""
-    k_runs, n = c0.shape[0], traj.n
+    n = traj.n
     dt_all = np.diff(traj.time)
     dphi, dvf = _true_increments(traj, c_true)
     # Measured body increments (K, n−1, 3): rotation vector of the corrupted rate ω' = ω + ν_z.
@@ -361,15 +361,7 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
     df_n = np.swapaxes(df, 0, 1)                                   # (n, K, 3)
     h_all, vu_all = traj.alt, traj.v_enu[:, 2]
 
-    lat = np.full(k_runs, traj.lat[0])
-    lon = np.full(k_runs, traj.lon[0])
-    vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
-    c = c0
-    out_lat = np.empty((n, k_runs))
-    out_lon = np.empty((n, k_runs))
-    out_vh = np.empty((n, k_runs, 2))
-    out_c = np.empty((n, k_runs, 3, 3))
-    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
+    lat, lon, vh, c, out_lat, out_lon, out_vh, out_c = _start(traj, c0)
 
     def pos_rates(lat_, vh_, radii):
         """(dφ/dt, dλ/dt) (…, 2)."""
@@ -423,21 +415,28 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
     return out_lat, out_lon, out_vh, out_c
 
 
+def _start(traj: Trajectory, c0: np.ndarray) -> tuple[np.ndarray, ...]:
+    """True initial position/velocity for the K runs, attitude c0 (K, 3, 3), and the output
+    arrays lat, lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3) with epoch 0 filled."""
+    k_runs, n = c0.shape[0], traj.n
+    lat = np.full(k_runs, traj.lat[0])
+    lon = np.full(k_runs, traj.lon[0])
+    vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
+    out_lat = np.empty((n, k_runs))
+    out_lon = np.empty((n, k_runs))
+    out_vh = np.empty((n, k_runs, 2))
+    out_c = np.empty((n, k_runs, 3, 3))
+    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c0
+    return lat, lon, vh, c0, out_lat, out_lon, out_vh, out_c
+
+
 def _fly_rk4(traj: Trajectory, c0: np.ndarray, f_m: np.ndarray, w_m: np.ndarray,
              substeps: int, interp: str
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Classical RK4 on the interpolated IMU samples ('cubic' / 'linear'); returns per-epoch
     (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3))."""
     k_runs, n = c0.shape[0], traj.n
-    lat = np.full(k_runs, traj.lat[0])
-    lon = np.full(k_runs, traj.lon[0])
-    vh = np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy()
-    c = c0
-    out_lat = np.empty((n, k_runs))
-    out_lon = np.empty((n, k_runs))
-    out_vh = np.empty((n, k_runs, 2))
-    out_c = np.empty((n, k_runs, 3, 3))
-    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
+    lat, lon, vh, c, out_lat, out_lon, out_vh, out_c = _start(traj, c0)
     fracs = np.linspace(0.0, 1.0, 2 * substeps + 1)
     # Inputs stacked per epoch: measured f', ω' of all runs and the aided h, V_U.
     sig = np.concatenate([np.moveaxis(f_m, 0, 1).reshape(n, -1),
