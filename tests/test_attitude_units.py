@@ -60,3 +60,24 @@ def test_known_conversions():
     assert math.isclose(units.parse_quantity("50 ug", "acceleration"), 50e-6 * 9.80665)
     assert math.isclose(units.parse_quantity("20 ppm", "ratio"), 20e-6)
     assert math.isclose(units.parse_quantity("10 arcsec", "angle"), 10 * math.pi / 180 / 3600)
+
+
+@settings(deadline=None)
+@given(st.floats(-3.0, 3.0), angles)
+def test_model_frame_rotation_and_gyro_heading(wander, a):
+    """ENU → model frame is a rotation about Up by the wander angle ε (model axis 1 =
+    cos ε E + sin ε N), so body → model is C' = R(ε) C, with gyro heading ψ_g = ψ + ε, and
+    the circular error is frame independent."""
+    r = attitude.enu_to_model(np.array(wander))
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(r), 1.0)
+    np.testing.assert_allclose(r.T @ np.array([1.0, 0.0, 0.0]),
+                               [np.cos(wander), np.sin(wander), 0.0], atol=1e-12)
+    np.testing.assert_allclose(r[2], [0.0, 0.0, 1.0], atol=1e-15)
+    hd, pt, rl = a
+    c_model = r @ attitude.body_to_enu(np.array(hd), np.array(pt), np.array(rl))
+    np.testing.assert_allclose(c_model, attitude.body_to_enu(np.array(hd + wander),
+                                                             np.array(pt), np.array(rl)),
+                               atol=1e-12)
+    dr = np.array([123.0, -45.0, 0.0])
+    assert np.isclose(np.linalg.norm((r @ dr)[:2]), np.linalg.norm(dr[:2]))
