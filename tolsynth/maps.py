@@ -144,18 +144,11 @@ def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
     """Per-epoch quantities of the error equations (n leading): C', V', u', ω', g,
     model-axis curvatures k₁ = 1/R₁, k₂ = 1/R₂, and the sensor signals."""
     eps = traj.wander()
-    rot = attitude.enu_to_model(eps)
-    c = rot @ traj.c_body_to_enu() if equations == "corrected" else _printed_c(traj)
+    c = traj.c_body_to_model() if equations == "corrected" else _printed_c(traj)
     r_east, r_north = earth.principal_radii(traj.lat, traj.alt)
-    rho = earth.transport_rate_enu(traj.lat, traj.alt, traj.v_enu)
-    rho[:, 2] = 0.0                       # the model frame does not turn about the vertical
-    u_enu = earth.earth_rate_enu(traj.lat)
     ce, se = np.cos(eps), np.sin(eps)
     return {
-        "c": c,
-        "v": np.einsum("nij,nj->ni", rot, traj.v_enu),
-        "u": np.einsum("nij,nj->ni", rot, u_enu),
-        "w": np.einsum("nij,nj->ni", rot, u_enu + rho),
+        "c": c, "v": traj.v_model(), "u": traj.earth_rate_model(), "w": traj.omega_model(),
         "g": earth.gravity(traj.lat, traj.alt),
         # curvature of the model axes' normal sections (diagonal of the rotated tensor)
         "k1": ce**2 / r_east + se**2 / r_north,

@@ -107,28 +107,38 @@ class Trajectory:
         """(n, 3, 3) body → ENU."""
         return attitude.body_to_enu(self.heading, self.pitch, self.roll)
 
+    def _frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ε (n,), ENU → model (n, 3, 3)), computed once per trajectory (the instance is
+        frozen; ``dataclasses.replace`` makes a new one without the cache)."""
+        cached = self.__dict__.get("_frame_cache")
+        if cached is None:
+            r_east, _ = earth.principal_radii(self.lat, self.alt)
+            rate = -self.v_enu[:, 0] * np.tan(self.lat) / r_east
+            eps = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1])
+                                                   * np.diff(self.time))])
+            cached = (eps, attitude.enu_to_model(eps))
+            object.__setattr__(self, "_frame_cache", cached)
+        return cached
+
     def wander(self) -> np.ndarray:
         """Wander angle ε (n,) rad of the model frame: ε(0) = 0, dε/dt = −V_E tan φ/(R_E+h)."""
-        r_east, _ = earth.principal_radii(self.lat, self.alt)
-        rate = -self.v_enu[:, 0] * np.tan(self.lat) / r_east
-        dt = np.diff(self.time)
-        return np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+        return self._frame()[0].copy()
 
     def enu_to_model(self) -> np.ndarray:
-        """(n, 3, 3) ENU → model frame."""
-        return attitude.enu_to_model(self.wander())
+        """(n, 3, 3) ENU → model frame (computed once per trajectory)."""
+        return self._frame()[1].copy()
 
     def c_body_to_model(self) -> np.ndarray:
         """C' (n, 3, 3): body → model frame ('geographic, relatively free azimuth')."""
-        return self.enu_to_model() @ self.c_body_to_enu()
+        return self._frame()[1] @ self.c_body_to_enu()
 
     def v_model(self) -> np.ndarray:
         """V' (n, 3): velocity in model-frame axes."""
-        return np.einsum("nij,nj->ni", self.enu_to_model(), self.v_enu)
+        return np.einsum("nij,nj->ni", self._frame()[1], self.v_enu)
 
     def earth_rate_model(self) -> np.ndarray:
         """u' (n, 3): Earth rate in model-frame axes."""
-        return np.einsum("nij,nj->ni", self.enu_to_model(), earth.earth_rate_enu(self.lat))
+        return np.einsum("nij,nj->ni", self._frame()[1], earth.earth_rate_enu(self.lat))
 
     def omega_model(self) -> np.ndarray:
         """ω' (n, 3): absolute angular rate of the model frame in its own axes.
@@ -139,7 +149,7 @@ class Trajectory:
         rho = earth.transport_rate_enu(self.lat, self.alt, self.v_enu)
         rho[:, 2] = 0.0
         w = earth.earth_rate_enu(self.lat) + rho
-        return np.einsum("nij,nj->ni", self.enu_to_model(), w)
+        return np.einsum("nij,nj->ni", self._frame()[1], w)
 
     def with_imu(self, f_body: np.ndarray, omega_body: np.ndarray, imu_source: str
                  ) -> Trajectory:
