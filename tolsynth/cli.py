@@ -277,6 +277,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``tolsynth`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    import matplotlib
+
+    matplotlib.use("Agg")           # a command-line program: figures go to files only
     try:
         args = build_parser().parse_args(argv)
         if not args.command:

@@ -10,7 +10,12 @@ arrays already computed by :mod:`tolsynth.pipeline` and writes one PNG, returnin
   two parameters, with the box and the ball drawn (paper Fig. 2);
 - :func:`radii_bars` — largest-ball radius per trajectory (paper Table 2);
 - :func:`sources_bars` — most significant error sources of a worst combination;
-- :func:`tolerance_bars` — box half-widths against a reference spec.
+- :func:`tolerance_bars` — box half-widths against a reference spec;
+- :func:`plot_ball`, :func:`plot_box`, :func:`plot_worst_case`, :func:`plot_ellipsoid` —
+  the ``.plot(ax=None)`` of the result objects (:mod:`tolsynth.results`): draw on an
+  Axes (a new figure if none) and return it.
+
+The module does not pick a backend; the command-line front end selects Agg.
 """
 
 from __future__ import annotations
@@ -18,11 +23,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 DPI = 110
 
@@ -257,3 +259,79 @@ def tolerance_bars(names: Sequence[str], ratios: dict[str, np.ndarray], path: st
     ax.grid(axis="y", alpha=0.3, which="both")
     ax.legend(fontsize=7)
     return _save(fig, path)
+
+
+# ------------------------------------------------------------ result objects' .plot()
+def _axes(ax, size=(8.0, 4.5)):
+    if ax is None:
+        _, ax = plt.subplots(figsize=size)
+    return ax
+
+
+def _param_bars(ax, names: Sequence[str], values: np.ndarray, label: str, title: str):
+    y = np.arange(len(names))
+    ax.barh(y, values, color="tab:blue")
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel(label)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    return ax
+
+
+def plot_ball(result, ax=None):
+    """Per-trajectory radii of the largest ball (paper Table 2), the overall one dashed."""
+    ax = _axes(ax)
+    per = result.per_trajectory
+    names = list(per)
+    radii = np.array([float(per[n]["radius"]) for n in names])
+    ax.bar(np.arange(len(names)), radii, color="tab:blue")
+    ax.axhline(result.radius, color="tab:red", ls="--", lw=1,
+               label=f"all trajectories: {result.radius:.3g}")
+    ax.set_xticks(np.arange(len(names)), names, rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("ball radius (dimensionless)")
+    ax.set_title(f"Largest ball; tangent at {result.trajectory}, t = {result.time_s:g} s",
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def plot_box(result, ax=None):
+    """Guaranteed half-widths per parameter, dimensionless κ_j (log scale)."""
+    ax = _axes(ax, (7.0, 0.28 * len(result.halfwidth_kappa) + 1.5))
+    model = result.mapset.model
+    ok = "guaranteed" if result.certificate.guaranteed else "NOT guaranteed"
+    _param_bars(ax, model.names, np.asarray(result.halfwidth_kappa),
+                "half-width (dimensionless κ)", f"Box ({result.objective}), {ok}")
+    ax.set_xscale("log")
+    return ax
+
+
+def plot_worst_case(result, ax=None):
+    """Error vs time of the maximising combination on its trajectory (paper Fig. 3)."""
+    ax = _axes(ax)
+    c = result.curves
+    t = np.asarray(c["time_s"]) / 60.0
+    ax.plot(t, c["error_m"], label="worst combination")
+    ax.plot(t, c["envelope_m"], ls="--", label="max over the spec at each epoch")
+    ax.plot(np.asarray(c["block_time_s"]) / 60.0, c["tolerance"], color="k", lw=1,
+            label="tolerance")
+    ax.set_xlabel("time [min]")
+    ax.set_ylabel(f"error [{result.error_unit}]")
+    ax.set_title(f"Worst case {result.max_error:.6g} {result.error_unit} at "
+                 f"{result.trajectory}, t = {result.time_s:g} s", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_ellipsoid(result, ax=None):
+    """Semi-axes of the inscribed ellipsoid (dimensionless, log scale)."""
+    ax = _axes(ax)
+    ax.semilogy(np.arange(1, len(result.semi_axes) + 1), np.sort(result.semi_axes)[::-1], "o-")
+    ax.set_xlabel("principal axis")
+    ax.set_ylabel("semi-axis (dimensionless κ)")
+    ax.set_title(f"Max-volume inscribed ellipsoid, geometric-mean radius "
+                 f"{result.geo_mean_radius:.3g}", fontsize=10)
+    ax.grid(alpha=0.3)
+    return ax

@@ -89,6 +89,12 @@ class _Result:
 
         return getattr(plots, fn)(self, ax=ax)
 
+    def to_excel(self, path: str | Path, sheet_name: str | None = None) -> Path:
+        """Write :meth:`to_pandas` to an .xlsx file (one sheet)."""
+        path = Path(path)
+        self.to_pandas().to_excel(path, sheet_name=sheet_name or self.kind, index=False)
+        return path
+
 
 @dataclass(eq=False)
 class BallResult(_Result):
