@@ -54,6 +54,19 @@ Array shapes
     trajectories: ``N`` (E, 2, m), ``t`` (E,), ``traj`` (E,). Sign patterns of the box
     problem: (E, P, m). Epoch 0 is the first row of a trajectory file.
 
+Guarantees
+    A result is reported as *guaranteed* only after an exact NumPy check (independent of
+    the solver) of every epoch of every trajectory up to the horizon — not only of the
+    ``stride_s`` grid the constraints were generated on (the pipeline re-solves on all
+    epochs when an epoch between grid points violates the tolerance). The box check is
+    exact through the sign patterns of the 2-D zonotopes N_i·box.
+
+Verification
+    :mod:`tolsynth.ins` is a nonlinear strapdown INS (altitude aided, self-aligned at rest
+    from its own corrupted sensors) that integrates exact per-interval increments of the
+    trajectory; central finite differences of it agree with the linear maps to ~1 % in
+    FᵀF, and the error-free run reproduces the trajectory to round-off.
+
 Modules
     earth, attitude, units, errormodel, trajectory, flights, adsb, maps, ins,
     requirements, zonotope, solve, results, plots, report, problem, pipeline, cli, errors.
