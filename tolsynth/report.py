@@ -57,7 +57,7 @@ def _e(x: Any) -> str:
     return html.escape(str(x))
 
 
-def _num(x: Any, fmt: str = ".4g") -> str:
+def _num(x: Any, fmt: str = ".6g") -> str:
     if x is None:
         return "—"
     if isinstance(x, bool):
@@ -82,7 +82,7 @@ class _Raw(str):
 def _frame(df: pd.DataFrame, cols: list[str] | None = None) -> str:
     if cols:
         df = df[[c for c in cols if c in df.columns]]
-    return df.to_html(index=False, border=0, float_format=lambda v: f"{v:.4g}", escape=True,
+    return df.to_html(index=False, border=0, float_format=lambda v: f"{v:.6g}", escape=True,
                       na_rep="—")
 
 
