@@ -666,6 +666,7 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         "first_fix_unix_s": rep.first_fix_unix_s,
         "adsb_report": rep.as_dict(),
     }
+    rep.notes.append(f"alignment: use '{meta['alignment_default']}' — {meta['alignment_note']}")
     for key in ("callsign", "icao24"):
         if key in df.columns and df[key].notna().any():
             meta[key] = str(df[key].dropna().iloc[0]).strip()

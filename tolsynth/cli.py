@@ -265,6 +265,8 @@ def _cmd_import_adsb(args: argparse.Namespace) -> int:
     summary = getattr(report, "summary", None)
     text = summary() if callable(summary) else (summary if summary is not None else report)
     print(text if isinstance(text, str) else str(text))
+    for note in getattr(report, "notes", []):
+        print(f"  note: {note}")
     print(f"wrote {args.out}")
     return 0
 
