@@ -103,9 +103,13 @@ def test_solver_failure_exit_3(tmp_path: Path) -> None:
     prob = tmp_path / "infeasible.toml"
     prob.write_text(TINY.format(box_extra='fixed = {nu0_1 = "10 deg/h"}').replace(
         'groups = ["nu0", "df0"]', 'groups = ["df0"]'))
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "summary.json").write_text("{}")      # an earlier run's result
     p = run_cli("solve", str(prob), "--out", str(tmp_path / "o"), "--quiet")
     assert p.returncode == 3, p.stderr
     assert "fixed values alone already violate" in one_line_error(p)
+    # no partial or stale result that looks like success
+    assert not (tmp_path / "o" / "summary.json").exists()
 
 
 def test_unexpected_error_exit_1(monkeypatch: pytest.MonkeyPatch,

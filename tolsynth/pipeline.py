@@ -296,6 +296,9 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
     do_verify = problem.output.verify if verify is None else verify
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # a failed run must not leave an earlier run's results looking like its own
+    for stale in ("summary.json", "tolerances.csv", "tolerances.xlsx", "report.html"):
+        (out / stale).unlink(missing_ok=True)
     clock = _Clock()
     model = problem.error_model()
     ms = problem.model
