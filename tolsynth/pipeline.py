@@ -19,7 +19,7 @@ import warnings
 from collections.abc import Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,11 @@ from . import earth, units
 from .errormodel import CATALOGUE, GROUPS, ErrorModel
 from .errors import InputError, ProblemError, UnitError
 from .problem import Problem, load_problem
+
+if TYPE_CHECKING:
+    from .maps import MapSet
+    from .requirements import Reqs
+
 
 __all__ = ["run", "load_flights", "build_requirements", "format_summary", "write_maps",
            "generate", "verify", "parse_point", "sample_guaranteed_set", "versions"]
@@ -156,7 +161,7 @@ def _si_vector(model: ErrorModel, values: dict[str, float], default: float = 0.0
 
 # ----------------------------------------------------------------------------- solvers
 
-def _solve_box(solve, mapset, reqs, problem: Problem, objective: str):
+def _solve_box(solve, mapset: MapSet, reqs: Reqs, problem: Problem, objective: str):
     """solve.box with the problem's [box] options (SI dicts keyed by parameter name)."""
     b = problem.box
     assert b is not None
@@ -177,12 +182,12 @@ def _solve_box(solve, mapset, reqs, problem: Problem, objective: str):
     return solve.box(mapset, reqs, **kw)
 
 
-def _worst_case(solve, mapset, reqs, spec_si: np.ndarray):
+def _worst_case(solve, mapset: MapSet, reqs: Reqs, spec_si: np.ndarray):
     """Exact worst error of the spec box |z_j| <= spec_j (SI half-widths)."""
     return solve.worst_case(mapset, reqs, np.asarray(spec_si, float))
 
 
-def all_epoch_violation(task: str, result: Any, mapset_all, reqs_all: list) -> float:
+def all_epoch_violation(task: str, result: Any, mapset_all: MapSet, reqs_all: list) -> float:
     """Exact max over EVERY epoch (no stride) of error/tolerance − 1 for a solved result."""
     from . import solve
     from .requirements import build_rows
@@ -198,7 +203,7 @@ def all_epoch_violation(task: str, result: Any, mapset_all, reqs_all: list) -> f
     return 0.0
 
 
-def certify_all_epochs(task: str, result: Any, resolve, mapset_all, reqs_all: list
+def certify_all_epochs(task: str, result: Any, resolve, mapset_all: MapSet, reqs_all: list
                        ) -> tuple[Any, dict]:
     """Check a result solved on the stride grid against every epoch of every trajectory;
     if any epoch between the grid points violates the tolerance, solve again on all epochs
@@ -443,8 +448,8 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
     return summary
 
 
-def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset, reqs, results: dict,
-                curves: list[dict], out: Path) -> dict[str, str]:
+def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet, reqs: Reqs,
+                results: dict, curves: list[dict], out: Path) -> dict[str, str]:
     from . import plots
     from .requirements import build_rows
 

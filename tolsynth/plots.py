@@ -22,9 +22,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from .results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
+
 
 DPI = 110
 
@@ -262,13 +269,13 @@ def tolerance_bars(names: Sequence[str], ratios: dict[str, np.ndarray], path: st
 
 
 # ------------------------------------------------------------ result objects' .plot()
-def _axes(ax, size=(8.0, 4.5)):
+def _axes(ax: Axes | None, size=(8.0, 4.5)):
     if ax is None:
         _, ax = plt.subplots(figsize=size)
     return ax
 
 
-def _param_bars(ax, names: Sequence[str], values: np.ndarray, label: str, title: str):
+def _param_bars(ax: Axes | None, names: Sequence[str], values: np.ndarray, label: str, title: str):
     y = np.arange(len(names))
     ax.barh(y, values, color="tab:blue")
     ax.set_yticks(y, names, fontsize=8)
@@ -279,7 +286,7 @@ def _param_bars(ax, names: Sequence[str], values: np.ndarray, label: str, title:
     return ax
 
 
-def plot_ball(result, ax=None):
+def plot_ball(result: BallResult, ax: Axes | None = None) -> Axes:
     """Per-trajectory radii of the largest ball (paper Table 2), the overall one dashed."""
     ax = _axes(ax)
     per = result.per_trajectory
@@ -296,7 +303,7 @@ def plot_ball(result, ax=None):
     return ax
 
 
-def plot_box(result, ax=None):
+def plot_box(result: BoxResult, ax: Axes | None = None) -> Axes:
     """Guaranteed half-widths per parameter, dimensionless κ_j (log scale)."""
     ax = _axes(ax, (7.0, 0.28 * len(result.halfwidth_kappa) + 1.5))
     model = result.mapset.model
@@ -307,7 +314,7 @@ def plot_box(result, ax=None):
     return ax
 
 
-def plot_worst_case(result, ax=None):
+def plot_worst_case(result: WorstCaseResult, ax: Axes | None = None) -> Axes:
     """Error vs time of the maximising combination on its trajectory (paper Fig. 3)."""
     ax = _axes(ax)
     c = result.curves
@@ -325,7 +332,7 @@ def plot_worst_case(result, ax=None):
     return ax
 
 
-def plot_ellipsoid(result, ax=None):
+def plot_ellipsoid(result: EllipsoidResult, ax: Axes | None = None) -> Axes:
     """Semi-axes of the inscribed ellipsoid (dimensionless, log scale)."""
     ax = _axes(ax)
     ax.semilogy(np.arange(1, len(result.semi_axes) + 1), np.sort(result.semi_axes)[::-1], "o-")

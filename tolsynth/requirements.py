@@ -21,11 +21,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import earth, zonotope
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .maps import MapSet
+
 
 RadiusFn = Callable[[np.ndarray], np.ndarray]
 
@@ -130,7 +135,7 @@ class Requirement:
         self.stride_s = stride_s
 
     # ---- epoch selection -------------------------------------------------------------
-    def epochs(self, mapset) -> np.ndarray:
+    def epochs(self, mapset: MapSet) -> np.ndarray:
         """Indices of the MapSet epochs this requirement constrains."""
         t = np.asarray(mapset.t, float)
         keep = np.ones(t.shape, bool)
@@ -141,7 +146,7 @@ class Requirement:
             keep &= ph < 2e-6 + 1e-9 * self.stride_s
         return np.flatnonzero(keep)
 
-    def rows(self, mapset) -> Rows:  # pragma: no cover - abstract
+    def rows(self, mapset: MapSet) -> Rows:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _block(self, M: np.ndarray, scale: np.ndarray, tol: np.ndarray, idx: np.ndarray,
@@ -155,17 +160,17 @@ class Requirement:
                     tol.astype(float), [label], [unit], [self.kind])
 
     # ---- per-requirement exact checks and CVXPY pieces ---------------------------------
-    def check_box(self, mapset, h_kappa: np.ndarray) -> float:
+    def check_box(self, mapset: MapSet, h_kappa: np.ndarray) -> float:
         """Exact max over epochs of max_{|κ|≤h} error/tolerance (≤ 1 means met)."""
         r = self.rows(mapset)
         return float(r.box_ratio(h_kappa)[0].max(initial=0.0))
 
-    def check_point(self, mapset, kappa: np.ndarray) -> float:
+    def check_point(self, mapset: MapSet, kappa: np.ndarray) -> float:
         """Exact max over epochs of error/tolerance for one point κ."""
         r = self.rows(mapset)
         return float(r.point_ratio(kappa).max(initial=0.0))
 
-    def box_constraints(self, mapset, h, rows_idx: np.ndarray | None = None) -> list:
+    def box_constraints(self, mapset: MapSet, h, rows_idx: np.ndarray | None = None) -> list:
         """CVXPY constraints 'box |κ| ≤ h meets the requirement' on the given rows (all if None).
 
         ``h`` is a CVXPY expression of shape (m,) in κ units (exact, via sign patterns).
@@ -219,7 +224,7 @@ class CircularTolerance(Requirement):
         return (f"CircularTolerance(radius_m={self.radius_m}, horizon_s={self.horizon_s}, "
                 f"stride_s={self.stride_s})")
 
-    def rows(self, mapset) -> Rows:
+    def rows(self, mapset: MapSet) -> Rows:
         idx = self.epochs(mapset)
         tol = _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -249,7 +254,7 @@ class SquareTolerance(Requirement):
         return (f"SquareTolerance(halfwidth_m={self.halfwidth_m}, horizon_s={self.horizon_s}, "
                 f"stride_s={self.stride_s})")
 
-    def rows(self, mapset) -> Rows:
+    def rows(self, mapset: MapSet) -> Rows:
         idx = self.epochs(mapset)
         tol = _tolerance_values("square tolerance", self.halfwidth_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -275,7 +280,7 @@ class VelocityTolerance(Requirement):
     def __repr__(self) -> str:
         return f"VelocityTolerance(radius_mps={self.radius_mps}, horizon_s={self.horizon_s})"
 
-    def rows(self, mapset) -> Rows:
+    def rows(self, mapset: MapSet) -> Rows:
         idx = self.epochs(mapset)
         tol = _tolerance_values("velocity tolerance", self.radius_mps, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -301,7 +306,7 @@ class AttitudeTolerance(Requirement):
     def __repr__(self) -> str:
         return f"AttitudeTolerance(tilt_rad={self.tilt_rad}, azimuth_rad={self.azimuth_rad})"
 
-    def rows(self, mapset) -> Rows:
+    def rows(self, mapset: MapSet) -> Rows:
         idx = self.epochs(mapset)
         A = np.asarray(mapset.A)[idx]
         parts = []
@@ -316,7 +321,7 @@ class AttitudeTolerance(Requirement):
         return concat_rows(parts)
 
 
-def as_requirements(req) -> list[Requirement]:
+def as_requirements(req: Reqs) -> list[Requirement]:
     """A requirement or a sequence of them → list (all must hold simultaneously)."""
     if isinstance(req, Requirement):
         return [req]
@@ -326,7 +331,7 @@ def as_requirements(req) -> list[Requirement]:
                      f"VelocityTolerance, AttitudeTolerance) or a list of them, got {req!r}")
 
 
-def build_rows(mapset, req) -> Rows:
+def build_rows(mapset: MapSet, req: Reqs) -> Rows:
     """Concatenated normalised rows of one or several requirements on a MapSet."""
     reqs = as_requirements(req)
     rows = concat_rows([r.rows(mapset) for r in reqs])
@@ -335,3 +340,7 @@ def build_rows(mapset, req) -> Rows:
     if not np.all(np.isfinite(rows.G)):
         raise InputError("maps contain non-finite values (NaN/inf)")
     return rows
+
+
+#: One requirement or several (their cones are intersected), as the solvers accept them.
+Reqs = Requirement | Sequence[Requirement]

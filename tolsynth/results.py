@@ -12,10 +12,14 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
 
 SI_UNIT = {"rate": "rad/s", "acceleration": "m/s^2", "ratio": "1", "angle": "rad",
            "rate_per_g": "rad/s/(m/s^2)"}
@@ -84,7 +88,7 @@ def _si_dict(model, kappa: np.ndarray) -> dict[str, float]:
 class _Result:
     kind = "result"
 
-    def _plot(self, fn: str, ax=None):
+    def _plot(self, fn: str, ax: Axes | None = None):
         from . import plots  # lazy: plotting is optional
 
         return getattr(plots, fn)(self, ax=ax)
@@ -141,7 +145,7 @@ class BallResult(_Result):
                                    for k, v in self.per_trajectory.items()},
                 "certificate": self.certificate.to_dict()}
 
-    def plot(self, ax=None):
+    def plot(self, ax: Axes | None = None) -> Axes:
         return self._plot("plot_ball", ax)
 
 
@@ -206,7 +210,7 @@ class BoxResult(_Result):
                 "worst_trajectory": self.worst_trajectory, "worst_time_s": _f(self.worst_time_s),
                 "certificate": c.to_dict()}
 
-    def plot(self, ax=None):
+    def plot(self, ax: Axes | None = None) -> Axes:
         return self._plot("plot_box", ax)
 
 
@@ -265,7 +269,7 @@ class WorstCaseResult(_Result):
                 "meets_tolerance": bool(self.certificate.guaranteed),
                 "certificate": self.certificate.to_dict()}
 
-    def plot(self, ax=None):
+    def plot(self, ax: Axes | None = None) -> Axes:
         return self._plot("plot_worst_case", ax)
 
 
@@ -309,7 +313,7 @@ class EllipsoidResult(_Result):
                 "guaranteed": bool(self.certificate.guaranteed),
                 "certificate": self.certificate.to_dict()}
 
-    def plot(self, ax=None):
+    def plot(self, ax: Axes | None = None) -> Axes:
         return self._plot("plot_ellipsoid", ax)
 
 

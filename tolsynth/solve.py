@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cvxpy as cp
 import numpy as np
@@ -32,7 +34,17 @@ from .errors import InaccurateError, InfeasibleError, InputError, SolverError, U
 from .requirements import Rows, build_rows
 from .results import BallResult, BoxResult, Certificate, EllipsoidResult, WorstCaseResult
 
+if TYPE_CHECKING:
+    from .maps import MapSet
+    from .requirements import Reqs
+
+
 TOL = 1e-7
+
+
+#: Per-parameter values: {parameter or group name: SI value or "value unit"} or an (m,)
+#: SI array.
+Spec = Mapping[str, float | str] | np.ndarray | Sequence[float]
 
 
 # ----------------------------------------------------------------------------------------
@@ -162,7 +174,7 @@ def _column_limits(G: np.ndarray) -> np.ndarray:
         return np.where(cn > 0, 1.0 / np.where(cn > 0, cn, 1.0), np.inf)
 
 
-def _pick(rows: Rows, mapset, score: np.ndarray, cand: np.ndarray, n: int) -> np.ndarray:
+def _pick(rows: Rows, mapset: MapSet, score: np.ndarray, cand: np.ndarray, n: int) -> np.ndarray:
     """Up to n rows of ``cand`` with the largest score, preferring local maxima in time.
 
     Neighbouring epochs of one trajectory are nearly identical constraints; taking local
@@ -184,7 +196,7 @@ def _pick(rows: Rows, mapset, score: np.ndarray, cand: np.ndarray, n: int) -> np
     return out
 
 
-def _where(rows: Rows, mapset, k: int) -> tuple[str, float, int]:
+def _where(rows: Rows, mapset: MapSet, k: int) -> tuple[str, float, int]:
     e = int(rows.epoch[k])
     return str(mapset.names[int(mapset.traj[e])]), float(mapset.t[e]), e
 
@@ -192,7 +204,7 @@ def _where(rows: Rows, mapset, k: int) -> tuple[str, float, int]:
 # ----------------------------------------------------------------------------------------
 # Ball
 # ----------------------------------------------------------------------------------------
-def ball(mapset, req, *, cross_check: bool = True, tol: float = TOL,
+def ball(mapset: MapSet, req: Reqs, *, cross_check: bool = True, tol: float = TOL,
          max_rounds: int = 30) -> BallResult:
     """Largest ball ||κ|| ≤ r in the guaranteed set: r = 1/max_k σ₁(G_k) (= ρ*/max σ₁(N_i)).
 
@@ -271,7 +283,7 @@ def ball(mapset, req, *, cross_check: bool = True, tol: float = TOL,
 # ----------------------------------------------------------------------------------------
 # Box
 # ----------------------------------------------------------------------------------------
-def _si_map(mapset, spec, what: str, *, allow_groups: bool = True) -> dict[int, float]:
+def _si_map(mapset: MapSet, spec, what: str, *, allow_groups: bool = True) -> dict[int, float]:
     """{name or group: SI value or 'value unit'} → {index: SI value}."""
     model = mapset.model
     out: dict[int, float] = {}
@@ -298,8 +310,10 @@ def _check_rows(rows: Rows, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows.box_ratio(h)
 
 
-def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=None,
-        groups=None, fixed=None, weights=None, *, default_cap_factor: float | None = 10.0,
+def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | None = None,
+        caps: Spec | None = None, floors: Spec | None = None,
+        groups: Sequence[str | Sequence[str]] | None = None, fixed: Spec | None = None,
+        weights: Spec | None = None, *, default_cap_factor: float | None = 10.0,
         tol: float = TOL, max_rounds: int = 60, batch: int = 200, patterns_per_row: int = 4,
         initial_rows: int = 64, cross_check: bool = True) -> BoxResult:
     """Largest axis-aligned box |κ_j| ≤ h_j inside the guaranteed set (exact).
@@ -600,7 +614,8 @@ def box(mapset, req, objective: str = "uniform", shape=None, caps=None, floors=N
                  "cap_kappa": cap.tolist()})
 
 
-def uniform_box_closed_form(mapset, req, shape_kappa: np.ndarray | None = None) -> float:
+def uniform_box_closed_form(mapset: MapSet, req: Reqs,
+                            shape_kappa: np.ndarray | None = None) -> float:
     """t = 1 / max_k max_{|κ|≤w} ||G_k κ|| for h = t w (w in κ; default the cube w = 1)."""
     rows = build_rows(mapset, req)
     w = np.ones(rows.m) if shape_kappa is None else np.asarray(shape_kappa, float)
@@ -613,7 +628,7 @@ def uniform_box_closed_form(mapset, req, shape_kappa: np.ndarray | None = None) 
 # ----------------------------------------------------------------------------------------
 # Worst case
 # ----------------------------------------------------------------------------------------
-def _position_curves(mapset, rows: Rows, k: int, kappa: np.ndarray, spec_kind: str,
+def _position_curves(mapset: MapSet, rows: Rows, k: int, kappa: np.ndarray, spec_kind: str,
                      spec_kappa, radius) -> dict:
     e = int(rows.epoch[k])
     ti = int(mapset.traj[e])
@@ -639,7 +654,8 @@ def _position_curves(mapset, rows: Rows, k: int, kappa: np.ndarray, spec_kind: s
             "ratio": np.linalg.norm(rows.G[in_blk] @ kappa, axis=1)}
 
 
-def worst_case(mapset, req, spec, *, kind: str | None = None, linear=None,
+def worst_case(mapset: MapSet, req: Reqs, spec: Spec | float, *, kind: str | None = None,
+               linear: tuple[np.ndarray, np.ndarray] | None = None,
                grid: int = 32, grid_tol: float = 1e-6, max_grid_rows: int = 50) -> WorstCaseResult:
     """Exact worst error over all epochs/trajectories of a spec.
 
@@ -799,8 +815,8 @@ def _ell_ratio(rows: Rows, X: np.ndarray) -> np.ndarray:
     return 0.5 * (a + c) + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
 
 
-def ellipsoid(mapset, req, *, tol: float = 1e-6, max_rounds: int = 60, batch: int = 100,
-              initial_rows: int = 64) -> EllipsoidResult:
+def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int = 60,
+              batch: int = 100, initial_rows: int = 64) -> EllipsoidResult:
     """Max-volume centred ellipsoid {B u: ||u|| ≤ 1} inside the guaranteed set.
 
     With X = B Bᵀ ⪰ 0: σ₁(G_k B) ≤ 1 ⇔ P = G_k X G_kᵀ ⪯ I₂ ⇔ the 3-D cone
@@ -934,7 +950,7 @@ class EpochSVD:
         return vt[len(v):].T
 
 
-def epoch_svd(mapset, req=None) -> EpochSVD:
+def epoch_svd(mapset: MapSet, req: Reqs | None = None) -> EpochSVD:
     """σ₁, σ₂, v₁, v₂ of N_i (req None: all epochs) or of the requirement's rows G_k."""
     if req is None:
         G = np.asarray(mapset.N)
@@ -946,8 +962,9 @@ def epoch_svd(mapset, req=None) -> EpochSVD:
     return EpochSVD(s, vt, ep, np.asarray(mapset.t)[ep], np.asarray(mapset.traj)[ep])
 
 
-def sample_set(mapset, req, n: int, rng: np.random.Generator, box: np.ndarray | None = None,
-               *, pairs: list[tuple[int, int]] | None = None, chunk: int = 256) -> dict:
+def sample_set(mapset: MapSet, req: Reqs, n: int, rng: np.random.Generator,
+               box: np.ndarray | None = None, *, pairs: list[tuple[int, int]] | None = None,
+               chunk: int = 256) -> dict:
     """Monte-Carlo membership of the guaranteed set (paper Fig. 2).
 
     Samples κ uniformly in the box |κ_j| ≤ box_j (κ; default the single-parameter limits),
@@ -986,7 +1003,8 @@ def sample_set(mapset, req, n: int, rng: np.random.Generator, box: np.ndarray | 
             "sections": sections, "box": box}
 
 
-def ranking(mapset, req=None, box_result: BoxResult | None = None) -> pd.DataFrame:
+def ranking(mapset: MapSet, req: Reqs | None = None, box_result: BoxResult | None = None
+            ) -> pd.DataFrame:
     """Most significant error sources.
 
     ``svd_score`` = max_k σ₁(G_k)|v₁,kj| / max_k σ₁ (weight of parameter j in the worst
