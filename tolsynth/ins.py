@@ -104,6 +104,7 @@ import numpy as np
 from . import attitude, earth
 from .errormodel import ErrorModel
 from .errors import InputError
+from .maps import dimensionless
 from .trajectory import Trajectory, require_rest
 
 ALIGNMENTS = ("ground", "none")
@@ -174,7 +175,7 @@ class FDMaps:
 
     @property
     def N(self) -> np.ndarray:
-        return self.F / (earth.R_STAR * self.model.scale)
+        return dimensionless(self.F, self.model)
 
     @property
     def params(self) -> tuple[str, ...]:

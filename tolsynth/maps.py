@@ -14,6 +14,12 @@ from .errors import InputError
 from .trajectory import Trajectory, require_rest
 
 
+def dimensionless(F: np.ndarray, model: ErrorModel) -> np.ndarray:
+    """N = F D⁻¹ / R* (paper 3.2): position maps (…, r, m) in metres per SI unit → the
+    dimensionless maps of κ = D z (paper 3.1)."""
+    return F / (earth.R_STAR * model.scale)
+
+
 @dataclass(eq=False)
 class Maps:
     """Maps of one trajectory.
@@ -42,7 +48,7 @@ class Maps:
 
     @property
     def N(self) -> np.ndarray:
-        return self.F / (earth.R_STAR * self.model.scale)
+        return dimensionless(self.F, self.model)
 
     def _full(self, what: str) -> None:
         if self.states.shape[1] < 7:
@@ -90,7 +96,7 @@ class MapSet:
 
     @property
     def N(self) -> np.ndarray:
-        return self.F / (earth.R_STAR * self.model.scale)
+        return dimensionless(self.F, self.model)
 
     @property
     def m(self) -> int:
