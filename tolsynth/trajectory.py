@@ -485,26 +485,30 @@ def _check_radians(t: np.ndarray, lat: np.ndarray, alt: np.ndarray, v: np.ndarra
     fast = vh > 30.0
     if fast.sum() >= 10:
         fpa = np.arctan2(v[:, 2], vh)
-        if np.all(np.abs(pitch) <= np.pi / 2) and np.std(fpa[fast]) > np.radians(1.0):
-            slope, corr = _slope_corr(pitch[fast], fpa[fast])
-            if 0.5 <= slope <= 2.0 and corr > 0.8:
-                k = _first_mismatch(pitch, fpa, fast)
-                return k, "pitch_deg", (
-                    f"pitch looks like radians: it follows the flight-path angle "
-                    f"atan2(vu, vh) in radians (slope {slope:.2f}, correlation {corr:.2f}; "
-                    f"degrees would give slope ≈ 57); convert to degrees")
+        found = _follows_in_radians(pitch, fpa, fast, np.pi / 2, np.radians(1.0), "pitch_deg",
+                                    "pitch", "the flight-path angle atan2(vu, vh)")
+        if found:
+            return found
         track = np.unwrap(np.arctan2(v[:, 0], v[:, 1]))
-        psi_dot = np.gradient(track, t)
-        bank = np.arctan(vh * psi_dot / earth.gravity(lat, alt))
-        if np.all(np.abs(roll) <= np.pi) and np.std(bank[fast]) > np.radians(5.0):
-            slope, corr = _slope_corr(roll[fast], bank[fast])
-            if 0.5 <= slope <= 2.0 and corr > 0.8:
-                k = _first_mismatch(roll, bank, fast)
-                return k, "roll_deg", (
-                    f"roll looks like radians: it follows the coordinated-turn bank "
-                    f"atan(V·dtrack/dt / g) in radians (slope {slope:.2f}, correlation "
-                    f"{corr:.2f}; degrees would give slope ≈ 57); convert to degrees")
+        bank = np.arctan(vh * np.gradient(track, t) / earth.gravity(lat, alt))
+        return _follows_in_radians(roll, bank, fast, np.pi, np.radians(5.0), "roll_deg",
+                                   "roll", "the coordinated-turn bank atan(V·dtrack/dt / g)")
     return None
+
+
+def _follows_in_radians(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray, limit: float,
+                        min_spread: float, column: str, what: str, ref_text: str
+                        ) -> tuple[int, str, str] | None:
+    """An angle column that tracks a kinematic reference angle ``ref`` (radians) with slope
+    0.5–2 and correlation > 0.8 holds radians (degrees would give a slope ≈ 57)."""
+    if not (np.all(np.abs(angle) <= limit) and np.std(ref[mask]) > min_spread):
+        return None
+    slope, corr = _slope_corr(angle[mask], ref[mask])
+    if not (0.5 <= slope <= 2.0 and corr > 0.8):
+        return None
+    return _first_mismatch(angle, ref, mask), column, (
+        f"{what} looks like radians: it follows {ref_text} in radians (slope {slope:.2f}, "
+        f"correlation {corr:.2f}; degrees would give slope ≈ 57); convert to degrees")
 
 
 def _first_mismatch(x: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> int:
