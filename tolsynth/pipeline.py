@@ -450,7 +450,7 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
 
 def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet, reqs: Reqs,
                 results: dict, curves: list[dict], out: Path) -> dict[str, str]:
-    from . import plots
+    from . import plots, solve
     from .requirements import build_rows
 
     figs: dict[str, str] = {}
@@ -488,13 +488,8 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet,
              if n.startswith("box_")}
     ball = (float(results["ball"].radius), fac) if "ball" in results else None
     pair = (0, 2) if model.m >= 3 else (0, 1)
-    ang = np.linspace(0.0, 2.0 * np.pi, 361)
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    nr = np.zeros(len(ang))
-    for a in range(0, G.shape[0], 4096):
-        gij = G[a:a + 4096][:, :, list(pair)]
-        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
-    section = d / np.where(nr > 0, nr, np.nan)[:, None] * fac[list(pair)]
+    section = solve.section_2d(G, pair[0], pair[1]) * fac[list(pair)]
+    section[~np.isfinite(section).all(axis=1)] = np.nan          # unbounded: not drawn
     figs["projection"] = plots.projection(pts, out / "projection.png", i=pair[0], j=pair[1],
                                           names=names, units=disp_unit, box=boxes or None,
                                           ball=ball, section=section).name

@@ -962,6 +962,20 @@ def epoch_svd(mapset: MapSet, req: Reqs | None = None) -> EpochSVD:
     return EpochSVD(s, vt, ep, np.asarray(mapset.t)[ep], np.asarray(mapset.traj)[ep])
 
 
+def section_2d(G: np.ndarray, i: int, j: int, n_angles: int = 361, chunk: int = 4096
+               ) -> np.ndarray:
+    """Boundary (n_angles, 2) of the exact section of {κ : ||G_k κ|| ≤ 1 ∀k} by the
+    (κ_i, κ_j) plane through 0; ±inf along directions no row constrains."""
+    ang = np.linspace(0.0, 2.0 * np.pi, n_angles)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    nr = np.zeros(n_angles)
+    for a in range(0, G.shape[0], chunk):
+        gij = G[a:a + chunk][:, :, [i, j]]
+        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
+    rad = np.where(nr > 0, 1.0 / np.where(nr > 0, nr, 1.0), np.inf)
+    return d * rad[:, None]
+
+
 def sample_set(mapset: MapSet, req: Reqs, n: int, rng: np.random.Generator,
                box: np.ndarray | None = None, *, pairs: list[tuple[int, int]] | None = None,
                chunk: int = 256) -> dict:
@@ -991,14 +1005,7 @@ def sample_set(mapset: MapSet, req: Reqs, n: int, rng: np.random.Generator,
     inside = ratio <= 1.0
     pairs = pairs or [(0, 1)]
     proj = {p: X[inside][:, list(p)] for p in pairs}
-    sections = {}
-    ang = np.linspace(0, 2 * np.pi, 181)
-    for (i, j) in pairs:
-        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        Gij = rows.G[nzr][:, :, [i, j]]                            # (K, 2, 2)
-        nr = np.linalg.norm(np.einsum("krc,ac->akr", Gij, d), axis=2).max(axis=1)
-        rad = np.where(nr > 0, 1.0 / np.where(nr > 0, nr, 1.0), np.inf)
-        sections[(i, j)] = d * rad[:, None]
+    sections = {(i, j): section_2d(rows.G[nzr], i, j, 181) for (i, j) in pairs}
     return {"samples": X, "inside": inside, "ratio": ratio, "projections": proj,
             "sections": sections, "box": box}
 
