@@ -182,10 +182,6 @@ class FDMaps:
         return self.model.names
 
 
-#: Ground alignment needs a start at rest (same test as the linear maps).
-check_rest = require_rest
-
-
 def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:
     """Self-alignment at rest: C (…, 3, 3) body → ENU from measured f' and ω' (body axes).
 
@@ -507,7 +503,7 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
     w_m = traj.omega_body[None] + dw
     c_true = traj.c_body_to_enu()
     if alignment == "ground":
-        check_rest(traj)
+        require_rest(traj)             # same test as the linear maps
         c0 = triad_alignment(f_m[:, 0], w_m[:, 0])
     else:
         c0 = np.broadcast_to(c_true[0], (k_runs, 3, 3)).copy()

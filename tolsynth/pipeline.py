@@ -402,16 +402,15 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
             c = {"label": label, "trajectory": tname, "t": mk.t, "linear": lin,
                  "z_si": z}
             if do_verify:
-                flown = cut[k]
-                ins_err, drift0 = _fly(flown, model, z, ms.alignment)
+                ins_err, drift0 = _fly(cut[k], model, z, ms.alignment)
                 c["ins"] = ins_err
-                c["t_ins"] = np.asarray(flown.time - flown.time[0])
+                c["t_ins"] = np.asarray(cut[k].time - cut[k].time[0])
                 ver[label] = {"trajectory": tname,
                               "linear_max_m": float(lin.max()),
                               "ins_max_m": float(np.max(ins_err)),
                               "ins_at_horizon_m": float(ins_err[-1]),
                               "ins_zero_error_drift_m": drift0,
-                              "ins_imu_dt_s": float(np.median(np.diff(flown.time))),
+                              "ins_imu_dt_s": float(np.median(np.diff(cut[k].time))),
                               "linear_at_horizon_m": float(lin[-1]),
                               "relative_difference_max": float(
                                   (np.max(ins_err) - lin.max()) / max(lin.max(), 1e-30))}
@@ -683,12 +682,10 @@ def verify(problem: str | Path | Problem | None = None,
             if tname is not None and mk.trajectory != tname:
                 continue
             lin = _linear_curve(mk, z)
-            flown = cut[k]
-            ins_err, drift0 = _fly(flown, em, z, align)
-            t = np.asarray(flown.time - flown.time[0])
+            ins_err, drift0 = _fly(cut[k], em, z, align)
+            t = np.asarray(cut[k].time - cut[k].time[0])
             curves.append({"label": f"{label} on {mk.trajectory}", "t": mk.t, "linear": lin,
                            "ins": ins_err, "t_ins": t})
-            lin = np.interp(t, mk.t, lin)            # on the INS epochs (finer if resampled)
             lines.append(f"{label} on {mk.trajectory}: nonlinear INS max {ins_err.max():.1f} m "
                          f"(at {t[int(np.argmax(ins_err))]:.0f} s), linear model max "
                          f"{lin.max():.1f} m, at the end {ins_err[-1]:.1f} m / {lin[-1]:.1f} m "
