@@ -104,6 +104,9 @@ import numpy as np
 from . import attitude, earth
 from .errormodel import ErrorModel
 from .errors import InputError
+from .increments import frame_increment as _frame_increment
+from .increments import nav_rates as _nav_rates
+from .increments import true_increments as _true_increments
 from .maps import dimensionless
 from .trajectory import Trajectory, require_rest
 
@@ -261,76 +264,11 @@ def _derivatives(lat: np.ndarray, vh: np.ndarray, c: np.ndarray, f_m: np.ndarray
     return vn / r_m, ve / (r_n * cl), dv, dc
 
 
-def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation vector φ (…, 3) with exp([φ×]) = r for rotations r (…, 3, 3), |φ| < π.
-
-    θ = atan2(|a|, (tr r − 1)/2) with a = vee((r − rᵀ)/2) = sin θ · axis: accurate for
-    small angles (no arccos of a number near 1).
-    """
-    a = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
-                        r[..., 1, 0] - r[..., 0, 1]], axis=-1)
-    s = np.linalg.norm(a, axis=-1)
-    c = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
-    th = np.arctan2(s, c)
-    small = s < 1e-8
-    fac = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, s))
-    return a * fac[..., None]
-
-
-def _nav_rates(lat: np.ndarray, ve: np.ndarray, vn: np.ndarray, h: np.ndarray | float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """u + Ω (…, 3) and u (…, 3) in ENU, and (R_N + h, R_M + h), exactly as
-    :func:`_derivatives` (WGS-84 radii)."""
-    sl, cl = np.sin(lat), np.cos(lat)
-    d = 1.0 - earth.E2 * sl * sl
-    r_n = earth.A / np.sqrt(d) + h
-    r_m = earth.A * (1.0 - earth.E2) / d**1.5 + h
-    u = np.stack([np.zeros_like(lat), earth.RATE * cl, earth.RATE * sl], axis=-1)
-    w_in = np.stack([-vn / r_m, ve / r_n + u[..., 1], ve * sl / cl / r_n + u[..., 2]], axis=-1)
-    return w_in, u, np.stack([r_n, r_m], axis=-1)
-
-
 def _small_rotation(theta: np.ndarray) -> np.ndarray:
     """exp([θ×]) (…, 3, 3) for |θ| ≲ 1e-3 rad (series Rodrigues, error ≲ |θ|⁵/120)."""
     t2 = np.sum(theta * theta, axis=-1)[..., None, None]
     k = attitude.skew(theta)
     return np.eye(3) + (1.0 - t2 / 6.0) * k + (0.5 - t2 / 24.0) * (k @ k)
-
-
-def _frame_increment(w0: np.ndarray, w1: np.ndarray, dt: np.ndarray | float) -> np.ndarray:
-    """Rotation vector of a frame with angular rate w(t) (its own axes) over one interval
-    from the end-point rates: trapezoid + the coning term (Δt²/12) w₀ × w₁ (exact to
-    O(Δt³ ẅ) for a rate linear in t). For the ENU frame |w| ≲ 1.5e-4 rad/s, so the
-    neglected terms are ≲ 1e-12 rad per second."""
-    dt = np.asarray(dt, dtype=float)[..., None]
-    return 0.5 * dt * (w0 + w1) + (dt * dt / 12.0) * np.cross(w0, w1)
-
-
-def _specific_force_terms(w_in: np.ndarray, u: np.ndarray, v: np.ndarray, g: np.ndarray
-                          ) -> np.ndarray:
-    """(2u + Ω) × V − g_vec (…, 3): dV/dt = C f − this (g_vec = (0, 0, −g))."""
-    out = np.cross(w_in + u, v)
-    out[..., 2] += g
-    return out
-
-
-def _true_increments(traj: Trajectory, c_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact per-interval increments (n−1, 3) of the true motion from the kinematic samples.
-
-    Body rotation relative to inertial space Δφ_k: C_ib(t_{k+1}) = C_ib(t_k) exp([Δφ_k×])
-    with C_ib = C_in C_nb, i.e. exp([Δφ_k×]) = C_nb(t_k)ᵀ exp([Δθ_n,k×]) C_nb(t_{k+1}),
-    Δθ_n,k the rotation of the ENU frame (rate u + Ω along the true trajectory,
-    :func:`_frame_increment`). Velocity increment due to specific force (ENU):
-    Δv_f,k = ∫ C_nb f dt = V(t_{k+1}) − V(t_k) + ∫[(2u + Ω) × V − g_vec] dt (trapezoid).
-    """
-    dt = np.diff(traj.time)
-    w_in, u, _ = _nav_rates(traj.lat, traj.v_enu[:, 0], traj.v_enu[:, 1], traj.alt)
-    dth = _frame_increment(w_in[:-1], w_in[1:], dt)
-    rel = np.swapaxes(c_true[:-1], -1, -2) @ attitude.rotvec_to_matrix(dth) @ c_true[1:]
-    dphi = _rotvec_from_matrix(rel)
-    a = _specific_force_terms(w_in, u, traj.v_enu, earth.gravity(traj.lat, traj.alt))
-    dv = np.diff(traj.v_enu, axis=0) + 0.5 * dt[:, None] * (a[:-1] + a[1:])
-    return dphi, dv
 
 
 def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import attitude, earth
+from . import attitude, earth, increments
 from .errormodel import ErrorModel
 from .errors import InputError
 from .trajectory import Trajectory, require_rest
@@ -26,18 +26,16 @@ class Maps:
 
     ``t`` (n,) s from the trajectory's first epoch; ``F`` (n, 2, m) position error per SI
     unit of z [m per unit], model-frame axes 1, 2 (paper 2.5); ``N`` (n, 2, m) = F D⁻¹ / R*
-    (dimensionless, paper 3.2); ``V`` (n, 2, m) velocity error (computed − true, model axes)
-    [m/s per unit]; ``A`` (n, 3, m) attitude errors (α₁, α₂, β₃) [rad per unit].
-    ``states`` (n, r, m) holds rows of y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃) (r = 7, or 2
-    when only positions were kept); F, V, A are views/derived from it. ``v_model`` (n, 3)
-    is V' and ``convergence`` (n, 2) the row c with φ₃ = β₃ + c·Δr, the azimuth error of
-    the computed frame (meridian convergence of a position error: tg φ Δr_E / (R_E + h)).
+    (dimensionless, paper 3.2); ``V`` (n, 2, m) velocity error ΔV (computed − true, model
+    axes) [m/s per unit]; ``A`` (n, 3, m) attitude errors (α₁, α₂, β₃) [rad per unit]:
+    tilts about model axes 1, 2 and the azimuth error relative to the geographic frame at
+    the computed position (the conventions of :class:`tolsynth.ins.FlightResult`).
+    ``states`` (n, r, m) holds the rows :data:`OUTPUTS` = (Δr₁, Δr₂, ΔV₁, ΔV₂, α₁, α₂, β₃)
+    (r = 7, or 2 when only positions were kept); F, V, A are views of it.
     """
 
     t: np.ndarray
     states: np.ndarray
-    v_model: np.ndarray
-    convergence: np.ndarray
     model: ErrorModel
     trajectory: str = "trajectory"
     options: dict = field(default_factory=dict)
@@ -57,12 +55,9 @@ class Maps:
 
     @property
     def V(self) -> np.ndarray:
-        """Velocity error ΔV = δV + φ₃ × V' (computed − true, model axes), (n, 2, m)."""
+        """Velocity error ΔV (computed − true, model axes), (n, 2, m)."""
         self._full("velocity")
-        y, v = self.states, self.v_model
-        phi3 = y[:, 6] + np.einsum("nr,nrm->nm", self.convergence, y[:, 0:2])
-        return np.stack([y[:, 2] + v[:, 1, None] * phi3,
-                         y[:, 3] - v[:, 0, None] * phi3], axis=1)
+        return self.states[:, 2:4, :]
 
     @property
     def A(self) -> np.ndarray:
@@ -128,11 +123,31 @@ class MapSet:
                    tuple(mp.trajectory for mp in maps))
 
 
-#: State of the horizontal error equations (paper 2.1): y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃).
+#: State of the paper's horizontal error equations (2.1): y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃).
 STATE = ("dr_1", "dr_2", "dV_1", "dV_2", "alpha_1", "alpha_2", "beta_3")
-STEPS = ("heun", "euler")
-EQUATIONS = ("corrected", "printed")
+#: State of the complete model (ENU): x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U).
+STATE_COMPLETE = ("dr_E", "dr_N", "dV_E", "dV_N", "phi_E", "phi_N", "phi_U")
+#: Rows of :attr:`Maps.states` for every choice of equations (model-frame axes).
+OUTPUTS = ("dr_1", "dr_2", "DV_1", "DV_2", "alpha_1", "alpha_2", "beta_3")
+#: Discrete steps: ``increments`` (default of the complete model: strapdown increments,
+#: :func:`_discrete_increments`), ``heun`` (default of the paper's equations: second-order
+#: trapezoidal transition) and ``euler`` (the paper's 2.2).
+STEPS = ("increments", "heun", "euler")
+#: ``complete`` (default): the tangent-linear model of the nonlinear strapdown mechanisation
+#: of :mod:`tolsynth.ins`; ``paper``: the paper's equations (1.2) with the misprints fixed
+#: (NOTES §3; ``corrected`` is the earlier name of it); ``printed``: (1.2) as printed.
+EQUATIONS = ("complete", "paper", "printed")
+EQUATION_ALIASES = {"corrected": "paper"}
 ALIGNMENTS = ("ground", "none")
+
+
+def resolve_equations(equations: str) -> str:
+    """The canonical name of an equations option (``corrected`` → ``paper``)."""
+    name = EQUATION_ALIASES.get(equations, equations)
+    if name not in EQUATIONS:
+        raise InputError(f"unknown equations '{equations}' (use one of: {', '.join(EQUATIONS)}; "
+                         f"'corrected' = 'paper')")
+    return name
 
 
 def _printed_c(traj: Trajectory) -> np.ndarray:
@@ -147,10 +162,17 @@ def _printed_c(traj: Trajectory) -> np.ndarray:
 
 
 def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
-    """Per-epoch quantities of the error equations (n leading): C', V', u', ω', g,
+    """Per-epoch quantities (n leading) of the chosen equations (:data:`EQUATIONS`)."""
+    if equations == "complete":
+        return _kinematics_complete(traj)
+    return _kinematics_paper(traj, equations)
+
+
+def _kinematics_paper(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
+    """Per-epoch quantities of the paper's error equations (n leading): C', V', u', ω', g,
     model-axis curvatures k₁ = 1/R₁, k₂ = 1/R₂, and the sensor signals."""
     eps = traj.wander()
-    c = traj.c_body_to_model() if equations == "corrected" else _printed_c(traj)
+    c = traj.c_body_to_model() if equations == "paper" else _printed_c(traj)
     r_east, r_north = earth.principal_radii(traj.lat, traj.alt)
     ce, se = np.cos(eps), np.sin(eps)
     return {
@@ -163,6 +185,119 @@ def _kinematics(traj: Trajectory, equations: str) -> dict[str, np.ndarray]:
         "conv": (np.tan(traj.lat) / r_east)[:, None] * np.stack([ce, -se], axis=-1),
         "f_body": traj.f_body, "omega_body": traj.omega_body,
     }
+
+
+#: Terms of the complete tangent-linear model that :func:`compute_maps` can leave out
+#: (``omit_terms``), to measure what each coupling is worth (benchmarks/map_couplings.py).
+COMPLETE_TERMS = ("f_horizontal", "f_vertical", "v_up", "coriolis", "earth_rate_errors",
+                  "transport_rate_errors", "radius_derivatives")
+
+
+def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
+    """Per-epoch quantities of the complete model (ENU, n leading): C (body → ENU), V (n, 3),
+    f_n = C f_body, latitude, R_N + h, R_M + h and dR_N/dφ, dR_M/dφ, the ENU → model rotation,
+    the sensor signals and the exact increments of each interval (body rotation Δφ_k and
+    velocity due to specific force Δv_f,k, :func:`tolsynth.increments.true_increments`)."""
+    c = traj.c_body_to_enu()
+    s2 = np.sin(traj.lat) ** 2
+    d = 1.0 - earth.E2 * s2
+    sc = np.sin(traj.lat) * np.cos(traj.lat)
+    r_east, r_north = earth.principal_radii(traj.lat, traj.alt)
+    dphi, dvf = increments.true_increments(traj, c)
+    pad = np.zeros((1, 3))
+    return {
+        "c": c, "v": traj.v_enu, "f_n": np.einsum("nij,nj->ni", c, traj.f_body),
+        # exact increments of interval k → k+1 in row k (last row: zero)
+        "dphi": np.concatenate([dphi, pad]), "dvf": np.concatenate([dvf, pad]),
+        "lat": traj.lat, "re": r_east, "rm": r_north,
+        "dre": earth.A * earth.E2 * sc / d**1.5,
+        "drm": 3.0 * earth.A * (1.0 - earth.E2) * earth.E2 * sc / d**2.5,
+        "g": earth.gravity(traj.lat, traj.alt),
+        "l": traj.enu_to_model(),
+        "f_body": traj.f_body, "omega_body": traj.omega_body,
+    }
+
+
+def _rate_partials(kin: dict[str, np.ndarray], omit: frozenset[str]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """u, Ω (…, 3) in ENU and their partials δu = P_u x, δΩ = P_Ω x (…, 3, 7) with respect
+    to the state x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U) (δφ_lat = δr_N/(R_M + h))."""
+    lat, v, re, rm = kin["lat"], kin["v"], kin["re"], kin["rm"]
+    sl, cl = np.sin(lat), np.cos(lat)
+    tl = sl / cl
+    ve, vn = v[..., 0], v[..., 1]
+    zero = np.zeros_like(lat)
+    u = np.stack([zero, earth.RATE * cl, earth.RATE * sl], axis=-1)
+    om = np.stack([-vn / rm, ve / re, ve * tl / re], axis=-1)
+    p_u = np.zeros(lat.shape + (3, 7))
+    p_om = np.zeros(lat.shape + (3, 7))
+    if "earth_rate_errors" not in omit:
+        p_u[..., 1, 1] = -earth.RATE * sl / rm
+        p_u[..., 2, 1] = earth.RATE * cl / rm
+    if "transport_rate_errors" not in omit:
+        p_om[..., 0, 3] = -1.0 / rm
+        p_om[..., 1, 2] = 1.0 / re
+        p_om[..., 2, 2] = tl / re
+        dre, drm = kin["dre"], kin["drm"]
+        if "radius_derivatives" in omit:
+            dre, drm = zero, zero
+        p_om[..., 0, 1] = vn * drm / rm**2 / rm
+        p_om[..., 1, 1] = -ve * dre / re**2 / rm
+        p_om[..., 2, 1] = ve * (1.0 / (cl**2 * re) - tl * dre / re**2) / rm
+    return u, om, p_u, p_om
+
+
+def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozenset()
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """A (…, 7, 7) and the sensor-channel forcing S (…, 7, 6) of the complete tangent-linear
+    model of the strapdown mechanisation of :mod:`tolsynth.ins` (ENU, altitude aided).
+
+    State x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U): horizontal position error [m] at the
+    true point, velocity error (computed − true) [m/s], attitude error φ of the computed
+    frame (C_c = (I − [φ×]) C) [rad]. With δh = δV_U = 0 (aided vertical channel)::
+
+        δṙ_N = δV_N + ḣ δr_N/(R_M+h)
+        δṙ_E = δV_E + (ḣ/(R_N+h) + φ̇ q) δr_E − V_E q δr_N/(R_M+h),  q = R_N'/(R_N+h) − tg φ
+        δV̇   = [f_n ×] φ + C Δf_z − (2u + Ω) × δV − (2δu + δΩ) × V      (E, N rows)
+        φ̇    = −(u + Ω) × φ + δu + δΩ − C ν_z
+
+    with f_n = C f_body the specific force in ENU (all three components), V = (V_E, V_N, V_U),
+    δu, δΩ the Earth and transport rates' changes with the computed latitude and velocity
+    (WGS-84 radii and their latitude derivatives R_N', R_M'). ``omit`` leaves out named
+    couplings (:data:`COMPLETE_TERMS`) for the measurement of what each is worth.
+    """
+    lat, v, f_n, c = kin["lat"], kin["v"], kin["f_n"], kin["c"]
+    re, rm = kin["re"], kin["rm"]
+    u, om, p_u, p_om = _rate_partials(kin, omit)
+    if "v_up" in omit:
+        v = v.copy()
+        v[..., 2] = 0.0
+    if "f_horizontal" in omit or "f_vertical" in omit:
+        f_n = f_n.copy()
+        if "f_horizontal" in omit:
+            f_n[..., :2] = 0.0
+        if "f_vertical" in omit:
+            f_n[..., 2] = kin["g"]
+    a = np.zeros(lat.shape + (7, 7))
+    dre = np.zeros_like(lat) if "radius_derivatives" in omit else kin["dre"]
+    q = dre / re - np.tan(lat)
+    a[..., 0, 2] = 1.0
+    a[..., 0, 0] = v[..., 2] / re + v[..., 1] / rm * q
+    a[..., 0, 1] = -v[..., 0] * q / rm
+    a[..., 1, 3] = 1.0
+    a[..., 1, 1] = v[..., 2] / rm
+    vel = attitude.skew(v) @ (2.0 * p_u + p_om)               # V × (2δu + δΩ)
+    vel[..., :, 4:7] += attitude.skew(f_n)                    # f_n × φ
+    if "coriolis" not in omit:
+        vel[..., :, 2:4] -= attitude.skew(2.0 * u + om)[..., :, 0:2]
+    a[..., 2:4, :] = vel[..., 0:2, :]
+    att = p_u + p_om
+    att[..., :, 4:7] -= attitude.skew(u + om)
+    a[..., 4:7, :] = att
+    s = np.zeros(lat.shape + (7, 6))
+    s[..., 2:4, 0:3] = c[..., 0:2, :]                         # Δf = C Δf_z (E, N)
+    s[..., 4:7, 3:6] = -c                                     # −C ν_z
+    return a, s
 
 
 def _sensor_columns(model: ErrorModel, f_body: np.ndarray, omega_body: np.ndarray
@@ -181,7 +316,15 @@ def _sensor_columns(model: ErrorModel, f_body: np.ndarray, omega_body: np.ndarra
     return channel, signal
 
 
-def _matrices(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
+def _matrices(kin: dict[str, np.ndarray], equations: str,
+              omit: frozenset[str] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
+    """A (…, 7, 7) and S (…, 7, 6) of the chosen equations (:data:`EQUATIONS`)."""
+    if equations == "complete":
+        return _matrices_complete(kin, omit)
+    return _matrices_paper(kin, equations)
+
+
+def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
     """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
     leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
     column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
@@ -207,7 +350,7 @@ def _matrices(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, n
     a[..., 6, 1] = w[..., 1] * k2
     a[..., 6, 4] = w[..., 1]
     a[..., 6, 5] = -w[..., 0]
-    sign = 1.0 if equations == "corrected" else -1.0  # misprint E2
+    sign = 1.0 if equations == "paper" else -1.0  # misprint E2
     s = np.zeros(g.shape + (7, 6))
     # accelerometer channels: Δf = C' Δf_z enters δV̇₁, δV̇₂
     s[..., 2, 0:3] = c[..., 0, :]
@@ -226,14 +369,16 @@ def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray) -> np.ndarr
     return out
 
 
-def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "corrected"
+def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "complete"
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """A (n, 7, 7) and G (n, 7, m) of ẏ = A y + G z along the trajectory (paper 1.2).
+    """A (n, 7, 7) and G (n, 7, m) of ẏ = A y + G z along the trajectory.
 
-    y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃); ``equations='corrected'`` is the verified model
-    (NOTES §3): δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁, δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂,
+    ``equations='complete'`` (default): x = :data:`STATE_COMPLETE`, see
+    :func:`_matrices_complete`. ``'paper'``: y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃), the
+    paper's (1.2) with the misprints fixed (NOTES §3): δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁, δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂,
     ν = −C'ν_z, Δf = C'Δf_z; ``'printed'`` reproduces (1.2) as printed (E1, E2).
     """
+    equations = resolve_equations(equations)
     kin = _kinematics(traj, equations)
     a, s = _matrices(kin, equations)
     channel, signal = _sensor_columns(model, kin["f_body"], kin["omega_body"])
@@ -241,14 +386,19 @@ def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "corre
 
 
 def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
-                  equations: str = "corrected") -> np.ndarray:
-    """y₀ = B z (7, m): alignment errors (paper 1.4) plus initial-attitude parameters.
+                  equations: str = "complete") -> np.ndarray:
+    """Initial state (7, m) per unit z: alignment errors plus initial-attitude parameters.
 
-    ``ground``: self-alignment at rest with the *total* sensor errors at t = 0 (E4):
-    α₁ = −Δf₂/g, α₂ = Δf₁/g, β₃ = ν₁/(u cos φ) + Δf₁ tg φ / g with ν = −C'ν_z (E3).
-    ``printed``: biases only and the printed sign of the gyro entries.
+    Rows 4–6 are the attitude errors at t = 0 (α₁, α₂, β₃ = φ_E, φ_N, φ_U: the model frame is
+    ENU at t = 0); position and velocity errors start at zero.
+    ``ground``: self-alignment at rest from the corrupted sensors at t = 0 (the *total*
+    errors, E4). ``complete``: the linearised TRIAD of :func:`tolsynth.ins.triad_alignment`
+    with the true f_n, ω_n at t = 0 (:func:`_triad_errors`); ``paper``: (1.4) corrected,
+    α₁ = −Δf₂/g, α₂ = Δf₁/g, β₃ = ν₁/(u cos φ) + Δf₁ tg φ / g with ν = −C'ν_z (E3) — the
+    same at rest; ``printed``: biases only and the printed sign of the gyro entries.
     ``none``: perfect initial attitude.
     """
+    equations = resolve_equations(equations)
     b = np.zeros((7, model.m))
     b[4:7] = model.initial_attitude_columns()
     if alignment == "none":
@@ -256,10 +406,35 @@ def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground"
     if alignment != "ground":
         raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
     require_rest(traj)
-    first = traj._take(slice(0, 1))
-    c = first.c_body_to_model()[0] if equations == "corrected" else _printed_c(first)[0]
     jf, jw = model.sensor_jacobians(traj.f_body[:1], traj.omega_body[:1])
-    jf, jw = jf[0], jw[0]
+    if equations == "complete":
+        b[4:7] += _triad_errors(traj, jf[0], jw[0])
+    else:
+        b[4:7] += _paper_alignment(traj, model, jf[0], jw[0], equations)
+    return b
+
+
+def _triad_errors(traj: Trajectory, jf: np.ndarray, jw: np.ndarray) -> np.ndarray:
+    """φ(0) (3, m) of TRIAD self-alignment (up = f'/|f'|, north = horizontal part of ω') per
+    unit z, linearised about the true sensors at t = 0; ``jf``, ``jw`` (3, m) the sensor
+    Jacobians there. With δf = C Δf_z, δω = C ν_z in ENU:
+    φ_E = −δf_N/|f|, φ_N = δf_E/|f|, φ_U = −(δω_E − ω_U φ_N)/ω_N."""
+    c0 = traj.c_body_to_enu()[0]
+    df, dw = c0 @ jf, c0 @ jw
+    f_abs = float(np.linalg.norm(traj.f_body[0]))
+    w_n = c0 @ traj.omega_body[0]
+    phi = np.empty((3, jf.shape[1]))
+    phi[0] = -df[1] / f_abs
+    phi[1] = df[0] / f_abs
+    phi[2] = -(dw[0] - w_n[2] * phi[1]) / w_n[1]
+    return phi
+
+
+def _paper_alignment(traj: Trajectory, model: ErrorModel, jf: np.ndarray, jw: np.ndarray,
+                     equations: str) -> np.ndarray:
+    """(α₁, α₂, β₃)(0) (3, m) of the paper's (1.4), corrected (E3, E4) or as printed."""
+    first = traj._take(slice(0, 1))
+    c = first.c_body_to_model()[0] if equations == "paper" else _printed_c(first)[0]
     if equations == "printed":
         bias = np.array([p.source == "one" for p in model.params], dtype=float)
         jf, jw = jf * bias, jw * bias
@@ -267,11 +442,30 @@ def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground"
     nu = -(c @ jw)
     g = float(earth.gravity(traj.lat[0], traj.alt[0]))
     u_h = earth.RATE * np.cos(traj.lat[0])
-    gyro_sign = 1.0 if equations == "corrected" else -1.0  # misprint E3
-    b[4] += -df[1] / g
-    b[5] += df[0] / g
-    b[6] += gyro_sign * nu[0] / u_h + df[0] * np.tan(traj.lat[0]) / g
-    return b
+    gyro_sign = 1.0 if equations == "paper" else -1.0  # misprint E3
+    return np.stack([-df[1] / g, df[0] / g,
+                     gyro_sign * nu[0] / u_h + df[0] * np.tan(traj.lat[0]) / g])
+
+
+def _to_outputs(x: np.ndarray, kin: dict[str, np.ndarray], equations: str) -> np.ndarray:
+    """States x (…, r, m) → the rows :data:`OUTPUTS` (model-frame axes), in place; ``kin``
+    sliced to the same leading shape. r = 7, or 2 (positions only)."""
+    rows = x.shape[-2]
+    if equations == "complete":
+        l2 = kin["l"][..., :2, :2]
+        x[..., 0:2, :] = l2 @ x[..., 0:2, :]
+        if rows == 7:
+            dr_east = np.einsum("...j,...jm->...m", kin["l"][..., :2, 0], x[..., 0:2, :])
+            x[..., 2:4, :] = l2 @ x[..., 2:4, :]
+            x[..., 4:6, :] = l2 @ x[..., 4:6, :]
+            x[..., 6, :] -= (np.tan(kin["lat"]) / kin["re"])[..., None] * dr_east
+        return x
+    if rows == 7:      # paper: ΔV = δV + φ₃ × V', φ₃ = β₃ + c·Δr
+        v = kin["v"]
+        phi3 = x[..., 6, :] + np.einsum("...r,...rm->...m", kin["conv"], x[..., 0:2, :])
+        x[..., 2, :] += v[..., 1, None] * phi3
+        x[..., 3, :] -= v[..., 0, None] * phi3
+    return x
 
 
 def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
@@ -295,19 +489,97 @@ def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndar
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
 
-def _validate_options(alignment: str, step: str, equations: str) -> None:
+def _gyro_increment(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray
+                    ) -> np.ndarray:
+    """δ_k (L, …, 3, m): the error of the body rotation increment a gyro triad with errors
+    ν_z = ν⁰ + Θ ω + K f delivers over interval k, per unit z (body axes, the measured
+    increment of :func:`tolsynth.ins.fly`): ∫ν_z dt = Δt ν⁰ + Θ(Δφ_k − cone) + Δt K f̄ plus
+    the change of the coning term, (Δt²/12)(ω_k × ν_{k+1} + ν_k × ω_{k+1}), with
+    cone = (Δt²/12) ω_k × ω_{k+1} and f̄ the trapezoid mean."""
+    w, f = part["omega_body"], part["f_body"]
+    h = dt[..., None]
+    cone = (h * h / 12.0) * np.cross(w[:-1], w[1:])
+    channel, signal = _sensor_columns(model, 0.5 * (f[:-1] + f[1:]) * h, part["dphi"][:-1] - cone)
+    gyro = np.flatnonzero(channel >= 3)
+    bias = [k for k in gyro if model.params[k].source == "one"]
+    signal[..., bias] = np.broadcast_to(dt[..., None], signal[..., bias].shape)
+    delta = np.zeros(dt.shape + (3, model.m))
+    delta[..., channel[gyro] - 3, gyro] = signal[..., gyro]
+    _, jw = model.sensor_jacobians(f, w)
+    delta += (h[..., None] ** 2 / 12.0) * (attitude.skew(w[:-1]) @ jw[1:]
+                                           - attitude.skew(w[1:]) @ jw[:-1])
+    return delta
+
+
+def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                         omit: frozenset[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_k, Gd_k) of the complete model over the intervals of ``part`` (L + 1
+    epochs, any trailing trajectory axes; ``dt`` (L, …)), integrating strapdown increments
+    as :func:`tolsynth.ins.fly` does.
+
+    Trapezoid, implicit in the end state (Crank–Nicolson: (I − h A_{k+1}/2) x_{k+1} =
+    (I + h A_k/2) x_k + g_k), except where the motion within an interval is fast:
+    * the attitude errors of the gyro errors enter as −C_k J_l(Δφ_k) δ_k (the measured
+      body increment's error δ_k, :func:`_gyro_increment`, turned into the frame at the
+      interval's start), exact for any rotation Δφ_k — so that a rotation of the whole IMU
+      stays a pure attitude offset, as in the nonlinear mechanisation;
+    * the specific-force coupling f_n × φ enters as Δv_f,k × (φ_k + φ_{k+1})/2 with the exact
+      velocity increment Δv_f,k = ∫ f_n dt;
+    * accelerometer errors: trapezoid of C Δf_z (as the INS).
+    Second order in Δt; a rotation of the IMU triads is carried exactly.
+    """
+    a, s = _matrices_complete(part, omit)
+    h = dt[..., None, None]
+    eye = np.eye(7)
+    right = eye + 0.5 * h * a[:-1]
+    left = eye - 0.5 * h * a[1:]
+    if "f_horizontal" not in omit and "f_vertical" not in omit:
+        half = 0.5 * attitude.skew(part["dvf"][:-1])[..., 0:2, :]
+        right[..., 2:4, 4:7] = half
+        left[..., 2:4, 4:7] = -half
+    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    s_acc = s.copy()
+    s_acc[..., 3:6] = 0.0
+    forcing = _forcing(0.5 * h * s_acc[:-1], channel, signal[:-1])
+    forcing += _forcing(0.5 * h * s_acc[1:], channel, signal[1:])
+    c0 = part["c"][:-1]
+    forcing[..., 4:7, :] -= (c0 @ increments.left_jacobian(part["dphi"][:-1])
+                             ) @ _gyro_increment(part, model, dt)
+    stacked = np.linalg.solve(left, np.concatenate([right, forcing], axis=-1))
+    return stacked[..., :7], stacked[..., 7:]
+
+
+def default_step(equations: str) -> str:
+    """``increments`` for the complete model, ``heun`` for the paper's equations."""
+    return "increments" if resolve_equations(equations) == "complete" else "heun"
+
+
+def _validate_options(alignment: str, step: str | None, equations: str,
+                      omit_terms: Sequence[str] = ()) -> tuple[str, str, frozenset[str]]:
+    """Checks the options; returns the canonical equations, step and omitted terms."""
     if alignment not in ALIGNMENTS:
         raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
+    equations = resolve_equations(equations)
+    step = default_step(equations) if step is None else step
     if step not in STEPS:
         raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
-    if equations not in EQUATIONS:
-        raise InputError(f"unknown equations '{equations}' (use one of: {', '.join(EQUATIONS)})")
+    if step == "increments" and equations != "complete":
+        raise InputError(f"step 'increments' integrates the complete model; equations "
+                         f"'{equations}' use 'heun' or 'euler'")
+    omit = frozenset(omit_terms)
+    bad = sorted(omit - set(COMPLETE_TERMS))
+    if bad or (omit and equations != "complete"):
+        raise InputError(f"omit_terms {bad or sorted(omit)}: only terms of the complete model "
+                         f"can be omitted ({', '.join(COMPLETE_TERMS)})")
+    return equations, step, omit
 
 
 def compute_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
-                 step: str = "heun", equations: str = "corrected", outputs: str = "all") -> Maps:
+                 step: str | None = None, equations: str = "complete", outputs: str = "all",
+                 omit_terms: Sequence[str] = ()) -> Maps:
     """Maps of one trajectory (see :func:`compute_maps_many`)."""
-    return compute_maps_many([traj], model, alignment, step, equations, outputs=outputs)[0]
+    return compute_maps_many([traj], model, alignment, step, equations, outputs=outputs,
+                             omit_terms=omit_terms)[0]
 
 
 def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
@@ -332,20 +604,27 @@ def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
 
 
 def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str = "ground",
-                      step: str = "heun", equations: str = "corrected",
-                      chunk: int = 256, progress: bool = False, outputs: str = "all"
-                      ) -> list[Maps]:
+                      step: str | None = None, equations: str = "complete",
+                      chunk: int = 256, progress: bool = False, outputs: str = "all",
+                      omit_terms: Sequence[str] = ()) -> list[Maps]:
     """Per-epoch maps F_i (paper 2.5), velocity and attitude maps for many trajectories.
+
+    ``equations``: ``'complete'`` (default) — the tangent-linear model of the nonlinear
+    strapdown INS (:func:`_matrices_complete`), right in every direction of z; ``'paper'``
+    (alias ``'corrected'``) — the paper's (1.2) with its misprints fixed; ``'printed'``.
+    ``omit_terms`` (complete model only, for measurements) leaves out couplings by name
+    (:data:`COMPLETE_TERMS`).
 
     The recursion y_{i+1} = M_i y_i + Gd_i z, y₀ = B z (paper 2.2–2.4) runs once over epochs
     with all K trajectories stacked (padded to the longest; M = I on padding), so the Python
     loop is over epochs only and each step is one batched (K, 7, 7) @ (K, 7, m) product; the
     matrices are built vectorised over (epochs of a chunk) × trajectories.
-    ``step='heun'`` (default) is the second-order trapezoidal transition
-    M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'`` is the paper's (2.2).
+    ``step``: ``None`` → :func:`default_step`; ``'increments'`` (complete model,
+    :func:`_discrete_increments`); ``'heun'``, the second-order trapezoidal transition
+    M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
     ``outputs='position'`` keeps only Δr (2/7 of the memory), ``'all'`` keeps y entirely.
     """
-    _validate_options(alignment, step, equations)
+    equations, step, omit = _validate_options(alignment, step, equations, omit_terms)
     if not trajs:
         raise InputError("no trajectories given")
     if outputs not in ("all", "position"):
@@ -357,6 +636,7 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     rows = 7 if outputs == "all" else 2
     states = np.empty((n_max, k_traj, rows, m))    # y_i (rows kept) for every epoch, trajectory
     states[0] = y[:, :rows]
+    _to_outputs(states[:1], {key: val[:1] for key, val in kin.items()}, equations)
     buf = np.empty_like(y)
     bar = None
     if progress:
@@ -365,7 +645,9 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     def transitions(start: int) -> tuple[np.ndarray, np.ndarray]:
         stop = min(n_max - 1, start + chunk)
         part = {key: val[start:stop + 1] for key, val in kin.items()}
-        a, s = _matrices(part, equations)
+        if step == "increments":
+            return _discrete_increments(part, model, dt[start:stop], omit)
+        a, s = _matrices(part, equations, omit)
         channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
         return _discrete(a, s, channel, signal, dt[start:stop], step)
 
@@ -382,11 +664,15 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
                 np.matmul(mc[i], y, out=buf)
                 np.add(buf, gc[i], out=y)
                 states[start + i + 1] = y[:, :rows]
+            stop = start + mc.shape[0]
+            _to_outputs(states[start + 1:stop + 1],
+                        {key: val[start + 1:stop + 1] for key, val in kin.items()}, equations)
             if bar is not None:
                 bar.update(mc.shape[0])
     if bar is not None:
         bar.close()
-    return [Maps(t.time - t.time[0], states[: t.n, k], kin["v"][: t.n, k],
-                 kin["conv"][: t.n, k], model, t.name,
-                 {"alignment": alignment, "step": step, "equations": equations})
+    options = {"alignment": alignment, "step": step, "equations": equations}
+    if omit:
+        options["omit_terms"] = sorted(omit)
+    return [Maps(t.time - t.time[0], states[: t.n, k], model, t.name, dict(options))
             for k, t in enumerate(trajs)]
