@@ -16,7 +16,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from tolsynth import attitude, earth, ins
+from tolsynth import attitude, earth, increments, ins
 from tolsynth.errormodel import ErrorModel
 from tolsynth.errors import AlignmentError, InputError
 from tolsynth.trajectory import Trajectory, read_trajectory
@@ -258,7 +258,7 @@ def test_increments_rotvec_roundtrip():
     axis = rng.standard_normal((50, 3))
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     phi = axis * np.repeat([1e-12, 1e-6, 0.3, 2.0, 3.1], 10)[:, None]     # |φ| < π
-    back = ins._rotvec_from_matrix(attitude.rotvec_to_matrix(phi))
+    back = increments.rotvec_from_matrix(attitude.rotvec_to_matrix(phi))
     assert np.allclose(back, phi, rtol=1e-9, atol=1e-18)
 
 

@@ -54,7 +54,8 @@ def test_base_problem_values(tmp_path: Path) -> None:
     assert p.trajectories.synthetic and p.trajectories.count == 2
     assert p.trajectories.duration_s == 600.0 and p.trajectories.dt_s == 1.0
     assert p.model.parameters[0] == "nu0_1" and len(p.model.parameters) == 21
-    assert p.model.alignment == "ground" and p.model.step == "heun"
+    assert p.model.alignment == "ground" and p.model.step == "increments"
+    assert p.model.equations == "complete"
     assert p.tolerance.radius_m == 2000.0 and p.tolerance.stride_s == 30.0
     assert p.ball and p.box is None and p.worst_case is None
     assert p.output.dir == tmp_path / "out" / "x"

@@ -165,11 +165,14 @@ def _model_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     p.add_argument("--alignment", choices=("ground", "none"),
                    default="ground" if defaults else None,
                    help="initial alignment (default ground)")
-    p.add_argument("--step", choices=("heun", "euler"), default="heun" if defaults else None,
-                   help="transition step (default heun)")
-    p.add_argument("--equations", choices=("corrected", "printed"),
-                   default="corrected" if defaults else None,
-                   help="error equations: corrected (default) or as printed in the paper")
+    p.add_argument("--step", choices=("increments", "heun", "euler"), default=None,
+                   help="transition step (default: increments for the complete model, heun "
+                        "for the paper's equations)")
+    p.add_argument("--equations", choices=("complete", "paper", "corrected", "printed"),
+                   default="complete" if defaults else None,
+                   help="error equations: complete (default; the tangent-linear model of the "
+                        "nonlinear INS), paper (the paper's, corrected; alias corrected) or "
+                        "printed (as printed in the paper)")
 
 
 def _number(kind: type, ok, what: str):
@@ -229,7 +232,7 @@ def _cmd_maps(args: argparse.Namespace) -> int:
                                alignment=args.alignment, step=args.step,
                                equations=args.equations)
     print(f"wrote {args.out}: {info['n']} epochs x {info['m']} parameters "
-          f"({info['model']}, alignment {args.alignment}, {args.step}, {args.equations})")
+          f"({info['model']}, alignment {args.alignment}, {info['step']}, {info['equations']})")
     return 0
 
 

@@ -204,11 +204,14 @@ def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
     sc = np.sin(traj.lat) * np.cos(traj.lat)
     r_east, r_north = earth.principal_radii(traj.lat, traj.alt)
     dphi, dvf = increments.true_increments(traj, c)
+    w_in, _, _ = increments.nav_rates(traj.lat, traj.v_enu[:, 0], traj.v_enu[:, 1], traj.alt)
+    dtheta = increments.frame_increment(w_in[:-1], w_in[1:], np.diff(traj.time))
     pad = np.zeros((1, 3))
     return {
         "c": c, "v": traj.v_enu, "f_n": np.einsum("nij,nj->ni", c, traj.f_body),
         # exact increments of interval k → k+1 in row k (last row: zero)
         "dphi": np.concatenate([dphi, pad]), "dvf": np.concatenate([dvf, pad]),
+        "dtheta": np.concatenate([dtheta, pad]),
         "lat": traj.lat, "re": r_east, "rm": r_north,
         "dre": earth.A * earth.E2 * sc / d**1.5,
         "drm": 3.0 * earth.A * (1.0 - earth.E2) * earth.E2 * sc / d**2.5,
@@ -519,10 +522,14 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
 
     Trapezoid, implicit in the end state (Crank–Nicolson: (I − h A_{k+1}/2) x_{k+1} =
     (I + h A_k/2) x_k + g_k), except where the motion within an interval is fast:
-    * the attitude errors of the gyro errors enter as −C_k J_l(Δφ_k) δ_k (the measured
-      body increment's error δ_k, :func:`_gyro_increment`, turned into the frame at the
-      interval's start), exact for any rotation Δφ_k — so that a rotation of the whole IMU
-      stays a pure attitude offset, as in the nonlinear mechanisation;
+    * the attitude errors of the gyro errors enter as −(I − [Δθ_k×]/2) C_k J_l(Δφ_k) δ_k:
+      the measured body increment's error δ_k (:func:`_gyro_increment`) turned into the
+      navigation frame at the interval's start, J_l(Δφ_k) for the body's (inertial)
+      rotation increment Δφ_k, exact for any rotation — so that a rotation of the whole
+      IMU stays a pure attitude offset, as in the nonlinear mechanisation — and half the
+      frame's rotation Δθ_k (u + Ω) because the trapezoid of −(u + Ω) × φ, applied to the
+      forcing through (I − h A_{k+1}/2)⁻¹, accounts for the other half (this keeps the
+      equilibria of ground alignment at rest exact);
     * the specific-force coupling f_n × φ enters as Δv_f,k × (φ_k + φ_{k+1})/2 with the exact
       velocity increment Δv_f,k = ∫ f_n dt;
     * accelerometer errors: trapezoid of C Δf_z (as the INS).
@@ -542,9 +549,9 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     s_acc[..., 3:6] = 0.0
     forcing = _forcing(0.5 * h * s_acc[:-1], channel, signal[:-1])
     forcing += _forcing(0.5 * h * s_acc[1:], channel, signal[1:])
-    c0 = part["c"][:-1]
-    forcing[..., 4:7, :] -= (c0 @ increments.left_jacobian(part["dphi"][:-1])
-                             ) @ _gyro_increment(part, model, dt)
+    to_nav = ((np.eye(3) - 0.5 * attitude.skew(part["dtheta"][:-1])) @ part["c"][:-1]
+              @ increments.left_jacobian(part["dphi"][:-1]))
+    forcing[..., 4:7, :] -= to_nav @ _gyro_increment(part, model, dt)
     stacked = np.linalg.solve(left, np.concatenate([right, forcing], axis=-1))
     return stacked[..., :7], stacked[..., 7:]
 

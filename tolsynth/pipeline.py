@@ -565,14 +565,16 @@ def _model_from_arg(spec: str | None) -> ErrorModel:
 
 
 def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21",
-               alignment: str = "ground", step: str = "heun", equations: str = "corrected"
-               ) -> dict:
+               alignment: str = "ground", step: str | None = None,
+               equations: str = "complete") -> dict:
     """``tolsynth maps``: write t, F, N, params, V, A of one trajectory to ``out`` (.npz)."""
     from . import maps as mp
     from .trajectory import read_trajectory
 
     em = _model_from_arg(model)
     traj = read_trajectory(traj_path)
+    equations = mp.resolve_equations(equations)
+    step = step or mp.default_step(equations)
     mk = mp.compute_maps(traj, em, alignment, step, equations)
     outp = Path(out)
     if outp.parent and not outp.parent.exists():
@@ -584,7 +586,8 @@ def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21"
                                                  "trajectory": str(traj_path)}))
     if outp.suffix != ".npz":  # np.savez appends .npz
         Path(str(outp) + ".npz").replace(outp)
-    return {"n": int(mk.t.shape[0]), "m": em.m, "model": em.label or ",".join(em.names)}
+    return {"n": int(mk.t.shape[0]), "m": em.m, "model": em.label or ",".join(em.names),
+            "step": step, "equations": equations}
 
 
 def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | Path
@@ -652,7 +655,7 @@ def verify(problem: str | Path | Problem | None = None,
 
         em = _model_from_arg(model)
         trajs = [read_trajectory(t) for t in trajectories or []]
-        align, stp, eqs = alignment or "ground", step or "heun", equations or "corrected"
+        align, stp, eqs = alignment or "ground", step, equations or "complete"
         horizon, radius = None, radius_m
     cut = [t.until(horizon) if horizon is not None else t for t in trajs]
     maps = mp.compute_maps_many(cut, em, align, stp, eqs, progress=not quiet)

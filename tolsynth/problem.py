@@ -16,8 +16,8 @@ optional)::
     [model]
     parameters = "standard21"                      # a model name or a list of names (z)
     alignment = "ground"                           # "ground" | "none"
-    step = "heun"                                  # "heun" | "euler"
-    equations = "corrected"                        # "corrected" | "printed" (paper misprints)
+    step = "increments"                            # "increments" | "heun" | "euler"
+    equations = "complete"                         # "complete" | "paper" (= "corrected") | "printed"
     [tolerance]
     kind = "circular"                              # ||dr_i|| <= R  |  "square": |dr_1|,|dr_2| <= R
     radius_m = 2000.0                              # R (or radius_table = [[t_s, R_m], ...])
@@ -91,8 +91,8 @@ SCHEMA: dict[str, tuple[str, ...]] = {
 }
 
 ALIGNMENTS = ("ground", "none")
-STEPS = ("heun", "euler")
-EQUATIONS = ("corrected", "printed")
+STEPS = ("increments", "heun", "euler")
+EQUATIONS = ("complete", "paper", "corrected", "printed")
 KINDS = ("circular", "square")
 OBJECTIVES = ("uniform", "logvolume")
 
@@ -106,8 +106,7 @@ NAVGRADE_SPEC: dict[str, str] = {
 DEMO: dict[str, Any] = {
     "title": "Demo: 21-parameter SINS model, 2 km circular tolerance at 1 h",
     "trajectories": {"synthetic": {"count": 12, "seed": 1, "duration_s": 3600.0, "dt_s": 1.0}},
-    "model": {"parameters": "standard21", "alignment": "ground", "step": "heun",
-              "equations": "corrected"},
+    "model": {"parameters": "standard21", "alignment": "ground"},
     "tolerance": {"kind": "circular", "radius_m": 2000.0, "horizon_s": 3600.0,
                   "stride_s": 10.0},
     "ball": {},
@@ -149,8 +148,8 @@ class ModelSpec:
     parameters: tuple[str, ...]
     label: str | None = None
     alignment: str = "ground"
-    step: str = "heun"
-    equations: str = "corrected"
+    step: str = "increments"
+    equations: str = "complete"
 
     def error_model(self) -> ErrorModel:
         return ErrorModel(self.parameters, label=self.label)
@@ -422,10 +421,16 @@ class _Validator:
         else:
             raise self.fail("model", "parameters", f"must be a model name or a list of "
                                                    f"names, got {_tname(params)}")
+        from .maps import default_step, resolve_equations
+
+        equations = resolve_equations(self.choice(t, "model", "equations", EQUATIONS, "complete"))
+        step = self.choice(t, "model", "step", STEPS, default_step(equations))
+        if step == "increments" and equations != "complete":
+            raise self.fail("model", "step", f"'increments' integrates the complete model; "
+                                             f"equations = '{equations}' use 'heun' or 'euler'")
         return ModelSpec(parameters=tuple(names), label=label,
                          alignment=self.choice(t, "model", "alignment", ALIGNMENTS, "ground"),
-                         step=self.choice(t, "model", "step", STEPS, "heun"),
-                         equations=self.choice(t, "model", "equations", EQUATIONS, "corrected"))
+                         step=step, equations=equations)
 
     def trajectories(self, t: Mapping[str, Any]) -> TrajectorySpec:
         has_f, has_s = "files" in t, "synthetic" in t
