@@ -1,5 +1,7 @@
 """Benchmark: per-epoch error maps for 40 flights × 1 h at 1 Hz and 10 Hz (21 parameters).
 
+The complete model (default: tangent-linear model of the nonlinear INS, strapdown-increment
+step) against the paper's equations (Heun and Euler steps), in one run.
 Prints epochs/s and peak memory and writes ``results/bench/maps.json``. Each configuration
 runs in its own subprocess so that peak RSS belongs to it alone. The reference is a naive
 per-epoch Python loop (one trajectory at a time, A_i and G_i built per epoch with small NumPy
@@ -59,7 +61,8 @@ def naive_maps(traj, model) -> np.ndarray:
     return out
 
 
-def child(flights: int, duration: float, dt: float, step: str, outputs: str) -> dict:
+def child(flights: int, duration: float, dt: float, equations: str, step: str, outputs: str
+          ) -> dict:
     from tolsynth.errormodel import ErrorModel
     from tolsynth.flights import generate_set
     from tolsynth.maps import compute_maps_many
@@ -68,21 +71,23 @@ def child(flights: int, duration: float, dt: float, step: str, outputs: str) -> 
     model = ErrorModel.named("standard21")
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()
-    maps = compute_maps_many(trajs, model, step=step, outputs=outputs)
+    maps = compute_maps_many(trajs, model, step=step, equations=equations, outputs=outputs)
     elapsed = time.perf_counter() - t0
     epochs = sum(mp.n for mp in maps)
-    res = {"flights": flights, "duration_s": duration, "dt_s": dt, "step": step,
+    res = {"flights": flights, "duration_s": duration, "dt_s": dt, "equations": equations,
+           "step": step,
            "outputs": outputs, "epochs": epochs, "seconds": elapsed,
            "epochs_per_s": epochs / elapsed,
            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "rss_before_mib": rss0 / 1024,
            "output_mib": sum(mp.states[:, :2].size * 8 for mp in maps) / 2**20}
-    if dt == 1.0 and step == "euler" and outputs == "position":
+    if dt == 1.0 and equations == "paper" and step == "euler" and outputs == "position":
         sub = trajs[0].until(600.0)
         t0 = time.perf_counter()
         ref = naive_maps(sub, model)
         naive_s = time.perf_counter() - t0
-        fast = compute_maps_many([sub], model, step="euler", outputs="position")[0].F
+        fast = compute_maps_many([sub], model, step="euler", equations="paper",
+                                 outputs="position")[0].F
         res["naive_epochs_per_s"] = sub.n / naive_s
         res["naive_max_rel_diff"] = float(np.abs(fast - ref).max() / np.abs(ref).max())
     return res
@@ -92,18 +97,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=40)
     ap.add_argument("--duration", type=float, default=3600.0)
-    ap.add_argument("--child", nargs=4, metavar=("DT", "STEP", "OUTPUTS", "X"))
+    ap.add_argument("--child", nargs=4, metavar=("DT", "EQUATIONS", "STEP", "OUTPUTS"))
     args = ap.parse_args()
     if args.child:
-        dt, step, outputs, _ = args.child
-        print(json.dumps(child(args.flights, args.duration, float(dt), step, outputs)))
+        dt, equations, step, outputs = args.child
+        print(json.dumps(child(args.flights, args.duration, float(dt), equations, step,
+                               outputs)))
         return
     rows = []
+    configs = [("paper", "euler"), ("paper", "heun"), ("complete", "increments"),
+               ("complete", "heun")]
     for dt in (1.0, 0.1):
-        for step in ("euler", "heun"):
-            for outputs in ("position", "all"):
+        for equations, step in configs:
+            for outputs in ("position", "all") if dt == 1.0 else ("position",):
                 cmd = [sys.executable, __file__, "--flights", str(args.flights), "--duration",
-                       str(args.duration), "--child", str(dt), step, outputs, "-"]
+                       str(args.duration), "--child", str(dt), equations, step, outputs]
                 out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
                 row = json.loads(out.strip().splitlines()[-1])
                 rows.append(row)
@@ -113,14 +121,25 @@ def main() -> None:
                              f"(ratio {row['epochs_per_s'] / row['naive_epochs_per_s']:.0f}x, "
                              f"max rel diff {row['naive_max_rel_diff']:.1e})")
                 print(f"{row['flights']} flights x {row['duration_s']:.0f} s at {1 / dt:g} Hz, "
-                      f"{step:5s} {outputs:8s}: {row['seconds']:6.2f} s, "
+                      f"{equations:8s} {step:10s} {outputs:8s}: {row['seconds']:6.2f} s, "
                       f"{row['epochs_per_s'] / 1e6:5.2f} M epochs/s, peak RSS "
                       f"{row['peak_rss_mib']:.0f} MiB{extra}", flush=True)
     out_dir = ROOT / "results" / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {"machine": platform.platform(), "python": platform.python_version(),
             "numpy": np.__version__, "time": time.strftime("%Y-%m-%d %H:%M:%S")}
-    (out_dir / "maps.json").write_text(json.dumps({"meta": meta, "runs": rows}, indent=2))
+    ratio = {}
+    for dt in (1.0, 0.1):
+        sec = {(r["equations"], r["step"], r["outputs"]): r["seconds"] for r in rows
+               if r["dt_s"] == dt}
+        for outputs in ("position", "all"):
+            key = (("complete", "increments", outputs), ("paper", "heun", outputs))
+            if all(k in sec for k in key):
+                ratio[f"complete/paper-heun {outputs} at {1 / dt:g} Hz"] = sec[key[0]] / sec[key[1]]
+    for k, v in ratio.items():
+        print(f"cost ratio {k}: {v:.2f}")
+    (out_dir / "maps.json").write_text(json.dumps({"meta": meta, "runs": rows,
+                                                   "cost_ratios": ratio}, indent=2))
     print(f"wrote {out_dir / 'maps.json'}")
 
 

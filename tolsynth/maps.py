@@ -289,8 +289,10 @@ def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozen
     a[..., 0, 1] = -v[..., 0] * q / rm
     a[..., 1, 3] = 1.0
     a[..., 1, 1] = v[..., 2] / rm
-    vel = attitude.skew(v) @ (2.0 * p_u + p_om)               # V × (2δu + δΩ)
-    vel[..., :, 4:7] += attitude.skew(f_n)                    # f_n × φ
+    vel = np.zeros(lat.shape + (3, 7))
+    # V × (2δu + δΩ): the rate partials live in columns 1–3 (δr_N, δV_E, δV_N)
+    vel[..., :, 1:4] = attitude.skew(v) @ (2.0 * p_u[..., :, 1:4] + p_om[..., :, 1:4])
+    vel[..., :, 4:7] = attitude.skew(f_n)                     # f_n × φ
     if "coriolis" not in omit:
         vel[..., :, 2:4] -= attitude.skew(2.0 * u + om)[..., :, 0:2]
     a[..., 2:4, :] = vel[..., 0:2, :]
@@ -492,26 +494,22 @@ def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndar
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
 
-def _gyro_increment(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray
-                    ) -> np.ndarray:
-    """δ_k (L, …, 3, m): the error of the body rotation increment a gyro triad with errors
-    ν_z = ν⁰ + Θ ω + K f delivers over interval k, per unit z (body axes, the measured
-    increment of :func:`tolsynth.ins.fly`): ∫ν_z dt = Δt ν⁰ + Θ(Δφ_k − cone) + Δt K f̄ plus
-    the change of the coning term, (Δt²/12)(ω_k × ν_{k+1} + ν_k × ω_{k+1}), with
-    cone = (Δt²/12) ω_k × ω_{k+1} and f̄ the trapezoid mean."""
+def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                          channel: np.ndarray) -> np.ndarray:
+    """Signals (L, …, m) of the gyro parameters integrated over each interval, so that
+    ∫ν_z dt = Σ_k e_channel(k) · signal_k: Δt for a drift ν⁰, Θ's component of
+    Δφ_k − cone (the body increment without its coning part, cone = (Δt²/12) ω_k × ω_{k+1}),
+    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters."""
     w, f = part["omega_body"], part["f_body"]
     h = dt[..., None]
     cone = (h * h / 12.0) * np.cross(w[:-1], w[1:])
-    channel, signal = _sensor_columns(model, 0.5 * (f[:-1] + f[1:]) * h, part["dphi"][:-1] - cone)
-    gyro = np.flatnonzero(channel >= 3)
-    bias = [k for k in gyro if model.params[k].source == "one"]
-    signal[..., bias] = np.broadcast_to(dt[..., None], signal[..., bias].shape)
-    delta = np.zeros(dt.shape + (3, model.m))
-    delta[..., channel[gyro] - 3, gyro] = signal[..., gyro]
-    _, jw = model.sensor_jacobians(f, w)
-    delta += (h[..., None] ** 2 / 12.0) * (attitude.skew(w[:-1]) @ jw[1:]
-                                           - attitude.skew(w[1:]) @ jw[:-1])
-    return delta
+    _, signal = _sensor_columns(model, 0.5 * (f[:-1] + f[1:]) * h, part["dphi"][:-1] - cone)
+    for k, p in enumerate(model.params):
+        if channel[k] < 3 or p.source == "init":
+            signal[..., k] = 0.0
+        elif p.source == "one":
+            signal[..., k] = dt
+    return signal
 
 
 def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
@@ -522,20 +520,25 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
 
     Trapezoid, implicit in the end state (Crank–Nicolson: (I − h A_{k+1}/2) x_{k+1} =
     (I + h A_k/2) x_k + g_k), except where the motion within an interval is fast:
-    * the attitude errors of the gyro errors enter as −(I − [Δθ_k×]/2) C_k J_l(Δφ_k) δ_k:
-      the measured body increment's error δ_k (:func:`_gyro_increment`) turned into the
-      navigation frame at the interval's start, J_l(Δφ_k) for the body's (inertial)
-      rotation increment Δφ_k, exact for any rotation — so that a rotation of the whole
-      IMU stays a pure attitude offset, as in the nonlinear mechanisation — and half the
-      frame's rotation Δθ_k (u + Ω) because the trapezoid of −(u + Ω) × φ, applied to the
-      forcing through (I − h A_{k+1}/2)⁻¹, accounts for the other half (this keeps the
-      equilibria of ground alignment at rest exact);
+
+    * the attitude errors of the gyro errors enter as −(I − [Δθ_k×]/2) C_k J_l(Δφ_k) δ_k,
+      δ_k the error of the measured body increment (per unit z, body axes):
+      δ_k = ∫ν_z dt + (Δt²/12)(ω_k × ν_{k+1} + ν_k × ω_{k+1}) — the integral
+      (:func:`_gyro_interval_signal`) plus the change of the coning term — turned into the
+      navigation frame at the interval's start by J_l(Δφ_k) for the body's (inertial)
+      rotation increment Δφ_k, exact for any rotation (so that a rotation of the whole IMU
+      stays a pure attitude offset, as in the nonlinear mechanisation), and by half the
+      frame's rotation Δθ_k (u + Ω): the trapezoid of −(u + Ω) × φ, applied to the forcing
+      through (I − h A_{k+1}/2)⁻¹, accounts for the other half (this keeps the equilibria
+      of ground alignment at rest exact);
     * the specific-force coupling f_n × φ enters as Δv_f,k × (φ_k + φ_{k+1})/2 with the exact
       velocity increment Δv_f,k = ∫ f_n dt;
     * accelerometer errors: trapezoid of C Δf_z (as the INS).
-    Second order in Δt; a rotation of the IMU triads is carried exactly.
+
+    Second order in Δt. The forcing is formed in the 6 sensor channels (three signal slots:
+    at t_k, at t_{k+1}, over the interval) before it is spread to the m parameters.
     """
-    a, s = _matrices_complete(part, omit)
+    a, _ = _matrices_complete(part, omit)
     h = dt[..., None, None]
     eye = np.eye(7)
     right = eye + 0.5 * h * a[:-1]
@@ -544,16 +547,52 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
         half = 0.5 * attitude.skew(part["dvf"][:-1])[..., 0:2, :]
         right[..., 2:4, 4:7] = half
         left[..., 2:4, 4:7] = -half
-    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
-    s_acc = s.copy()
-    s_acc[..., 3:6] = 0.0
-    forcing = _forcing(0.5 * h * s_acc[:-1], channel, signal[:-1])
-    forcing += _forcing(0.5 * h * s_acc[1:], channel, signal[1:])
-    to_nav = ((np.eye(3) - 0.5 * attitude.skew(part["dtheta"][:-1])) @ part["c"][:-1]
+    inv = _solve_upper_dominant(left, np.broadcast_to(eye, left.shape).copy())
+    c, w = part["c"], part["omega_body"]
+    to_nav = ((np.eye(3) - 0.5 * attitude.skew(part["dtheta"][:-1])) @ c[:-1]
               @ increments.left_jacobian(part["dphi"][:-1]))
-    forcing[..., 4:7, :] -= to_nav @ _gyro_increment(part, model, dt)
-    stacked = np.linalg.solve(left, np.concatenate([right, forcing], axis=-1))
-    return stacked[..., :7], stacked[..., 7:]
+    cone_h = h * h / 12.0
+    # channel forcing (rows 2–6 of the state) per signal slot: (L, …, 5, 6)
+    slots = np.zeros((3,) + left.shape[:-2] + (5, 6))
+    slots[0, ..., 0:2, 0:3] = 0.5 * h * c[:-1, ..., 0:2, :]
+    slots[1, ..., 0:2, 0:3] = 0.5 * h * c[1:, ..., 0:2, :]
+    slots[0, ..., 2:5, 3:6] = cone_h * (to_nav @ attitude.skew(w[1:]))
+    slots[1, ..., 2:5, 3:6] = -cone_h * (to_nav @ attitude.skew(w[:-1]))
+    slots[2, ..., 2:5, 3:6] = -to_nav
+    chan = inv[None, ..., :, 2:7] @ slots                               # (3, L, …, 7, 6)
+    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    slot_signals = (signal[:-1], signal[1:], _gyro_interval_signal(part, model, dt, channel))
+    # spread to the parameters with the parameter axis first (contiguous per parameter)
+    chan_t = np.ascontiguousarray(np.moveaxis(chan, -1, 0))              # (6, 3, L, …, 7)
+    gd_t = np.empty((model.m,) + left.shape[:-1])
+    for k, ch in enumerate(channel):
+        np.multiply(chan_t[ch, 0], slot_signals[0][..., k, None], out=gd_t[k])
+        for slot in (1, 2):
+            gd_t[k] += chan_t[ch, slot] * slot_signals[slot][..., k, None]
+    return inv @ right, np.ascontiguousarray(np.moveaxis(gd_t, 0, -1))
+
+
+def _solve_upper_dominant(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x (…, n, r) with a x = b for a batch of small matrices a (…, n, n) whose entries
+    below the diagonal are tiny against the unit diagonal (I − h A/2 of the error
+    equations: the couplings into the attitude rows are of order h/R and h(u + Ω); the
+    large ones — position ← velocity, velocity ← attitude — lie above the diagonal), so
+    Gaussian elimination without pivoting is stable. Vectorised with the batch as the
+    last (contiguous) axis: numpy's batched ``solve`` makes one LAPACK call per 7 × 7
+    system and was the largest cost of the maps."""
+    shape = b.shape
+    n = a.shape[-1]
+    aa = np.moveaxis(a.reshape((-1, n, n)), 0, -1).copy()          # (n, n, B)
+    bb = np.moveaxis(b.reshape((-1,) + shape[-2:]), 0, -1).copy()  # (n, r, B)
+    for j in range(n - 1):
+        factor = aa[j + 1:, j] / aa[j, j]                          # (n − j − 1, B)
+        aa[j + 1:, j:] -= factor[:, None] * aa[j, j:][None]
+        bb[j + 1:] -= factor[:, None] * bb[j][None]
+    for j in range(n - 1, -1, -1):
+        bb[j] /= aa[j, j]
+        if j:
+            bb[:j] -= aa[:j, j][:, None] * bb[j][None]
+    return np.moveaxis(bb, -1, 0).reshape(shape)
 
 
 def default_step(equations: str) -> str:
@@ -658,15 +697,16 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
         return _discrete(a, s, channel, signal, dt[start:stop], step)
 
-    # the transitions of the next chunk are built in a second thread (NumPy releases the
+    # the transitions of the next chunks are built in other threads (NumPy releases the
     # GIL in the array work) while this one runs the recursion over the current chunk
     starts = list(range(0, n_max - 1, chunk))
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        pending = pool.submit(transitions, starts[0]) if starts else None
+    ahead = 2          # chunks built ahead: the increments step costs more than the loop
+    with ThreadPoolExecutor(max_workers=ahead) as pool:
+        pending = [pool.submit(transitions, st) for st in starts[:ahead]]
         for j, start in enumerate(starts):
-            mc, gc = pending.result()
-            if j + 1 < len(starts):
-                pending = pool.submit(transitions, starts[j + 1])
+            mc, gc = pending.pop(0).result()
+            if j + ahead < len(starts):
+                pending.append(pool.submit(transitions, starts[j + ahead]))
             for i in range(mc.shape[0]):
                 np.matmul(mc[i], y, out=buf)
                 np.add(buf, gc[i], out=y)
