@@ -87,6 +87,33 @@ def _extra() -> list[Parameter]:
     return p
 
 
+#: Limits of the linear model's validity per parameter kind (SI): the largest |z_j| at
+#: which the second-order (even) part of the nonlinear INS's response stays below ~1 % of
+#: the first-order part on manoeuvring 1-h flights (benchmarks/validity_caps.py measures
+#: it: at these values 0.003–0.7 % for drifts, 0.03–0.16 % for accelerometer biases,
+#: 1e-5–1.1 % for scale factors and misalignments). Every solver keeps its results inside
+#: them (:meth:`ErrorModel.validity_caps`); a spec beyond them is flagged.
+VALIDITY_LIMITS_SI: dict[str, float] = {
+    "gyro_bias": np.radians(0.1) / 3600.0,     # 0.1 deg/h
+    "gsens": np.radians(0.1) / 3600.0 / 9.80665,  # 0.1 deg/h/g
+    "accel_bias": 1e-3 * 9.80665,              # 1 mg
+    "scale_factor": 1e-3,                      # 1000 ppm
+    "misalignment": 1e-3,                      # 1 mrad ≈ 206″
+    "initial_attitude": 1e-3,                  # 1 mrad ≈ 206″
+}
+
+
+def validity_kind(p: Parameter) -> str:
+    """The key of :data:`VALIDITY_LIMITS_SI` for a parameter."""
+    if p.sensor == "initial":
+        return "initial_attitude"
+    if p.source == "one":
+        return "gyro_bias" if p.sensor == "gyro" else "accel_bias"
+    if p.group == "gsens":
+        return "gsens"
+    return "scale_factor" if p.row == p.col else "misalignment"
+
+
 #: All known parameters by name.
 CATALOGUE: dict[str, Parameter] = {p.name: p for p in _standard() + _extra()}
 STANDARD21: tuple[str, ...] = tuple(p.name for p in _standard())
@@ -208,6 +235,11 @@ class ErrorModel:
         z = np.asarray(z, dtype=float)
         return (np.einsum("...im,km->k...i", jf, np.atleast_2d(z)).reshape(z.shape[:-1] + f_body.shape),
                 np.einsum("...im,km->k...i", jw, np.atleast_2d(z)).reshape(z.shape[:-1] + f_body.shape))
+
+    def validity_caps(self) -> np.ndarray:
+        """(m,) SI: the linear model's validity limit of each parameter
+        (:data:`VALIDITY_LIMITS_SI`)."""
+        return np.array([VALIDITY_LIMITS_SI[validity_kind(p)] for p in self.params])
 
     def initial_attitude_columns(self) -> np.ndarray:
         """(3, m) matrix: direct contribution of 'initial' parameters to (α₁, α₂, β₃)(0)."""

@@ -359,6 +359,16 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
         bar.update()
     bar.close()
 
+    # ---- validity of the linearisation: the extreme points of every result, flown ----------
+    from . import linearity
+
+    extreme: dict[str, dict] = {}
+    with clock.step("verify_extreme_points"):
+        for task, res in results.items():
+            pts = linearity.extreme_points(res, mapset_all, reqs_all)
+            extreme[task] = linearity.check(res, pts, cut, mapset_all, reqs_all, ms.alignment,
+                                            horizon, fly=do_verify)
+
     summary: dict[str, Any] = {
         "problem": {"title": problem.title, "source": problem.source,
                     "model": list(model.names), "n_trajectories": len(trajs),
@@ -376,6 +386,7 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
         summary[name] = res.summary()
         if name in all_epochs:
             summary[name]["all_epochs_check"] = _jsonable(all_epochs[name])
+        summary[name]["verify"] = extreme[name]
     box_names = [n for n in results if n.startswith("box_")]
     if box_names:
         summary["box"] = dict(summary[box_names[0]])
@@ -417,6 +428,8 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
             curves.append(c)
             vbar.update()
         vbar.close()
+    if extreme:
+        ver["extreme_points"] = extreme
     if ver:
         summary["verify"] = ver
 
@@ -544,6 +557,15 @@ def format_summary(summary: dict) -> str:
         lines.append(f"  worst case of the spec: {w['max_error_m']:.1f} m at {w['trajectory']} "
                      f"t = {w['time_s']:.0f} s")
     for label, v in summary.get("verify", {}).items():
+        if label == "extreme_points":
+            for task, chk in v.items():
+                r = chk["nonlinear_ratio_max"]
+                lines.append(f"  linearisation {task}: {len(chk['points'])} extreme points, "
+                             f"nonlinear INS {chk['nonlinear_check']}"
+                             + (f" (max {r:.4f} × tolerance)" if r is not None else "")
+                             + ("" if chk["within_validity"] else
+                                ", OUTSIDE the linear model's validity limits"))
+            continue
         lines.append(f"  verify {label}: nonlinear INS max {v['ins_max_m']:.1f} m vs linear "
                      f"{v['linear_max_m']:.1f} m")
     lines.append("  timings [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in

@@ -245,8 +245,24 @@ def write_report(summary: Mapping[str, Any], tables: Mapping[str, pd.DataFrame],
                      "run and a run with zero instrument errors flown in the same batch; the "
                      "zero-error run's own drift (integration, IMU sampling) is listed as "
                      "<code>ins_zero_error_drift_m</code>.</p>")
-        df = pd.DataFrame([{"combination": k, **v} for k, v in ver.items()])
-        parts.append(_frame(df))
+        df = pd.DataFrame([{"combination": k, **v} for k, v in ver.items()
+                           if k != "extreme_points"])
+        if len(df):
+            parts.append(_frame(df))
+        ext = ver.get("extreme_points", {})
+        if ext:
+            parts.append("<h3>Extreme points of every result (validity of the linearisation)"
+                         "</h3><p>A result is guaranteed only if the nonlinear INS stays within "
+                         "the tolerance (to the linear model's measured accuracy, "
+                         "<code>linearisation_tolerance</code>) at all of them and they lie "
+                         "inside the linear model's validity limits.</p>")
+            rows = [{"result": task, "point": p["point"], "trajectory": p["trajectory"],
+                     "linear max error/tolerance": p["linear_ratio_max"],
+                     "INS max error/tolerance": p["ins_ratio_max"],
+                     "INS max circular error [m]": p["ins_max_error_m"],
+                     "verdict": chk["nonlinear_check"]}
+                    for task, chk in ext.items() for p in chk["points"]]
+            parts.append(_frame(pd.DataFrame(rows)))
     else:
         parts.append("<p>Not flown (output.verify = false).</p>")
     parts.append(_figure("error_vs_time", figs, out, embed))

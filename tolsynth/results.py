@@ -42,7 +42,12 @@ class Certificate:
     ``duality_gap`` = |p − d| / max(1, |p|); ``gap`` = (upper − lower)/|upper| of the
     constraint-generation bounds in objective terms; ``max_violation`` = max over ALL
     epochs of (error/tolerance − 1) for the reported result, from the exact NumPy check;
-    ``guaranteed`` True only if that full check passed.
+    ``guaranteed`` True only if that full check passed and the linearisation holds at the
+    result's extreme points (:mod:`tolsynth.linearity`): ``within_validity`` (inside the
+    linear model's validity limits), ``nonlinear_check`` ('passed', 'failed' or 'not run':
+    the extreme points flown through the nonlinear INS), ``nonlinear_ratio_max`` (the
+    INS's max error/tolerance there) and ``linearisation_tolerance`` (the linear model's
+    measured accuracy the INS is allowed beyond the tolerance).
     """
 
     status: str
@@ -57,10 +62,15 @@ class Certificate:
     n_epochs: int = 0
     guaranteed: bool = False
     timings: dict = field(default_factory=dict)
+    within_validity: bool | None = None
+    nonlinear_check: str = "not run"
+    nonlinear_ratio_max: float | None = None
+    linearisation_tolerance: float | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation"):
+        for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation",
+                  "nonlinear_ratio_max", "linearisation_tolerance"):
             d[k] = _f(d[k])
         d["timings"] = {k: _f(v) for k, v in self.timings.items()}
         return d
@@ -303,7 +313,9 @@ class EllipsoidResult(_Result):
                                                                      0.0)), "extent")
 
     def summary(self) -> dict:
-        return {"geo_mean_radius": _f(self.geo_mean_radius),
+        return {"shape_dimensionless": [[_f(v) for v in row] for row in self.shape_kappa],
+                "params": list(self.mapset.model.names),
+                "geo_mean_radius": _f(self.geo_mean_radius),
                 "geo_mean_upper": _f(self.geo_mean_upper),
                 "semi_axes_dimensionless": [_f(v) for v in self.semi_axes],
                 "extent_si": _si_dict(self.mapset.model,

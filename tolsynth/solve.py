@@ -314,6 +314,7 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
         caps: Spec | None = None, floors: Spec | None = None,
         groups: Sequence[str | Sequence[str]] | None = None, fixed: Spec | None = None,
         weights: Spec | None = None, *, default_cap_factor: float | None = 10.0,
+        validity_caps: bool = True,
         tol: float = TOL, max_rounds: int = 60, batch: int = 200, patterns_per_row: int = 4,
         initial_rows: int = 64, cross_check: bool = True) -> BoxResult:
     """Largest axis-aligned box |κ_j| ≤ h_j inside the guaranteed set (exact).
@@ -328,6 +329,8 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
     Default caps (logvolume only; ``default_cap_factor`` None disables): each parameter
     ≤ factor × the uniform-cube half-width (κ), so that parameters that barely matter do
     not get absurd tolerances; user caps override them per parameter.
+    ``validity_caps`` (default): no half-width beyond the linear model's validity limit
+    (:meth:`tolsynth.errormodel.ErrorModel.validity_caps`), whatever the other caps say.
     """
     t0 = time.perf_counter()
     if objective not in ("uniform", "logvolume"):
@@ -394,6 +397,8 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
         cap[:] = default_cap_factor * t_cube
     for i, v in _si_map(mapset, caps, "box caps").items():
         cap[i] = v * D[i]
+    if validity_caps:
+        cap = np.minimum(cap, model.validity_caps() * D)
     floor = np.zeros(m)
     for i, v in _si_map(mapset, floors, "box floors").items():
         floor[i] = v * D[i]
@@ -816,12 +821,17 @@ def _ell_ratio(rows: Rows, X: np.ndarray) -> np.ndarray:
 
 
 def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int = 60,
-              batch: int = 100, initial_rows: int = 64) -> EllipsoidResult:
+              batch: int = 100, initial_rows: int = 64,
+              validity_caps: bool = True) -> EllipsoidResult:
     """Max-volume centred ellipsoid {B u: ||u|| ≤ 1} inside the guaranteed set.
 
     With X = B Bᵀ ⪰ 0: σ₁(G_k B) ≤ 1 ⇔ P = G_k X G_kᵀ ⪯ I₂ ⇔ the 3-D cone
     2 − (P₁₁ + P₂₂) ≥ ||(P₁₁ − P₂₂, 2P₁₂)|| (linear in X); maximise log det X. Solved in
     columns scaled by the single-parameter limits; constraint generation + exact check.
+    ``validity_caps`` (default): the ellipsoid's extent along every parameter axis,
+    √X_jj, stays within the linear model's validity limit (linear constraints X_jj ≤ c_j²):
+    without them its long axes reach combinations (nearly a rotation of the whole IMU) far
+    outside the region where the linear maps describe the INS.
     """
     t0 = time.perf_counter()
     rows = build_rows(mapset, req)
@@ -835,6 +845,8 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
         raise UnboundedError("ellipsoid: the constraints leave a direction of κ unconstrained "
                              f"(no influence: {', '.join(bad) or 'a combination of parameters'})"
                              "; the volume is unbounded")
+    ext_cap = (mapset.model.validity_caps() * mapset.model.scale / cl if validity_caps
+               else np.full(m, np.inf))                      # √X_jj limits, scaled columns
     Gs = rows.G * cl[None, None, :]
     srows = Rows(Gs, rows.linear, rows.epoch, rows.block, rows.tol, rows.labels, rows.units,
                  rows.kinds)
@@ -871,6 +883,10 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
         Z = cp.Variable((m, m))
         cons += [cp.bmat([[X, Z], [Z.T, cp.diag(cp.diag(Z))]]) >> 0,
                  Z[np.triu_indices(m, 1)] == 0]
+        capped = np.flatnonzero(np.isfinite(ext_cap))
+        if capped.size:               # (L Y Lᵀ)_jj ≤ cap_j²
+            Lc = L[capped]
+            cons.append(cp.sum(cp.multiply(Lc @ X, Lc), axis=1) <= ext_cap[capped] ** 2)
         prob = cp.Problem(cp.Maximize(cp.geo_mean(cp.diag(Z))), cons)
         ts = time.perf_counter()
         info = solve_clarabel(prob, "ellipsoid", tol_gap_abs=1e-9, tol_gap_rel=1e-9,
@@ -904,6 +920,9 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
     # back to κ: X_κ = C X C, C = diag(c)
     Xk = X_low * cl[:, None] * cl[None, :]
     lam_k = float(_ell_ratio(rows, Xk).max())      # re-check in κ (rounding of the rescaling)
+    if validity_caps:       # the caps exactly (solver accuracy)
+        kcap = mapset.model.validity_caps() * mapset.model.scale
+        lam_k = max(lam_k, float(np.max(np.diag(Xk) / kcap**2)))
     if lam_k > 1.0:
         Xk = Xk / lam_k
         gm_low /= np.sqrt(lam_k)
@@ -921,7 +940,8 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
     return EllipsoidResult(shape_kappa=Xk, semi_axes=sa[::-1], axes=Uk[:, ::-1],
                            geo_mean_radius=float(np.exp(np.mean(np.log(np.maximum(sa, 1e-300))))),
                            geo_mean_upper=gm_up * gscale, certificate=cert, mapset=mapset,
-                           requirement=req, options={"tol": tol, "violation_history": history})
+                           requirement=req, options={"tol": tol, "violation_history": history,
+                                                     "validity_caps": validity_caps})
 
 
 # ----------------------------------------------------------------------------------------
