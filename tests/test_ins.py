@@ -533,7 +533,7 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
     fd = ins.fd_maps(tr if fd_traj is None else fd_traj, MODEL, "ground")
     n_fd, t_fd = fd.N[::stride], fd.t[::stride]
     out = {}
-    for eq in ("corrected", "printed"):
+    for eq in ("complete", "corrected", "printed"):
         lin = maps.compute_maps(tr, MODEL, "ground", equations=eq)
         assert np.allclose(lin.t, t_fd)
         sel = lin.t > 300.0
@@ -563,9 +563,13 @@ def test_linear_maps_match_nonlinear_ins_one_flight():
     same as against the 0.1-s ground truth (with interp='cubic' at 1 s: 1.06 %, 0.53 %);
     printed FᵀF max 273 %, σ₁ max 87 %."""
     res = _compare(flight(2, 50.0))
+    for eq in ("complete", "corrected"):
+        ftf_max, _, sig_max, _ = res[eq]
+        assert ftf_max <= FTF_BOUND
+        assert sig_max <= SIGMA_BOUND
+        assert max(res[eq + "_A"]) < 0.02
+        assert res[eq + "_V"][0] <= FTF_BOUND and res[eq + "_V"][2] <= SIGMA_BOUND
     ftf_max, _, sig_max, _ = res["corrected"]
-    assert ftf_max <= FTF_BOUND
-    assert sig_max <= SIGMA_BOUND
     assert max(res["corrected_A"]) < 0.02
     assert res["corrected_V"][0] <= FTF_BOUND and res["corrected_V"][2] <= SIGMA_BOUND
     ftf_p, _, sig_p, _ = res["printed"]
@@ -582,10 +586,11 @@ def test_linear_maps_match_nonlinear_ins_fine_ground_truth(seed, lat):
     tr10 = flight(seed, lat, 0.1)
     assert np.abs(tr10.lat[::10] - tr1.lat).max() < 1e-9
     res = _compare(tr1, tr10, stride=10)
-    ftf_max, _, sig_max, _ = res["corrected"]
-    assert ftf_max <= FTF_BOUND
-    assert sig_max <= SIGMA_BOUND
-    assert res["corrected_V"][0] <= FTF_BOUND and res["corrected_V"][2] <= SIGMA_BOUND
+    for eq in ("complete", "corrected"):
+        ftf_max, _, sig_max, _ = res[eq]
+        assert ftf_max <= FTF_BOUND
+        assert sig_max <= SIGMA_BOUND
+        assert res[eq + "_V"][0] <= FTF_BOUND and res[eq + "_V"][2] <= SIGMA_BOUND
     assert res["printed"][0] > FTF_BOUND
 
 
@@ -596,6 +601,7 @@ def test_linear_maps_match_nonlinear_ins_local_kinematics(kind):
     """Independent kinematics (this file's generator, 60° bank, climbs), 1-s epochs."""
     res = _compare(manoeuvring_trajectory(50.0 - 30.0 * kind, 20.0 + 150.0 * kind, kind))
     assert res["corrected"][0] <= FTF_BOUND and res["corrected"][2] <= SIGMA_BOUND
+    assert res["complete"][0] <= FTF_BOUND and res["complete"][2] <= SIGMA_BOUND
     assert res["printed"][0] > FTF_BOUND
 
 
