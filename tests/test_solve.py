@@ -202,6 +202,9 @@ def test_typed_errors(ms6: MapSet) -> None:
         solve.box(ms6, req, objective="logvolume", floors={"df0_1": "1 m/s^2"})
     with pytest.raises(InfeasibleError, match="floors"):
         solve.box(ms6, req, objective="logvolume", floors={"df0_1": "1 m/s^2"},
+                  caps={"df0_1": "2 m/s^2"}, validity_caps=False)
+    with pytest.raises(InfeasibleError, match="validity limit"):
+        solve.box(ms6, req, objective="logvolume", floors={"df0_1": "1 m/s^2"},
                   caps={"df0_1": "2 m/s^2"})
     with pytest.raises(InputError, match="objective"):
         solve.box(ms6, req, objective="volume")

@@ -397,17 +397,20 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
         cap[:] = default_cap_factor * t_cube
     for i, v in _si_map(mapset, caps, "box caps").items():
         cap[i] = v * D[i]
-    if validity_caps:
-        cap = np.minimum(cap, model.validity_caps() * D)
+    vcaps = model.validity_caps() * D if validity_caps else np.full(m, np.inf)
+    user_cap = cap.copy()
+    cap = np.minimum(cap, vcaps)
     floor = np.zeros(m)
     for i, v in _si_map(mapset, floors, "box floors").items():
         floor[i] = v * D[i]
     if np.any(floor > cap):
         i = int(np.argmax(floor > cap))
+        why = ("the linear model's validity limit" if vcaps[i] < user_cap[i] else
+               "default cap = factor × uniform cube" if caps is None or
+               model.names[i] not in caps else "")
         raise InfeasibleError(f"box: floor of '{model.names[i]}' ({floor[i] / D[i]:.4g} SI) "
                               f"exceeds its cap ({cap[i] / D[i]:.4g} SI"
-                              + ("; default cap = factor × uniform cube" if caps is None or
-                                 model.names[i] not in caps else "") + ")")
+                              + (f"; {why}" if why else "") + ")")
     if floors:
         rr, _ = _check_rows(rows, np.where(free, floor, 0.0) + h0)
         if rr.max() > 1.0 + tol:
