@@ -216,7 +216,10 @@ def test_typed_errors(ms6: MapSet) -> None:
         CircularTolerance(-1.0)
     dead = make_mapset(SIX, E=60, zero_cols=(2,))
     with pytest.raises(UnboundedError, match="nu0_3"):
-        solve.box(dead, req, objective="logvolume", default_cap_factor=None)
+        solve.box(dead, req, objective="logvolume", default_cap_factor=None,
+                  validity_caps=False)
+    valid = solve.box(dead, req, objective="logvolume", default_cap_factor=None)
+    assert valid.halfwidth_si[2] == pytest.approx(dead.model.validity_caps()[2], rel=1e-9)
     ok = solve.box(dead, req, objective="logvolume")       # default caps make it bounded
     assert ok.halfwidth_kappa[2] == pytest.approx(10 * ok.options["t_cube"], rel=1e-9)
 
