@@ -707,7 +707,20 @@ def write_trajectory_csv(traj: Trajectory, path: str | Path) -> None:
 
 def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
                        ) -> ImportReport:
-    """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report."""
+    """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report.
+
+    The output is checked before the recording is read (never the recording itself, never a
+    file tolsynth did not write unless ``overwrite=True``) and written atomically."""
+    from .errors import OutputError
+    from .outputs import check_target, owned
+    from .trajectory import write_trajectory
+
+    overwrite = bool(options.pop("overwrite", False))
+    outp = check_target(out_csv, kind="file", inputs=[path])
+    if outp.exists() and not overwrite and not owned(outp.parent, outp.name, check_hash=True):
+        raise OutputError(f"--out {out_csv}: the file exists and was not written by tolsynth "
+                          "(or was changed since); refusing to overwrite it (remove it, choose "
+                          "another name or add --overwrite)")
     traj, rep = import_adsb(path, return_report=True, **options)  # type: ignore[arg-type]
-    write_trajectory_csv(traj, out_csv)
+    write_trajectory(traj, out_csv, command="import-adsb", inputs=(path,))
     return rep

@@ -89,7 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  tolsynth maps traj.csv --out maps.npz "
                               "--model standard21 --alignment ground")
     m.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV or Parquet")
-    m.add_argument("--out", required=True, metavar="MAPS.npz", help="output .npz file")
+    m.add_argument("--out", required=True, metavar="MAPS.npz",
+                   help="output .npz file (written exactly as named)")
+    m.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file that tolsynth did not write")
     _model_options(m)
 
     g = sub.add_parser("generate", help="generate synthetic manoeuvring flights (CSV)",
@@ -144,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  tolsynth import-adsb recording.json.gz --out traj.csv")
     a.add_argument("recording", metavar="RECORDING", help="ADS-B recording file")
     a.add_argument("--out", required=True, metavar="TRAJ.csv", help="output trajectory CSV")
+    a.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file that tolsynth did not write")
     return p
 
 
@@ -227,7 +232,7 @@ def _cmd_maps(args: argparse.Namespace) -> int:
 
     info = pipeline.write_maps(args.trajectory, args.out, model=args.model,
                                alignment=args.alignment, step=args.step,
-                               equations=args.equations)
+                               equations=args.equations, overwrite=args.overwrite)
     print(f"wrote {args.out}: {info['n']} epochs x {info['m']} parameters "
           f"({info['model']}, alignment {args.alignment}, {args.step}, {args.equations})")
     return 0
@@ -261,7 +266,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 def _cmd_import_adsb(args: argparse.Namespace) -> int:
     from . import adsb
 
-    report = adsb.import_adsb_to_csv(args.recording, args.out)
+    report = adsb.import_adsb_to_csv(args.recording, args.out, overwrite=args.overwrite)
     summary = getattr(report, "summary", None)
     text = summary() if callable(summary) else (summary if summary is not None else report)
     print(text if isinstance(text, str) else str(text))

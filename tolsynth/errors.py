@@ -64,3 +64,13 @@ class UnboundedError(SolverError):
 
 class InaccurateError(SolverError):
     """The solver stopped without reaching the requested accuracy."""
+
+
+class OutputError(InputError):
+    """An output path that cannot or must not be written (empty, too long, under a file,
+    unwritable, an input, or a file tolsynth did not write)."""
+
+
+class SizeError(InputError):
+    """A request whose estimated size exceeds the documented limit (refused before any
+    allocation; the message gives the estimate and the limit)."""

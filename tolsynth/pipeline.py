@@ -273,16 +273,60 @@ def _contributions(maps, k_epoch: int, z_si: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- run
 
+#: Files `tolsynth solve` writes (PNG names as in :func:`_make_plots`).
+SOLVE_OUTPUTS = ("summary.json", "tolerances.csv", "tolerances.xlsx", "problem.toml",
+                 "report.html", "error_vs_time.png", "cylinders.png", "projection.png",
+                 "radii.png", "sources.png", "tolerances.png")
+
+
+def problem_inputs(problem: Problem) -> list[Path]:
+    """Every file a problem reads: the problem file itself and its trajectory files."""
+    src = Path(problem.source)
+    files = [src] if problem.source and not problem.source.startswith("<") else []
+    return files + list(problem.trajectories.files)
+
+
 def run(problem: Problem, out_dir: str | Path, quiet: bool = False, *, plots: bool | None = None,
         report: bool | None = None, verify: bool | None = None) -> dict:
     """Solve ``problem`` and write summary.json, tolerances.csv/.xlsx, PNG plots, report.html.
 
     ``plots``/``report``/``verify`` override the problem's [output] flags when not None.
     Returns the summary dict (also written to ``out_dir/summary.json``).
+
+    Outputs are safe (:mod:`tolsynth.outputs`): the target is checked before anything is
+    touched (never an input, never a file tolsynth did not write), the result is built in a
+    temporary sibling directory and swapped in as a whole only after success. A solver
+    failure (exit 3) removes the earlier result tolsynth wrote there, so nothing looks like
+    the current success; an input error leaves the directory untouched.
     """
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="geo_mean is being approximated")
-        return _run(problem, out_dir, quiet, plots, report, verify)
+    from .errors import SolverError
+    from .outputs import OutputDir
+
+    target = OutputDir(out_dir, command="solve", inputs=problem_inputs(problem),
+                       expected=SOLVE_OUTPUTS, marker="summary.json")
+    target.check()
+    stage = target.stage()
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="geo_mean is being approximated")
+            summary = _run(problem, stage, quiet, plots, report, verify)
+    except SolverError as exc:
+        removed = target.invalidate(str(exc))
+        msg = str(exc)
+        if problem.source not in msg:
+            msg = f"{problem.source}: {msg}"
+        if removed:
+            msg += f" (the earlier result in {out_dir} was removed: {len(removed)} files)"
+        try:
+            new = type(exc)(msg)
+        except TypeError:
+            new = SolverError(msg)
+        raise new from None
+    except BaseException:
+        target.abort()
+        raise
+    target.commit()
+    return summary
 
 
 def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
@@ -299,11 +343,8 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
     do_plots = problem.output.plots if plots is None else plots
     do_report = problem.output.report if report is None else report
     do_verify = problem.output.verify if verify is None else verify
-    out = Path(out_dir)
+    out = Path(out_dir)          # an empty staging directory (see :func:`run`)
     out.mkdir(parents=True, exist_ok=True)
-    # a failed run must not leave an earlier run's results looking like its own
-    for stale in ("summary.json", "tolerances.csv", "tolerances.xlsx", "report.html"):
-        (out / stale).unlink(missing_ok=True)
     clock = _Clock()
     model = problem.error_model()
     ms = problem.model
@@ -565,36 +606,78 @@ def _model_from_arg(spec: str | None) -> ErrorModel:
 
 
 def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21",
-               alignment: str = "ground", step: str = "heun", equations: str = "corrected"
-               ) -> dict:
-    """``tolsynth maps``: write t, F, N, params, V, A of one trajectory to ``out`` (.npz)."""
+               alignment: str = "ground", step: str = "heun", equations: str = "corrected",
+               overwrite: bool = False) -> dict:
+    """``tolsynth maps``: write t, F, N, params, V, A of one trajectory to ``out`` (.npz).
+
+    ``out`` is written exactly as named (no ``.npz`` is appended), atomically, and never over
+    the input or over a file tolsynth did not write unless ``overwrite``."""
     from . import maps as mp
+    from .outputs import check_target, owned, write_file
     from .trajectory import read_trajectory
 
+    outp = check_target(out, kind="file", inputs=[traj_path])
+    if outp.exists() and not overwrite and not owned(outp.parent, outp.name, check_hash=True):
+        raise InputError(f"--out {out}: the file exists and was not written by tolsynth (or "
+                         "was changed since); refusing to overwrite it (remove it, choose "
+                         "another name or add --overwrite)")
     em = _model_from_arg(model)
     traj = read_trajectory(traj_path)
     mk = mp.compute_maps(traj, em, alignment, step, equations)
-    outp = Path(out)
-    if outp.parent and not outp.parent.exists():
-        raise InputError(f"--out {out}: directory {outp.parent} does not exist")
-    np.savez(outp, t=np.asarray(mk.t), F=np.asarray(mk.F), N=np.asarray(mk.N),
-             params=np.array(em.names), V=np.asarray(mk.V), A=np.asarray(mk.A),
-             scale=em.scale, options=json.dumps({"alignment": alignment, "step": step,
-                                                 "equations": equations,
-                                                 "trajectory": str(traj_path)}))
-    if outp.suffix != ".npz":  # np.savez appends .npz
-        Path(str(outp) + ".npz").replace(outp)
+    arrays = dict(t=np.asarray(mk.t), F=np.asarray(mk.F), N=np.asarray(mk.N),
+                  params=np.array(em.names), V=np.asarray(mk.V), A=np.asarray(mk.A),
+                  scale=em.scale, options=json.dumps({"alignment": alignment, "step": step,
+                                                      "equations": equations,
+                                                      "trajectory": str(traj_path)}))
+    write_file(out, lambda fh: np.savez(fh, **arrays), command="maps", inputs=[traj_path],
+               overwrite=True)
     return {"n": int(mk.t.shape[0]), "m": em.m, "model": em.label or ",".join(em.names)}
+
+
+#: Largest synthetic flight set accepted: total epochs (flights × samples) and the memory of
+#: its maps (epochs × 2 × 21 parameters × 8 bytes × ~6 arrays) — about 2 GB.
+MAX_TOTAL_EPOCHS = 5_000_000
+MAX_FLIGHT_EPOCHS = 2_000_000
+
+
+def check_synthetic_size(count: int, duration_s: float, dt_s: float, where: str) -> int:
+    """Refuse a synthetic set that cannot be generated in sane time and memory (before any
+    allocation); returns the total number of epochs."""
+    from .errors import SizeError
+
+    per = duration_s / dt_s + 1.0
+    total = count * per
+    est_gb = total * (16 + 2 * 2 * 21 + 3 * 21 + 9) * 8 / 1e9
+    if per > MAX_FLIGHT_EPOCHS or total > MAX_TOTAL_EPOCHS:
+        raise SizeError(f"{where}: {count:g} flights × {per:.3g} samples = {total:.3g} epochs "
+                        f"(≈ {est_gb:.3g} GB of trajectories and maps) exceeds the limit of "
+                        f"{MAX_TOTAL_EPOCHS:,} epochs in total and {MAX_FLIGHT_EPOCHS:,} per "
+                        "flight; use fewer/shorter flights or a larger dt_s")
+    return int(total)
 
 
 def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | Path
              ) -> list[Path]:
-    """``tolsynth generate``: synthetic flights → ``out/<name>.csv``."""
+    """``tolsynth generate``: synthetic flights → ``out/<name>.csv`` (the set replaces an
+    earlier set this command wrote there as a whole; other files are never overwritten)."""
     from .flights import generate_set, write_set
+    from .outputs import OutputDir
 
     if dt_s > duration_s:
         raise InputError(f"--dt-s {dt_s:g} must not exceed --duration-s {duration_s:g}")
-    return list(write_set(generate_set(count, seed, duration_s=duration_s, dt=dt_s), out))
+    check_synthetic_size(count, duration_s, dt_s, "--count/--duration-s/--dt-s")
+    names = [f"synthetic_{k:03d}.csv" for k in range(count)]
+    target = OutputDir(out, command="generate", expected=names)
+    target.check()
+    trajs = generate_set(count, seed, duration_s=duration_s, dt=dt_s)
+    stage = target.stage()
+    try:
+        write_set(trajs, stage)
+    except BaseException:
+        target.abort()
+        raise
+    written = target.commit()
+    return [Path(out) / n for n in written]
 
 
 def parse_point(text: str, model: ErrorModel) -> np.ndarray:

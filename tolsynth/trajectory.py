@@ -314,14 +314,23 @@ def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
                                  line_offset=line_offset)
 
 
-def write_trajectory(traj: Trajectory, path: str | Path) -> Path:
-    """Write the contract columns + IMU columns to ``.csv`` (``%.12g``) or ``.parquet``."""
+def write_trajectory(traj: Trajectory, path: str | Path, *, command: str = "write",
+                     inputs: tuple[str | Path, ...] = (), overwrite: bool = True) -> Path:
+    """Write the contract columns + IMU columns to ``.csv`` (``%.12g``) or ``.parquet``,
+    atomically (temporary sibling, then rename; see :mod:`tolsynth.outputs`)."""
+    from .outputs import write_file
+
     p = Path(path)
     df = traj.to_frame()
-    if p.suffix.lower() in (".parquet", ".pq"):
-        df.to_parquet(p, index=False)
-    else:
-        df.to_csv(p, index=False, float_format=FLOAT_FORMAT)
+    parquet = p.suffix.lower() in (".parquet", ".pq")
+
+    def writer(fh) -> None:
+        if parquet:
+            df.to_parquet(fh, index=False)
+        else:
+            fh.write(df.to_csv(index=False, float_format=FLOAT_FORMAT).encode())
+
+    write_file(p, writer, command=command, inputs=inputs, overwrite=overwrite)
     return p
 
 
