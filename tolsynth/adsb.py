@@ -48,6 +48,7 @@ import gzip
 import importlib
 import io
 import json
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -158,7 +159,11 @@ def read_recording(path: str | Path) -> pd.DataFrame:
                 df = pd.read_csv(io.StringIO(text))
     except TrajectoryError:
         raise
-    except (ValueError, OSError, UnicodeDecodeError, ImportError) as exc:
+    except RecursionError:
+        raise TrajectoryError("cannot read recording (JSON nested too deeply)",
+                              source=src) from None
+    except (ValueError, OSError, UnicodeDecodeError, ImportError, EOFError, zlib.error,
+            OverflowError, TypeError, MemoryError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise TrajectoryError(f"cannot read recording ({msg})", source=src) from None
     df.columns = [ALIASES.get(str(c).strip().lower(), str(c).strip().lower())

@@ -217,7 +217,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             return 0
     else:
         problem = load_problem(args.problem)
-    out = Path(args.out) if args.out else problem.output.dir
+    if args.out is not None and not args.out.strip():
+        raise UsageError(f"{PROG} {args.command}: --out '': empty path (give a directory)")
+    out = Path(args.out) if args.out is not None else problem.output.dir
     summary = pipeline.run(problem, out, quiet=args.quiet, plots=not args.no_plots,
                            report=not args.no_report, verify=not args.no_verify)
     if not args.quiet:

@@ -121,7 +121,8 @@ def check_target(path: str | os.PathLike[str], *, flag: str = "--out", kind: str
                               "choose a directory that holds no input")
         if is_inside(p, ip):
             raise OutputError(f"{shown}: lies inside the input {ip}")
-    existing = next((a for a in [p, *p.parents] if a.exists()), None)
+    chain = [p, *p.parents] if kind == "dir" else list(p.parents)
+    existing = next((a for a in chain if a.exists()), None)
     if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
         raise OutputError(f"{shown}: cannot write in {existing} (permission denied)")
     return p

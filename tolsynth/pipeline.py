@@ -634,33 +634,12 @@ def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21"
     return {"n": int(mk.t.shape[0]), "m": em.m, "model": em.label or ",".join(em.names)}
 
 
-#: Largest synthetic flight set accepted: total epochs (flights × samples) and the memory of
-#: its maps (epochs × 2 × 21 parameters × 8 bytes × ~6 arrays) — about 2 GB.
-MAX_TOTAL_EPOCHS = 5_000_000
-MAX_FLIGHT_EPOCHS = 2_000_000
-
-
-def check_synthetic_size(count: int, duration_s: float, dt_s: float, where: str) -> int:
-    """Refuse a synthetic set that cannot be generated in sane time and memory (before any
-    allocation); returns the total number of epochs."""
-    from .errors import SizeError
-
-    per = duration_s / dt_s + 1.0
-    total = count * per
-    est_gb = total * (16 + 2 * 2 * 21 + 3 * 21 + 9) * 8 / 1e9
-    if per > MAX_FLIGHT_EPOCHS or total > MAX_TOTAL_EPOCHS:
-        raise SizeError(f"{where}: {count:g} flights × {per:.3g} samples = {total:.3g} epochs "
-                        f"(≈ {est_gb:.3g} GB of trajectories and maps) exceeds the limit of "
-                        f"{MAX_TOTAL_EPOCHS:,} epochs in total and {MAX_FLIGHT_EPOCHS:,} per "
-                        "flight; use fewer/shorter flights or a larger dt_s")
-    return int(total)
-
-
 def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | Path
              ) -> list[Path]:
     """``tolsynth generate``: synthetic flights → ``out/<name>.csv`` (the set replaces an
     earlier set this command wrote there as a whole; other files are never overwritten)."""
     from .flights import generate_set, write_set
+    from .limits import check_synthetic_size
     from .outputs import OutputDir
 
     if dt_s > duration_s:

@@ -90,6 +90,19 @@ SCHEMA: dict[str, tuple[str, ...]] = {
     "output": ("dir", "plots", "report", "verify"),
 }
 
+#: Largest plausible |value| of a spec-like quantity per dimension (SI): beyond these a
+#: tolerance is not an instrument error but a typo (1e300 deg/h) and is refused.
+MAX_SI: dict[str, float] = {"rate": 1.0, "acceleration": 100.0, "ratio": 1.0,
+                            "angle": math.pi, "rate_per_g": 1.0}
+MAX_SI_TEXT = {"rate": "1 rad/s (≈ 2·10⁵ deg/h)", "acceleration": "100 m/s^2 (≈ 10 g)",
+               "ratio": "1 (100 %)", "angle": "pi rad (180 deg)",
+               "rate_per_g": "1 rad/s/(m/s^2)"}
+#: Accepted range of the tolerance radius R [m]: from 1 mm to half the Earth's circumference
+#: (no horizontal position error can be larger).
+RADIUS_RANGE_M = (1e-3, 2.0e7)
+#: Largest log-volume weight accepted.
+MAX_WEIGHT = 1e6
+
 ALIGNMENTS = ("ground", "none")
 STEPS = ("heun", "euler")
 EQUATIONS = ("corrected", "printed")
@@ -280,6 +293,8 @@ def load_problem(path: str | Path, *, check_files: bool = True) -> Problem:
             d = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{src}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ProblemError(f"{src}: not valid TOML: arrays or tables nested too deeply") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ProblemError(f"{src}: cannot read: {exc}") from None
     return Problem.from_dict(d, source=src, base_dir=p.parent, check_files=check_files)
@@ -444,8 +459,14 @@ class _Validator:
                 if not isinstance(f, str):
                     raise self.fail("trajectories", "files", f"entries must be strings, got {f!r}")
                 pattern = Path(f) if Path(f).is_absolute() else self.base / f
-                if glob.has_magic(f):
-                    hits = sorted(Path(h) for h in glob.glob(str(pattern)))
+                # a file of that exact name wins over a glob reading ('flight[1].csv');
+                # the problem's directory is never read as a pattern ('[proj]/p.toml')
+                if glob.has_magic(f) and not pattern.is_file():
+                    if Path(f).is_absolute():
+                        found = glob.glob(f)
+                    else:
+                        found = [str(self.base / h) for h in glob.glob(f, root_dir=self.base)]
+                    hits = sorted(Path(h) for h in found)
                     hits = [h for h in hits if h.is_file()]
                     if not hits:
                         raise self.fail("trajectories", "files", f"glob {f!r} matches no file "
@@ -475,6 +496,13 @@ class _Validator:
         if dt > dur:
             raise self.fail(key, "synthetic.dt_s", f"must be <= duration_s ({_fmt(dur)}), "
                                                    f"got {_fmt(dt)}")
+        from .errors import SizeError
+        from .limits import check_synthetic_size
+
+        try:
+            check_synthetic_size(count, dur, dt, "synthetic")
+        except SizeError as exc:
+            raise self.fail(key, "synthetic", str(exc).split(": ", 1)[1]) from None
         return TrajectorySpec(count=count, seed=seed, duration_s=dur, dt_s=dt)
 
     def _int(self, s: Mapping[str, Any], k: str, minimum: int) -> int:
@@ -517,6 +545,7 @@ class _Validator:
                 if rk <= 0:
                     raise self.fail("tolerance", f"radius_table[{k}]",
                                     f"radius must be > 0, got {_fmt(rk)}")
+                self.radius_range(rk, f"radius_table[{k}]")
                 if table and tk <= table[-1][0]:
                     raise self.fail("tolerance", f"radius_table[{k}]",
                                     "times must increase strictly")
@@ -524,6 +553,8 @@ class _Validator:
             radius = None
         else:
             radius = self.number(t, "tolerance", "radius_m", required=True, length=True)
+            assert radius is not None
+            self.radius_range(radius, "radius_m")
         horizon = self.number(t, "tolerance", "horizon_s", time=True)
         stride = self.number(t, "tolerance", "stride_s", default=10.0, time=True)
         assert stride is not None
@@ -537,6 +568,12 @@ class _Validator:
                              radius_table=tuple(table), velocity_mps=vel,
                              tilt_rad=None if tilt is None else tilt * units.ARCSEC,
                              azimuth_rad=None if az is None else az * units.ARCSEC * 60.0)
+
+    def radius_range(self, r: float, key: str) -> None:
+        lo, hi = RADIUS_RANGE_M
+        if not lo <= r <= hi:
+            raise self.fail("tolerance", key, f"{_fmt(r)} m is outside the accepted range "
+                                              f"[{_fmt(lo)}, {_fmt(hi)}] m")
 
     def quantities(self, t: Mapping[str, Any], table: str, key: str, model: ModelSpec, *,
                    sign: str = "positive") -> dict[str, float]:
@@ -559,6 +596,9 @@ class _Validator:
                     raise self.fail(table, f"{key}.{name}", f"must be > 0, got {text!r}")
                 if sign == "nonnegative" and si < 0:
                     raise self.fail(table, f"{key}.{name}", f"must be >= 0, got {text!r}")
+                if abs(si) > MAX_SI[dim]:
+                    raise self.fail(table, f"{key}.{name}", f"{text!r} is implausibly large "
+                                    f"for {m} (limit {MAX_SI_TEXT[dim]})")
                 if m in out:
                     raise self.fail(table, f"{key}.{name}", f"parameter {m!r} given twice "
                                                              "(directly and through a group)")
@@ -618,8 +658,11 @@ class _Validator:
                                                   f"number}}, got {_tname(w)}")
             for name, val in w.items():
                 for m in self.members(name, "box", f"weights.{name}", model):
-                    x = self.number({name: val}, "box", name)
+                    x = self.number({f"weights.{name}": val}, "box", f"weights.{name}")
                     assert x is not None
+                    if x > MAX_WEIGHT:
+                        raise self.fail("box", f"weights.{name}", f"must be <= "
+                                        f"{_fmt(MAX_WEIGHT)}, got {_fmt(x)}")
                     weights[m] = x
         groups: list[tuple[str, ...]] = []
         if "groups" in t:

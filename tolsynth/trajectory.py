@@ -44,6 +44,7 @@ Validation (in this order):
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -309,6 +310,9 @@ def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
             raise TrajectoryError("file is empty (no header, no data)", source=src) from None
         except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
             raise TrajectoryError(f"cannot parse CSV ({_first_line(exc)})", source=src) from None
+        except (EOFError, OSError, zlib.error) as exc:   # truncated or corrupt .gz
+            raise TrajectoryError(f"cannot read the file: corrupt or truncated "
+                                  f"({_first_line(exc)})", source=src) from None
         line_offset = 1
     return trajectory_from_frame(df, source=src, name=name or p.name.split(".")[0],
                                  line_offset=line_offset)

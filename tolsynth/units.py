@@ -71,6 +71,10 @@ def from_si(value: float, unit: str, dimension: str) -> float:
     return float(value) / to_si(1.0, unit, dimension)
 
 
+_EXAMPLE_UNIT = {"rate": "deg/h", "acceleration": "ug", "ratio": "ppm", "angle": "arcsec",
+                 "rate_per_g": "deg/h/g"}
+
+
 def parse_quantity(text: str | float | int, dimension: str, *, where: str = "") -> float:
     """Parse ``"0.01 deg/h"`` (or a bare number = SI) into an SI float."""
     if isinstance(text, bool):
@@ -90,6 +94,12 @@ def parse_quantity(text: str | float | int, dimension: str, *, where: str = "") 
     v = float(m.group(1))
     if not math.isfinite(v):
         raise UnitError(f"{where + ': ' if where else ''}value is not finite: {text!r}")
+    if not m.group(2).strip() and "" not in UNITS.get(dimension, {}):
+        if v == 0.0:
+            return 0.0            # "0" excludes a parameter: zero in every unit
+        raise UnitError(f"{where + ': ' if where else ''}{text!r} has no unit (write e.g. "
+                        f"'{m.group(1)} {_EXAMPLE_UNIT.get(dimension, 'SI')}', or a bare "
+                        "number, not a string, for SI)")
     return to_si(v, m.group(2), dimension, where=where)
 
 
