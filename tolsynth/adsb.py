@@ -166,10 +166,45 @@ def read_recording(path: str | Path) -> pd.DataFrame:
             OverflowError, TypeError, MemoryError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise TrajectoryError(f"cannot read recording ({msg})", source=src) from None
-    df.columns = [ALIASES.get(str(c).strip().lower(), str(c).strip().lower())
-                  for c in df.columns]
-    df = df.loc[:, ~pd.Index(df.columns).duplicated()]
+    df.columns = canonical_columns(df.columns, src)
     return df.reset_index(drop=True)
+
+
+def canonical_columns(columns: object, src: str) -> list[str]:
+    """Lower-cased, aliased column names; two columns that name the same quantity (``lat``
+    and ``latitude``, or a repeated name — pandas reads it as ``name.1``) are refused as
+    ambiguous rather than one of them being used silently."""
+    raw = [str(c).strip() for c in columns]  # type: ignore[attr-defined]
+    lower = [c.lower() for c in raw]
+    out: list[str] = []
+    seen: dict[str, str] = {}
+    for c, lc in zip(raw, lower, strict=True):
+        base, _, num = lc.rpartition(".")
+        if base and num.isdigit() and base in lower:
+            raise TrajectoryError(f"column '{base}' appears twice in the header; keep one",
+                                  source=src, column=base)
+        canon = ALIASES.get(lc, lc)
+        if canon in seen:
+            raise TrajectoryError(f"columns '{seen[canon]}' and '{c}' both give '{canon}' "
+                                  "(ambiguous); keep one of them", source=src, column=canon)
+        seen[canon] = c
+        out.append(canon)
+    return out
+
+
+def _to_numeric(col: pd.Series) -> pd.Series:
+    """pd.to_numeric(errors='coerce') that maps integers too large for a float to ±inf."""
+    try:
+        return pd.to_numeric(col, errors="coerce")
+    except (OverflowError, TypeError, ValueError):
+        def one(x: object) -> float:
+            try:
+                return float(x)  # type: ignore[arg-type]
+            except OverflowError:
+                return float("inf")
+            except (TypeError, ValueError):
+                return float("nan")
+        return pd.Series([one(x) for x in col], index=col.index, dtype=float)
 
 
 def _frame_from_json(obj: object) -> pd.DataFrame:
@@ -206,7 +241,8 @@ def _unix_seconds(col: pd.Series, src: str) -> np.ndarray:
         out = s.astype("datetime64[ns]").astype("int64").to_numpy() / 1e9
         out[s.isna().to_numpy()] = np.nan
         return out
-    num = pd.to_numeric(col, errors="coerce")
+    num = _to_numeric(col)
+    num = num.where(np.isfinite(num.to_numpy(dtype=float)))
     numeric_share = num.notna().mean() if len(col) else 1.0
     if numeric_share >= 0.5:
         t = num.to_numpy(dtype=float)
@@ -228,6 +264,35 @@ def _local_en(lat: np.ndarray, lon: np.ndarray, lat0: float, lon0: float
     r_e0, r_n0 = earth.principal_radii(lat0, 0.0)
     kn, ke = float(r_n0), float(r_e0 * np.cos(lat0))
     return (lat - lat0) * kn, (lon - lon0) * ke, kn, ke
+
+
+def _check_track_radians(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, trk: np.ndarray,
+                         gs: np.ndarray, use: np.ndarray, src: str) -> None:
+    """Refuse a ``track`` column in radians: at >= 10 moving fixes the course over ground
+    from consecutive positions agrees with the track read as radians (median < 15°) but not
+    read as degrees (median > 30°), and every |track| <= 2π."""
+    idx = np.flatnonzero(use & (gs > 20.0))
+    if idx.size < 11 or np.nanmax(np.abs(trk[idx])) > 2.0 * np.pi + 1e-9:
+        return
+    d_n = np.diff(lat[idx])
+    d_e = np.diff(lon[idx]) * np.cos(lat[idx][:-1])
+    step = np.hypot(d_n, d_e) * earth.A
+    ok = (np.diff(t[idx]) <= 30.0) & (step > 50.0)
+    if ok.sum() < 10:
+        return
+    course = np.arctan2(d_e, d_n)[ok]
+    tr = trk[idx][:-1][ok]
+
+    def mis(x: np.ndarray) -> float:
+        return float(np.median(np.abs((x - course + np.pi) % (2 * np.pi) - np.pi)))
+
+    as_rad, as_deg = mis(tr), mis(np.radians(tr))
+    if as_rad < np.radians(15.0) and as_deg > np.radians(30.0):
+        raise TrajectoryError(
+            f"track looks like radians: it matches the course over ground only read as radians "
+            f"(median mismatch {np.degrees(as_rad):.1f} deg as radians, "
+            f"{np.degrees(as_deg):.0f} deg as degrees); convert it to degrees",
+            source=src, column="track")
 
 
 def _unwrap_int8_track(track: np.ndarray, course: np.ndarray) -> tuple[np.ndarray, int]:
@@ -387,8 +452,7 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     """
     if isinstance(path, pd.DataFrame):
         src, df = (name or "recording"), path.copy()
-        df.columns = [ALIASES.get(str(c).strip().lower(), str(c).strip().lower())
-                      for c in df.columns]
+        df.columns = canonical_columns(df.columns, src)
     else:
         src, df = str(path), read_recording(path)
     stem = name or (Path(src).name.split(".")[0] if not isinstance(path, pd.DataFrame) else src)
@@ -429,14 +493,14 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     alt_col = altitude
     if altitude == "auto":
         alt_col = ("geoaltitude" if "geoaltitude" in df.columns
-                   and pd.to_numeric(df["geoaltitude"], errors="coerce").notna().mean() >= 0.9
+                   and _to_numeric(df["geoaltitude"]).notna().mean() >= 0.9
                    else "altitude")
     if alt_col not in df.columns:
         raise TrajectoryError(f"missing column '{alt_col}'", source=src)
     rep.altitude_source = alt_col
 
     def num(c: str) -> np.ndarray:
-        return np.array(pd.to_numeric(df[c], errors="coerce"), dtype=float)
+        return np.array(_to_numeric(df[c]), dtype=float)
 
     lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
     gs_kt, trk_d = num("groundspeed"), num("track")
@@ -479,7 +543,10 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         rep.add("ground", (keep & ground).sum())
 
     lat = np.radians(lat_d)
-    lon = np.radians(np.degrees(np.unwrap(np.radians(np.nan_to_num(lon_d)))))
+    # unwrap over the kept fixes only (a dropped Infinity or garbage longitude must not
+    # shift every other one); a crossing written as lon < -180 or > 180 unwraps the same way
+    lon_k = pd.Series(np.where(keep, lon_d, np.nan)).ffill().bfill().to_numpy()
+    lon = np.unwrap(np.radians(np.nan_to_num(lon_k)))
     gs = gs_kt * KT
 
     # ---- segments by gaps (over kept airborne rows)
@@ -492,6 +559,7 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
 
     # ---- per piece: track unwrapping, velocity spikes, teleports
     int8_track = bool(np.nanmin(trk_d[keep]) < 0 and np.nanmax(trk_d[keep]) <= 127.5)
+    _check_track_radians(t, lat, lon, trk_d, gs, air, src)
     segments: list[np.ndarray] = []
     n_steps_total = 0
     n_teleport = 0
@@ -675,6 +743,7 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     for key in ("callsign", "icao24"):
         if key in df.columns and df[key].notna().any():
             meta[key] = str(df[key].dropna().iloc[0]).strip()
+    glon = (glon + np.pi) % (2.0 * np.pi) - np.pi        # contract range [-180, 180)
     traj = Trajectory(time=time, lat=glat, lon=glon, alt=galt, v_enu=v_enu, heading=heading,
                       pitch=pitch, roll=roll, f_body=f_body, omega_body=omega_body, name=stem,
                       source=src, imu_source="kinematics", meta=meta)

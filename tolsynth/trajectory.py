@@ -36,9 +36,14 @@ Validation (in this order):
    * roll: the same regression against the coordinated-turn bank atan(V_H ψ̇_track / g)
      (std > 5°), all |roll| <= π;
 7. positions agree with velocities: over every window of ``WINDOW_S`` = 60 s ending at a
-   row, the ENU displacement between the positions (exact, via ECEF) and the integral of
-   the velocities (trapezoid) differ by at most ``WINDOW_REL`` × path length +
-   ``WINDOW_ABS_M`` (5 % + 200 m); the first row whose window fails is named.
+   row, the displacement between the positions and the integral of the velocities
+   (trapezoid), both in ECEF (so the turning of the local axes near the poles and across
+   them is accounted for), differ by at most ``WINDOW_REL`` × path length +
+   ``WINDOW_ABS_M`` (5 % + 200 m); the first row whose window fails is named;
+8. physical plausibility (:func:`check_plausible`, before 6–7): altitude in [−500 m, 100 km],
+   speed <= 1500 m/s, vertical speed <= 500 m/s, acceleration <= 200 m/s², heading in
+   [−360, 720] degrees; with IMU columns |f| <= 200 m/s², |ω| <= 10 rad/s and |f| = g ± 10 %
+   at rest; a column named twice in the header is refused.
 """
 
 from __future__ import annotations
@@ -68,6 +73,18 @@ GAP_MAX_S = 60.0
 WINDOW_S = 60.0
 WINDOW_REL = 0.05
 WINDOW_ABS_M = 200.0
+#: Physical plausibility (:func:`check_plausible`, one place for every trajectory file):
+#: altitude [m], speed [m/s], vertical speed [m/s], acceleration from the velocities
+#: [m/s²], heading [deg], |specific force| [m/s²], |angular rate| [rad/s], and the
+#: specific force at rest as a fraction of g.
+ALT_RANGE_M = (-500.0, 100_000.0)
+MAX_SPEED_MPS = 1500.0
+MAX_VSPEED_MPS = 500.0
+MAX_ACCEL_MPS2 = 200.0
+HEADING_RANGE_DEG = (-360.0, 720.0)
+MAX_SPECIFIC_FORCE_MPS2 = 200.0
+MAX_RATE_RADPS = 10.0
+REST_F_TOLERANCE = 0.1
 #: Thresholds of :func:`is_at_rest`.
 REST_SPEED_MPS = 0.05
 REST_RATE_RADPS = 5.0 * math.pi / 180.0 / 3600.0
@@ -350,6 +367,15 @@ def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str
     if df.shape[0] == 0:
         raise TrajectoryError("no data rows (only a header)", source=src)
     cols = set(df.columns)
+    for c in df.columns:
+        base, _, num = str(c).rpartition(".")
+        if num.isdigit() and base in cols and base in COLUMNS + IMU_COLUMNS:
+            raise TrajectoryError("column appears twice in the header; keep one", source=src,
+                                  column=base)
+    if len(set(df.columns)) != len(df.columns):
+        dup = next(c for c in df.columns if list(df.columns).count(c) > 1)
+        raise TrajectoryError("column appears twice in the header; keep one", source=src,
+                              column=str(dup))
     for col in COLUMNS:
         if col not in cols:
             raise TrajectoryError(f"missing column in the header (required: {', '.join(COLUMNS)})",
@@ -397,6 +423,9 @@ def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str
     lat, lon = np.radians(vals["lat_deg"]), np.radians(vals["lon_deg"])
     alt = vals["alt_m"]
     v = np.stack([vals["ve_mps"], vals["vn_mps"], vals["vu_mps"]], axis=-1)
+    issue = check_plausible(vals, present=bool(present))
+    if issue is not None:
+        fail(*issue)
     radians_issue = _check_radians(t, lat, alt, v, vals["heading_deg"], vals["pitch_deg"],
                                    vals["roll_deg"])
     if radians_issue is not None:
@@ -422,6 +451,76 @@ def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str
 
 
 # ====================================================================== validation helpers
+def check_plausible(vals: dict[str, np.ndarray], present: bool
+                    ) -> tuple[str, int, str] | None:
+    """Physical plausibility of a trajectory's columns (degrees, metres, m/s, IMU SI).
+
+    Altitude within :data:`ALT_RANGE_M`, speed <= :data:`MAX_SPEED_MPS`, vertical speed
+    <= :data:`MAX_VSPEED_MPS`, acceleration between rows <= :data:`MAX_ACCEL_MPS2`, heading
+    within :data:`HEADING_RANGE_DEG`; with IMU columns |f| <= :data:`MAX_SPECIFIC_FORCE_MPS2`,
+    |ω| <= :data:`MAX_RATE_RADPS`, and at rest (speed < :data:`REST_SPEED_MPS` on this row and
+    the next) |f| = g within :data:`REST_F_TOLERANCE` (free fall at rest is impossible).
+    Returns (message, row index, column) of the first offence, or None.
+    """
+    def first(mask: np.ndarray) -> int:
+        return int(np.flatnonzero(mask)[0])
+
+    alt = vals["alt_m"]
+    lo, hi = ALT_RANGE_M
+    bad = (alt < lo) | (alt > hi)
+    if bad.any():
+        i = first(bad)
+        return (f"altitude {alt[i]:g} m out of [{lo:g}, {hi:g}] m (below the Earth's surface "
+                "or above any aircraft)", i, "alt_m")
+    v = np.stack([vals["ve_mps"], vals["vn_mps"], vals["vu_mps"]], axis=-1)
+    speed = np.linalg.norm(v, axis=1)
+    if (speed > MAX_SPEED_MPS).any():
+        i = first(speed > MAX_SPEED_MPS)
+        return (f"speed {speed[i]:.4g} m/s exceeds {MAX_SPEED_MPS:g} m/s (not an aircraft)", i,
+                "ve_mps/vn_mps/vu_mps")
+    if (np.abs(v[:, 2]) > MAX_VSPEED_MPS).any():
+        i = first(np.abs(v[:, 2]) > MAX_VSPEED_MPS)
+        return f"vertical speed {v[i, 2]:.4g} m/s exceeds ±{MAX_VSPEED_MPS:g} m/s", i, "vu_mps"
+    t = vals["time_s"]
+    if t.size > 1:
+        m = earth.ecef_to_enu_matrix(np.radians(vals["lat_deg"]), np.radians(vals["lon_deg"]))
+        v_e = np.einsum("nji,nj->ni", m, v)       # ECEF: ENU axes flip across a pole
+        acc = np.linalg.norm(np.diff(v_e, axis=0), axis=1) / np.diff(t)
+        if (acc > MAX_ACCEL_MPS2).any():
+            i = first(acc > MAX_ACCEL_MPS2) + 1
+            return (f"acceleration {acc[i - 1]:.4g} m/s² from the previous row exceeds "
+                    f"{MAX_ACCEL_MPS2:g} m/s² (≈ 20 g)", i, "ve_mps/vn_mps/vu_mps")
+    hd = vals["heading_deg"]
+    lo, hi = HEADING_RANGE_DEG
+    if ((hd < lo) | (hd > hi)).any():
+        i = first((hd < lo) | (hd > hi))
+        return f"value {hd[i]:g} out of [{lo:g}, {hi:g}] degrees", i, "heading_deg"
+    if not present:
+        return None
+    f = np.stack([vals[c] for c in IMU_COLUMNS[:3]], axis=-1)
+    w = np.stack([vals[c] for c in IMU_COLUMNS[3:]], axis=-1)
+    fn, wn = np.linalg.norm(f, axis=1), np.linalg.norm(w, axis=1)
+    if (fn > MAX_SPECIFIC_FORCE_MPS2).any():
+        i = first(fn > MAX_SPECIFIC_FORCE_MPS2)
+        return (f"specific force |f| = {fn[i]:.4g} m/s² exceeds {MAX_SPECIFIC_FORCE_MPS2:g} "
+                "m/s² (≈ 20 g)", i, "fx_mps2/fy_mps2/fz_mps2")
+    if (wn > MAX_RATE_RADPS).any():
+        i = first(wn > MAX_RATE_RADPS)
+        return (f"angular rate |ω| = {wn[i]:.4g} rad/s exceeds {MAX_RATE_RADPS:g} rad/s", i,
+                "wx_radps/wy_radps/wz_radps")
+    g = earth.gravity(np.radians(vals["lat_deg"]), alt)
+    rest = speed < REST_SPEED_MPS
+    rest[:-1] &= rest[1:]
+    bad = rest & (np.abs(fn - g) > REST_F_TOLERANCE * g)
+    if bad.any():
+        i = first(bad)
+        return (f"specific force |f| = {fn[i]:.4g} m/s² at rest (speed {speed[i]:.3g} m/s); "
+                f"at rest it must be g = {g[i]:.4g} m/s² within {REST_F_TOLERANCE:.0%} "
+                "(free fall or wrong units?)", i, "fx_mps2/fy_mps2/fz_mps2")
+    return None
+
+
+
 _NAN_WORDS = {"nan", "-nan", "+nan", "na", "n/a", "nat", "null", "none", "<na>"}
 
 
@@ -534,13 +633,17 @@ def _check_positions(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.nd
                      v: np.ndarray) -> tuple[int, str] | None:
     """Positions vs integrated velocities over trailing windows of WINDOW_S (item 7)."""
     dt = np.diff(t)[:, None]
-    s = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+    # integrate in ECEF: the local ENU axes turn with the position (fast near the poles, and
+    # across a pole East and North flip), ECEF does not
+    v_e = np.einsum("nji,nj->ni", earth.ecef_to_enu_matrix(lat, lon), v)
+    s = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (v_e[1:] + v_e[:-1]) * dt, axis=0)])
+    ecef = earth.lla_to_ecef(lat, lon, alt)
     speed = np.linalg.norm(v, axis=1)
     path = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt[:, 0])])
     j = np.arange(1, t.shape[0])
     i = np.searchsorted(t, t[j] - WINDOW_S - 1e-9, side="left")
     i = np.minimum(i, j - 1)
-    d_pos = earth.horizontal_offset_enu(lat[i], lon[i], alt[i], lat[j], lon[j], alt[j])
+    d_pos = ecef[j] - ecef[i]
     mis = np.linalg.norm(d_pos - (s[j] - s[i]), axis=1)
     lim = WINDOW_REL * (path[j] - path[i]) + WINDOW_ABS_M
     bad = np.flatnonzero(mis > lim)
