@@ -192,6 +192,11 @@ def canonical_columns(columns: object, src: str) -> list[str]:
     return out
 
 
+def _short(x: object, n: int = 40) -> str:
+    r = repr(x)
+    return r if len(r) <= n else f"{r[:n]}… ({len(r)} characters)"
+
+
 def _to_numeric(col: pd.Series) -> pd.Series:
     """pd.to_numeric(errors='coerce') that maps integers too large for a float to ±inf."""
     try:
@@ -470,7 +475,7 @@ def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     if bad.mean() > 0.05:
         row = int(np.flatnonzero(bad)[0])
         raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
-                              f"(first: {df['timestamp'].iloc[row]!r})", source=src, row=row,
+                              f"(first: {_short(df['timestamp'].iloc[row])})", source=src, row=row,
                               column="timestamp")
     rep.add("bad_time", bad.sum())
     df = df.loc[~bad].copy()

@@ -129,6 +129,33 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
     return trajs
 
 
+def check_epochs(problem: Problem, trajs: list) -> int:
+    """Refuse a [tolerance] that leaves no epoch 0 < t <= horizon on the stride grid (the
+    same selection as :meth:`tolsynth.maps.MapSet.stack`), naming the key; returns the
+    number of epochs kept."""
+    tol = problem.tolerance
+    total, any_in_horizon, steps = 0, False, []
+    for tr in trajs:
+        t = np.asarray(tr.time, float) - float(tr.time[0])
+        steps.append(float(t[1]) if t.size > 1 else float("inf"))
+        keep = t > 0
+        if tol.horizon_s is not None:
+            keep &= t <= tol.horizon_s + 1e-9
+        any_in_horizon |= bool(keep.any())
+        if tol.stride_s:
+            keep &= np.mod(t + 1e-6, tol.stride_s) < 2e-6 + 1e-9 * tol.stride_s
+        total += int(keep.sum())
+    if total:
+        return total
+    if not any_in_horizon:
+        raise ProblemError(f"{problem.source}: [tolerance] horizon_s: {tol.horizon_s:g} s is "
+                           f"shorter than one sample of the flights (first step "
+                           f"{min(steps):g} s): no epoch to constrain")
+    raise ProblemError(f"{problem.source}: [tolerance] stride_s: {tol.stride_s:g} s hits no "
+                       f"sample time of the flights (first step {min(steps):g} s) up to the "
+                       "horizon; use a multiple of the sampling step")
+
+
 def build_requirements(problem: Problem, *, stride: bool = True) -> list:
     """Requirement objects of :mod:`tolsynth.requirements` for the problem's [tolerance].
 
@@ -351,6 +378,7 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
 
     with clock.step("flights"):
         trajs = load_flights(problem, quiet)
+        check_epochs(problem, trajs)
     with clock.step("maps"):
         horizon = problem.tolerance.horizon_s
         cut = [t.until(horizon) if horizon is not None else t for t in trajs]
