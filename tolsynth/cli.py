@@ -220,8 +220,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if args.out is not None and not args.out.strip():
         raise UsageError(f"{PROG} {args.command}: --out '': empty path (give a directory)")
     out = Path(args.out) if args.out is not None else problem.output.dir
-    summary = pipeline.run(problem, out, quiet=args.quiet, plots=not args.no_plots,
-                           report=not args.no_report, verify=not args.no_verify)
+    # the flags only switch things off; without them the problem's [output] decides
+    summary = pipeline.run(problem, out, quiet=args.quiet,
+                           plots=False if args.no_plots else None,
+                           report=False if args.no_report else None,
+                           verify=False if args.no_verify else None)
     if not args.quiet:
         print(pipeline.format_summary(summary))
         print(f"wrote {out}/summary.json, tolerances.csv, tolerances.xlsx"

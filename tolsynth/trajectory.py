@@ -473,7 +473,8 @@ def check_plausible(vals: dict[str, np.ndarray], present: bool
         return (f"altitude {alt[i]:g} m out of [{lo:g}, {hi:g}] m (below the Earth's surface "
                 "or above any aircraft)", i, "alt_m")
     v = np.stack([vals["ve_mps"], vals["vn_mps"], vals["vu_mps"]], axis=-1)
-    speed = np.linalg.norm(v, axis=1)
+    with np.errstate(over="ignore"):
+        speed = np.linalg.norm(v, axis=1)
     if (speed > MAX_SPEED_MPS).any():
         i = first(speed > MAX_SPEED_MPS)
         return (f"speed {speed[i]:.4g} m/s exceeds {MAX_SPEED_MPS:g} m/s (not an aircraft)", i,
@@ -499,7 +500,8 @@ def check_plausible(vals: dict[str, np.ndarray], present: bool
         return None
     f = np.stack([vals[c] for c in IMU_COLUMNS[:3]], axis=-1)
     w = np.stack([vals[c] for c in IMU_COLUMNS[3:]], axis=-1)
-    fn, wn = np.linalg.norm(f, axis=1), np.linalg.norm(w, axis=1)
+    with np.errstate(over="ignore"):                        # 1e300 → inf: refused below
+        fn, wn = np.linalg.norm(f, axis=1), np.linalg.norm(w, axis=1)
     if (fn > MAX_SPECIFIC_FORCE_MPS2).any():
         i = first(fn > MAX_SPECIFIC_FORCE_MPS2)
         return (f"specific force |f| = {fn[i]:.4g} m/s² exceeds {MAX_SPECIFIC_FORCE_MPS2:g} "
