@@ -434,7 +434,17 @@ def _imu(*args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 # import
 
-def import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
+def import_adsb(path: str | Path | pd.DataFrame, **options: object
+                ) -> Trajectory | tuple[Trajectory, ImportReport]:
+    """ADS-B recording → :class:`Trajectory`; see :func:`_import_adsb` for the options.
+
+    Non-finite and absurd values are counted and dropped by the cleaning steps, so NumPy's
+    floating-point warnings about them are silenced (the report says what was dropped)."""
+    with np.errstate(all="ignore"):
+        return _import_adsb(path, **options)  # type: ignore[arg-type]
+
+
+def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 grid_s: float = 1.0, max_duration_s: float | None = None,
                 min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
                 edge_s: float = 20.0,
