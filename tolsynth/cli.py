@@ -89,7 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  tolsynth maps traj.csv --out maps.npz "
                               "--model standard21 --alignment ground")
     m.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV or Parquet")
-    m.add_argument("--out", required=True, metavar="MAPS.npz", help="output .npz file")
+    m.add_argument("--out", required=True, metavar="MAPS.npz",
+                   help="output .npz file (written exactly as named)")
+    m.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file that tolsynth did not write")
     _model_options(m)
 
     g = sub.add_parser("generate", help="generate synthetic manoeuvring flights (CSV)",
@@ -144,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  tolsynth import-adsb recording.json.gz --out traj.csv")
     a.add_argument("recording", metavar="RECORDING", help="ADS-B recording file")
     a.add_argument("--out", required=True, metavar="TRAJ.csv", help="output trajectory CSV")
+    a.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file that tolsynth did not write")
     return p
 
 
@@ -215,9 +220,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             return 0
     else:
         problem = load_problem(args.problem)
-    out = Path(args.out) if args.out else problem.output.dir
-    summary = pipeline.run(problem, out, quiet=args.quiet, plots=not args.no_plots,
-                           report=not args.no_report, verify=not args.no_verify)
+    if args.out is not None and not args.out.strip():
+        raise UsageError(f"{PROG} {args.command}: --out '': empty path (give a directory)")
+    out = Path(args.out) if args.out is not None else problem.output.dir
+    # the flags only switch things off; without them the problem's [output] decides
+    summary = pipeline.run(problem, out, quiet=args.quiet,
+                           plots=False if args.no_plots else None,
+                           report=False if args.no_report else None,
+                           verify=False if args.no_verify else None)
     if not args.quiet:
         print(pipeline.format_summary(summary))
         print(f"wrote {out}/summary.json, tolerances.csv, tolerances.xlsx"
@@ -230,7 +240,7 @@ def _cmd_maps(args: argparse.Namespace) -> int:
 
     info = pipeline.write_maps(args.trajectory, args.out, model=args.model,
                                alignment=args.alignment, step=args.step,
-                               equations=args.equations)
+                               equations=args.equations, overwrite=args.overwrite)
     print(f"wrote {args.out}: {info['n']} epochs x {info['m']} parameters "
           f"({info['model']}, alignment {args.alignment}, {info['step']}, {info['equations']})")
     return 0
@@ -264,7 +274,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 def _cmd_import_adsb(args: argparse.Namespace) -> int:
     from . import adsb
 
-    report = adsb.import_adsb_to_csv(args.recording, args.out)
+    report = adsb.import_adsb_to_csv(args.recording, args.out, overwrite=args.overwrite)
     summary = getattr(report, "summary", None)
     text = summary() if callable(summary) else (summary if summary is not None else report)
     print(text if isinstance(text, str) else str(text))
