@@ -41,11 +41,25 @@ Units
     T* = sqrt(a/g_e), κ = D z with D = diag(T*,T*,T*, T*²/R*,…, 1,…,1), ρ* = R/R*,
     N_i = F_i D⁻¹ / R*. Every table column names its unit.
 
-Error equations (paper 1.2, corrected; NOTES §3)
-    y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃), ẏ = A(t) y + G(t) z, with
-    δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁ and δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂
-    (E2), ν = −C'ν_z, Δf = C'Δf_z. Ground self-alignment (1.4) with the *total* sensor
-    errors at t = 0 (E4) and β₃(0) = ν₁/(u cos φ) + Δf₁ tg φ / g (E3).
+Error equations (default: the complete tangent-linear model of the INS)
+    ``equations='complete'`` (:func:`tolsynth.maps._matrices_complete`): the linearisation
+    of the strapdown mechanisation that :mod:`tolsynth.ins` flies (ENU, altitude aided),
+    state x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U), C_computed = (I − [φ×]) C::
+
+        δV̇ = f_n × φ + C Δf_z − (2u + Ω) × δV − (2δu + δΩ) × V
+        φ̇  = −(u + Ω) × φ + δu + δΩ − C ν_z
+
+    with all three components of f_n, V (incl. V_U) and the latitude/velocity dependence
+    of u and Ω; ground self-alignment = linearised TRIAD. Integrated with strapdown
+    increments (``step='increments'``): exact body-rotation and velocity increments of
+    each interval, implicit trapezoid elsewhere. Outputs are rotated to the model frame:
+    Δr₁, Δr₂, ΔV₁, ΔV₂, α₁, α₂ and β₃ = φ_U − tg φ Δr_E/(R_N + h).
+    ``equations='paper'`` (alias ``'corrected'``): the paper's (1.2) with y = (Δr₁, Δr₂,
+    δV₁, δV₂, α₁, α₂, β₃), corrected (NOTES §3): δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁,
+    δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂ (E2), ν = −C'ν_z, Δf = C'Δf_z, alignment (1.4)
+    with the total errors (E4) and β₃(0) = ν₁/(u cos φ) + Δf₁ tg φ / g (E3); right in
+    norm (FᵀF ≈ 1 %) but 7–15 % off in weak directions of z, where it neglects the
+    horizontal specific force × azimuth error and replaces f_U by g.
     ``equations='printed'`` reproduces the paper as printed, for comparison only.
 
 Array shapes
@@ -59,17 +73,25 @@ Guarantees
     the solver) of every epoch of every trajectory up to the horizon — not only of the
     ``stride_s`` grid the constraints were generated on (the pipeline re-solves on all
     epochs when an epoch between grid points violates the tolerance). The box check is
-    exact through the sign patterns of the 2-D zonotopes N_i·box.
+    exact through the sign patterns of the 2-D zonotopes N_i·box. And it must hold for the
+    nonlinear INS, not only for its linearisation (:mod:`tolsynth.linearity`): results stay
+    inside the linear model's validity limits (``ErrorModel.validity_caps``: 0.1 deg/h,
+    1 mg, 1000 ppm, 1 mrad) and every result's extreme points (ball tangent point, box
+    binding vertex, ellipsoid semi-axis ends, worst-case vertex) are flown through the INS,
+    which must stay within the tolerance to the linear model's accuracy (1 %).
 
 Verification
     :mod:`tolsynth.ins` is a nonlinear strapdown INS (altitude aided, self-aligned at rest
     from its own corrupted sensors) that integrates exact per-interval increments of the
-    trajectory; central finite differences of it agree with the linear maps to ~1 % in
-    FᵀF, and the error-free run reproduces the trajectory to round-off.
+    trajectory; central finite differences of it agree with the complete linear maps to
+    0.02 % in FᵀF and within [0.9998, 1.0002] in amplitude in every direction carrying
+    ≥ 0.1 % of the strongest response, and the error-free run reproduces the trajectory to
+    round-off.
 
 Modules
-    earth, attitude, units, errormodel, trajectory, flights, adsb, maps, ins,
-    requirements, zonotope, solve, results, plots, report, problem, pipeline, cli, errors.
+    earth, attitude, units, errormodel, trajectory, increments, flights, adsb, maps, ins,
+    requirements, zonotope, solve, linearity, results, plots, report, problem, pipeline,
+    outputs, limits, cli, errors.
 """
 
 __version__ = "0.1.0"

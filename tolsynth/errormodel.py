@@ -88,10 +88,10 @@ def _extra() -> list[Parameter]:
 
 
 #: Limits of the linear model's validity per parameter kind (SI): the largest |z_j| at
-#: which the second-order (even) part of the nonlinear INS's response stays below ~1 % of
-#: the first-order part on manoeuvring 1-h flights (benchmarks/validity_caps.py measures
-#: it: at these values 0.003–0.7 % for drifts, 0.03–0.16 % for accelerometer biases,
-#: 1e-5–1.1 % for scale factors and misalignments). Every solver keeps its results inside
+#: which the second-order (even) part of the nonlinear INS's response stays near 1 % of
+#: the first-order part or below on manoeuvring 1-h flights (benchmarks/validity_caps.py
+#: measures it: at these values ≤ 0.72 % for drifts, ≤ 0.21 % for accelerometer biases,
+#: ≤ 0.37 % for scale factors, ≤ 1.13 % for misalignments). Every solver keeps its results inside
 #: them (:meth:`ErrorModel.validity_caps`); a spec beyond them is flagged.
 VALIDITY_LIMITS_SI: dict[str, float] = {
     "gyro_bias": np.radians(0.1) / 3600.0,     # 0.1 deg/h
