@@ -305,6 +305,59 @@ def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozen
     return a, s
 
 
+def _matrices_complete_bl(kin: dict[str, np.ndarray], omit: frozenset[str] = frozenset()
+                          ) -> np.ndarray:
+    """A of :func:`_matrices_complete` with the batch last: (7, 7, …) — every entry written
+    as one contiguous array (the fast layout for the strapdown-increment step)."""
+    lat, re, rm = kin["lat"], kin["re"], kin["rm"]
+    v, f_n = kin["v"], kin["f_n"]
+    ve, vn, vu = v[..., 0], v[..., 1], (np.zeros_like(lat) if "v_up" in omit else v[..., 2])
+    fe, fn, fu = f_n[..., 0], f_n[..., 1], f_n[..., 2]
+    if "f_horizontal" in omit:
+        fe, fn = np.zeros_like(lat), np.zeros_like(lat)
+    if "f_vertical" in omit:
+        fu = kin["g"]
+    sl, cl = np.sin(lat), np.cos(lat)
+    tl = sl / cl
+    zero = np.zeros_like(lat)
+    dre, drm = (zero, zero) if "radius_derivatives" in omit else (kin["dre"], kin["drm"])
+    rate = earth.RATE
+    # u + Ω (w) and 2u + Ω (c) in ENU
+    om_e, om_n, om_u = -vn / rm, ve / re, ve * tl / re
+    w_e, w_n, w_u = om_e, rate * cl + om_n, rate * sl + om_u
+    c_u = 2.0 * rate * sl + om_u
+    # partials of u and Ω along columns 1 (δr_N), 2 (δV_E), 3 (δV_N): p[i][col]
+    pu = [[zero] * 3, [zero] * 3, [zero] * 3]
+    if "earth_rate_errors" not in omit:
+        pu[1][0] = -rate * sl / rm
+        pu[2][0] = rate * cl / rm
+    po = [[zero] * 3, [zero] * 3, [zero] * 3]
+    if "transport_rate_errors" not in omit:
+        po[0] = [vn * drm / rm**3, zero, -1.0 / rm]
+        po[1] = [-ve * dre / (re**2 * rm), 1.0 / re, zero]
+        po[2] = [ve * (1.0 / (cl**2 * re) - tl * dre / re**2) / rm, tl / re, zero]
+    a = np.zeros((7, 7) + lat.shape)
+    q = dre / re - tl
+    a[0, 2] = 1.0
+    a[0, 0] = vu / re + vn / rm * q
+    a[0, 1] = -ve * q / rm
+    a[1, 3] = 1.0
+    a[1, 1] = vu / rm
+    for col in range(3):       # V × (2δu + δΩ), rows E, N
+        w0, w1, w2 = (2.0 * pu[i][col] + po[i][col] for i in range(3))
+        a[2, col + 1] = -vu * w1 + vn * w2
+        a[3, col + 1] = vu * w0 - ve * w2
+        for i in range(3):     # δu + δΩ into the attitude rows
+            a[4 + i, col + 1] = pu[i][col] + po[i][col]
+    a[2, 5], a[2, 6], a[3, 4], a[3, 6] = -fu, fn, fu, -fe        # f_n × φ
+    if "coriolis" not in omit:                                     # −(2u + Ω) × δV
+        a[2, 3] += c_u
+        a[3, 2] -= c_u
+    a[4, 5], a[4, 6], a[5, 4] = w_u, -w_n, -w_u                    # −(u + Ω) × φ
+    a[5, 6], a[6, 4], a[6, 5] = w_e, w_n, -w_e
+    return a
+
+
 def _sensor_columns(model: ErrorModel, f_body: np.ndarray, omega_body: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Sensor channel (m,) of each parameter — 0–2 accelerometer axes, 3–5 gyro axes — and
@@ -538,61 +591,70 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     Second order in Δt. The forcing is formed in the 6 sensor channels (three signal slots:
     at t_k, at t_{k+1}, over the interval) before it is spread to the m parameters.
     """
-    a, _ = _matrices_complete(part, omit)
-    h = dt[..., None, None]
-    eye = np.eye(7)
-    right = eye + 0.5 * h * a[:-1]
-    left = eye - 0.5 * h * a[1:]
+    # everything with the batch (interval, trajectory) last: contiguous per matrix entry
+    a = _matrices_complete_bl(part, omit)                           # (7, 7, L + 1, …)
+    eye = np.eye(7).reshape((7, 7) + (1,) * dt.ndim)
+    right = eye + 0.5 * dt * a[:, :, :-1]
+    left = eye - 0.5 * dt * a[:, :, 1:]
     if "f_horizontal" not in omit and "f_vertical" not in omit:
-        half = 0.5 * attitude.skew(part["dvf"][:-1])[..., 0:2, :]
-        right[..., 2:4, 4:7] = half
-        left[..., 2:4, 4:7] = -half
-    inv = _solve_upper_dominant(left, np.broadcast_to(eye, left.shape).copy())
+        dv = 0.5 * np.moveaxis(part["dvf"][:-1], -1, 0)            # (3, L, …)
+        for r, (i, j, sign) in enumerate(((2, 5, -1), (2, 6, 1), (3, 4, 1), (3, 6, -1))):
+            comp = dv[(2, 1, 2, 0)[r]]
+            right[i, j] = sign * comp
+            left[i, j] = -sign * comp
+        right[2, 4] = right[3, 5] = left[2, 4] = left[3, 5] = 0.0
+    inv = _invert_upper_dominant(left)                              # (7, 7, L, …)
+    m_t = np.einsum("ik...,kj...->...ji", inv, right)               # (L, …, 7, 7) = Mᵀ
     c, w = part["c"], part["omega_body"]
     to_nav = ((np.eye(3) - 0.5 * attitude.skew(part["dtheta"][:-1])) @ c[:-1]
               @ increments.left_jacobian(part["dphi"][:-1]))
-    cone_h = h * h / 12.0
-    # channel forcing (rows 2–6 of the state) per signal slot: (L, …, 5, 6)
-    slots = np.zeros((3,) + left.shape[:-2] + (5, 6))
-    slots[0, ..., 0:2, 0:3] = 0.5 * h * c[:-1, ..., 0:2, :]
-    slots[1, ..., 0:2, 0:3] = 0.5 * h * c[1:, ..., 0:2, :]
-    slots[0, ..., 2:5, 3:6] = cone_h * (to_nav @ attitude.skew(w[1:]))
-    slots[1, ..., 2:5, 3:6] = -cone_h * (to_nav @ attitude.skew(w[:-1]))
-    slots[2, ..., 2:5, 3:6] = -to_nav
-    chan = inv[None, ..., :, 2:7] @ slots                               # (3, L, …, 7, 6)
+    cone_h = (dt * dt / 12.0)[..., None, None]
+    half_h = 0.5 * dt[..., None, None]
+    # channel forcing (rows 2–6 of the state) per signal slot, batch last: (3, 5, 6, L, …)
+    slots = np.zeros((3, 5, 6) + dt.shape)
+    slots[0, 0:2, 0:3] = np.moveaxis(half_h * c[:-1, ..., 0:2, :], (-2, -1), (0, 1))
+    slots[1, 0:2, 0:3] = np.moveaxis(half_h * c[1:, ..., 0:2, :], (-2, -1), (0, 1))
+    slots[0, 2:5, 3:6] = np.moveaxis(cone_h * (to_nav @ attitude.skew(w[1:])), (-2, -1), (0, 1))
+    slots[1, 2:5, 3:6] = np.moveaxis(-cone_h * (to_nav @ attitude.skew(w[:-1])), (-2, -1),
+                                     (0, 1))
+    slots[2, 2:5, 3:6] = np.moveaxis(-to_nav, (-2, -1), (0, 1))
+    chan = np.einsum("ir...,src...->sci...", inv[:, 2:7], slots)    # (3, 6, 7, L, …)
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
-    slot_signals = (signal[:-1], signal[1:], _gyro_interval_signal(part, model, dt, channel))
-    # spread to the parameters with the parameter axis first (contiguous per parameter)
-    chan_t = np.ascontiguousarray(np.moveaxis(chan, -1, 0))              # (6, 3, L, …, 7)
-    gd_t = np.empty((model.m,) + left.shape[:-1])
+    sig = np.moveaxis(np.stack([signal[:-1], signal[1:],
+                                _gyro_interval_signal(part, model, dt, channel)]), -1, 1)
+    gd = np.empty((model.m, 7) + dt.shape)                          # (m, 7, L, …)
     for k, ch in enumerate(channel):
-        np.multiply(chan_t[ch, 0], slot_signals[0][..., k, None], out=gd_t[k])
-        for slot in (1, 2):
-            gd_t[k] += chan_t[ch, slot] * slot_signals[slot][..., k, None]
-    return inv @ right, np.ascontiguousarray(np.moveaxis(gd_t, 0, -1))
+        np.multiply(chan[0, ch], sig[0, k], out=gd[k])
+        gd[k] += chan[1, ch] * sig[1, k]
+        if ch >= 3:            # the interval slot carries gyro parameters only
+            gd[k] += chan[2, ch] * sig[2, k]
+    # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
+    # does not wait for it)
+    return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
+            np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
 
 
-def _solve_upper_dominant(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x (…, n, r) with a x = b for a batch of small matrices a (…, n, n) whose entries
-    below the diagonal are tiny against the unit diagonal (I − h A/2 of the error
-    equations: the couplings into the attitude rows are of order h/R and h(u + Ω); the
-    large ones — position ← velocity, velocity ← attitude — lie above the diagonal), so
-    Gaussian elimination without pivoting is stable. Vectorised with the batch as the
-    last (contiguous) axis: numpy's batched ``solve`` makes one LAPACK call per 7 × 7
-    system and was the largest cost of the maps."""
-    shape = b.shape
-    n = a.shape[-1]
-    aa = np.moveaxis(a.reshape((-1, n, n)), 0, -1).copy()          # (n, n, B)
-    bb = np.moveaxis(b.reshape((-1,) + shape[-2:]), 0, -1).copy()  # (n, r, B)
+def _invert_upper_dominant(a: np.ndarray) -> np.ndarray:
+    """Inverses (n, n, …) of a batch of matrices a (n, n, …) (batch last) whose entries
+    below the diagonal are tiny against the unit diagonal (I − h A/2 of the error equations:
+    the couplings into the attitude rows are of order h/R and h(u + Ω); the large ones —
+    position ← velocity, velocity ← attitude — lie above the diagonal), so Gauss–Jordan
+    elimination without pivoting is stable. Vectorised over the batch: a numpy batched
+    ``inv``/``solve`` makes one LAPACK call per 7 × 7 system."""
+    n = a.shape[0]
+    aa = a.copy()
+    inv = np.zeros_like(a)
+    for j in range(n):
+        inv[j, j] = 1.0
     for j in range(n - 1):
-        factor = aa[j + 1:, j] / aa[j, j]                          # (n − j − 1, B)
+        factor = aa[j + 1:, j] / aa[j, j]                            # (n − j − 1, …)
         aa[j + 1:, j:] -= factor[:, None] * aa[j, j:][None]
-        bb[j + 1:] -= factor[:, None] * bb[j][None]
+        inv[j + 1:, :j + 1] -= factor[:, None] * inv[j, :j + 1][None]
     for j in range(n - 1, -1, -1):
-        bb[j] /= aa[j, j]
+        inv[j] /= aa[j, j]
         if j:
-            bb[:j] -= aa[:j, j][:, None] * bb[j][None]
-    return np.moveaxis(bb, -1, 0).reshape(shape)
+            inv[:j] -= aa[:j, j][:, None] * inv[j][None]
+    return inv
 
 
 def default_step(equations: str) -> str:
