@@ -610,15 +610,21 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
               @ increments.left_jacobian(part["dphi"][:-1]))
     cone_h = (dt * dt / 12.0)[..., None, None]
     half_h = 0.5 * dt[..., None, None]
-    # channel forcing (rows 2–6 of the state) per signal slot, batch last: (3, 5, 6, L, …)
-    slots = np.zeros((3, 5, 6) + dt.shape)
-    slots[0, 0:2, 0:3] = np.moveaxis(half_h * c[:-1, ..., 0:2, :], (-2, -1), (0, 1))
-    slots[1, 0:2, 0:3] = np.moveaxis(half_h * c[1:, ..., 0:2, :], (-2, -1), (0, 1))
-    slots[0, 2:5, 3:6] = np.moveaxis(cone_h * (to_nav @ attitude.skew(w[1:])), (-2, -1), (0, 1))
-    slots[1, 2:5, 3:6] = np.moveaxis(-cone_h * (to_nav @ attitude.skew(w[:-1])), (-2, -1),
-                                     (0, 1))
-    slots[2, 2:5, 3:6] = np.moveaxis(-to_nav, (-2, -1), (0, 1))
-    chan = np.einsum("ir...,src...->sci...", inv[:, 2:7], slots)    # (3, 6, 7, L, …)
+    # channel forcing per signal slot (batch last): accelerometer channels 0–2 drive the
+    # velocity rows (2, 3) at t_k and t_{k+1}; gyro channels 3–5 the attitude rows (4–6):
+    # the coning changes at t_k, t_{k+1} and the increment over the interval
+    acc = [np.moveaxis(half_h * c[sl, ..., 0:2, :], (-2, -1), (0, 1))
+           for sl in (slice(None, -1), slice(1, None))]                       # (2, 3, L, …)
+    gyro = [np.moveaxis(x, (-2, -1), (0, 1)) for x in
+            (cone_h * (to_nav @ attitude.skew(w[1:])),
+             -cone_h * (to_nav @ attitude.skew(w[:-1])), -to_nav)]          # (3, 3, L, …)
+    chan = np.zeros((3, 6, 7) + dt.shape)                                     # (slot, ch, row)
+    for slot in range(3):
+        for ch in range(3):
+            if slot < 2:
+                chan[slot, ch] = inv[:, 2] * acc[slot][0, ch] + inv[:, 3] * acc[slot][1, ch]
+            chan[slot, ch + 3] = (inv[:, 4] * gyro[slot][0, ch] + inv[:, 5] * gyro[slot][1, ch]
+                                  + inv[:, 6] * gyro[slot][2, ch])
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
     sig = np.moveaxis(np.stack([signal[:-1], signal[1:],
                                 _gyro_interval_signal(part, model, dt, channel)]), -1, 1)
