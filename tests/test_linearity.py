@@ -165,3 +165,45 @@ def test_validity_caps_per_kind():
     assert caps["df0_2"] == pytest.approx(1e-3 * 9.80665)
     assert caps["Gamma_11"] == caps["Theta_22"] == 1e-3
     assert caps["Gamma_23"] == caps["Theta_13"] == 1e-3
+
+
+def test_solve_flies_every_result_and_reports_it(tmp_path):
+    """`tolsynth solve`: summary.json `verify.extreme_points` lists every result's extreme
+    points with the linear and the INS ratio; each certificate carries the verdict; the
+    ellipsoid's shape is in summary.json (contract: `ellipsoid.shape_dimensionless`, m × m,
+    symmetric, its diagonal within the validity limits)."""
+    import json
+
+    from tolsynth import pipeline
+    from tolsynth.problem import Problem
+
+    spec = {"nu0": "0.05 deg/h", "df0": "100 ug"}
+    prob = Problem.from_dict({
+        "title": "linearity",
+        "trajectories": {"synthetic": {"count": 2, "seed": 5, "duration_s": 1200.0}},
+        "model": {"parameters": "biases"},
+        "tolerance": {"kind": "circular", "radius_m": 1000.0, "horizon_s": 1200.0,
+                      "stride_s": 20.0},
+        "ball": {}, "box": {"objective": "uniform"}, "ellipsoid": {},
+        "worst_case": {"spec": spec},
+        "output": {"plots": False, "report": False, "verify": True},
+    }, source="<linearity>")
+    pipeline.run(prob, tmp_path, quiet=True)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    ext = s["verify"]["extreme_points"]
+    assert set(ext) == {"ball", "box_uniform", "ellipsoid", "worst_case"}
+    assert len(ext["ellipsoid"]["points"]) == 2 * 6 and len(ext["ball"]["points"]) == 2
+    for task, chk in ext.items():
+        cert = s["certificates"][task]
+        assert cert["nonlinear_check"] == chk["nonlinear_check"] == "passed", task
+        assert cert["within_validity"] is True
+        for p in chk["points"]:
+            assert p["ins_ratio_max"] is not None
+            # the INS agrees with the linear maps to their stated accuracy
+            assert abs(p["ins_ratio_max"] / p["linear_ratio_max"] - 1.0) \
+                <= linearity.LINEARISATION_TOLERANCE, (task, p)
+    X = np.array(s["ellipsoid"]["shape_dimensionless"])
+    assert X.shape == (6, 6) and np.allclose(X, X.T)
+    caps = ErrorModel.named("biases").validity_caps() * ErrorModel.named("biases").scale
+    assert np.all(np.sqrt(np.diag(X)) <= caps * (1 + 1e-9))
+    assert s["ellipsoid"]["params"] == list(ErrorModel.named("biases").names)

@@ -119,12 +119,31 @@ def nonlinear_ratios(traj: Trajectory, model: ErrorModel, kappas: np.ndarray, re
     return {"ins_ratio": ins_ratio, "ins_max_error_m": circ}
 
 
+def fly_points(points: list[ExtremePoint], trajs: list[Trajectory], model: ErrorModel,
+               req: Reqs, alignment: str, horizon_s: float | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """INS max error/tolerance and max circular error [m] (each (P,)) of the points, flown
+    in one batch per trajectory (points of several results may be mixed)."""
+    by_traj: dict[int, list[int]] = {}
+    for i, p in enumerate(points):
+        by_traj.setdefault(p.trajectory, []).append(i)
+    ins_ratio = np.full(len(points), np.nan)
+    ins_err = np.full(len(points), np.nan)
+    for k, idx in by_traj.items():
+        out = nonlinear_ratios(trajs[k], model, np.stack([points[i].kappa for i in idx]),
+                               req, alignment, horizon_s)
+        ins_ratio[idx], ins_err[idx] = out["ins_ratio"], out["ins_max_error_m"]
+    return ins_ratio, ins_err
+
+
 def check(result: Any, points: list[ExtremePoint], trajs: list[Trajectory], mapset: MapSet,
-          req: Reqs, alignment: str, horizon_s: float | None, fly: bool = True) -> dict:
-    """Fly the extreme points (when ``fly``), record the verdict in ``result.certificate``
-    (``within_validity``, ``nonlinear_check``, ``nonlinear_ratio_max``,
-    ``linearisation_tolerance``; ``guaranteed`` only if both pass) and return the table
-    of points for summary.json ``verify``."""
+          req: Reqs, alignment: str, horizon_s: float | None, fly: bool = True,
+          flown: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+    """Fly the extreme points (when ``fly``; ``flown`` = the result of :func:`fly_points`
+    for these points if they were flown already), record the verdict in
+    ``result.certificate`` (``within_validity``, ``nonlinear_check``,
+    ``nonlinear_ratio_max``, ``linearisation_tolerance``; ``guaranteed`` only if both pass)
+    and return the table of points for summary.json ``verify``."""
     model = mapset.model
     caps = model.validity_caps() * model.scale
     rows = build_rows(mapset, req)
@@ -132,16 +151,11 @@ def check(result: Any, points: list[ExtremePoint], trajs: list[Trajectory], maps
     inside = all(bool(np.all(np.abs(p.kappa) <= caps * (1 + 1e-9))) for p in points)
     if getattr(result, "kind", "") == "box":
         inside = bool(np.all(result.halfwidth_kappa <= caps * (1 + 1e-9)))
-    by_traj: dict[int, list[int]] = {}
-    for i, p in enumerate(points):
-        by_traj.setdefault(p.trajectory, []).append(i)
     ins_ratio = np.full(len(points), np.nan)
     ins_err = np.full(len(points), np.nan)
     if fly:
-        for k, idx in by_traj.items():
-            out = nonlinear_ratios(trajs[k], model, np.stack([points[i].kappa for i in idx]),
-                                   req, alignment, horizon_s)
-            ins_ratio[idx], ins_err[idx] = out["ins_ratio"], out["ins_max_error_m"]
+        ins_ratio, ins_err = (flown if flown is not None else
+                              fly_points(points, trajs, model, req, alignment, horizon_s))
     for i, p in enumerate(points):
         lin = _ratio_by_traj(mapset, rows, p.kappa)[p.trajectory]
         table.append({"point": p.label, "trajectory": mapset.names[p.trajectory],

@@ -433,10 +433,19 @@ def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
 
     extreme: dict[str, dict] = {}
     with clock.step("verify_extreme_points"):
+        pts = {task: linearity.extreme_points(res, mapset_all, reqs_all)
+               for task, res in results.items()}
+        every = [p for task in results for p in pts[task]]      # one INS batch per flight
+        flown = (linearity.fly_points(every, cut, model, reqs_all, ms.alignment, horizon)
+                 if do_verify and every else None)
+        start = 0
         for task, res in results.items():
-            pts = linearity.extreme_points(res, mapset_all, reqs_all)
-            extreme[task] = linearity.check(res, pts, cut, mapset_all, reqs_all, ms.alignment,
-                                            horizon, fly=do_verify)
+            n = len(pts[task])
+            mine = None if flown is None else (flown[0][start:start + n],
+                                               flown[1][start:start + n])
+            start += n
+            extreme[task] = linearity.check(res, pts[task], cut, mapset_all, reqs_all,
+                                            ms.alignment, horizon, fly=do_verify, flown=mine)
 
     summary: dict[str, Any] = {
         "problem": {"title": problem.title, "source": problem.source,
