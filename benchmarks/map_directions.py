@@ -15,17 +15,13 @@ at 0.1 s (the continuous-time truth). Writes ``results/bench/map_directions.json
 
 from __future__ import annotations
 
-import json
-import time
-from pathlib import Path
-
 import numpy as np
 import scipy.linalg as sla
+from _results import write_json
 
 from tolsynth import flights, ins, maps
 from tolsynth.errormodel import ErrorModel
 
-ROOT = Path(__file__).resolve().parents[1]
 FLIGHTS = [(2, 50.0), (1, 20.0), (3, 65.0)]
 REGS = (1e-4, 1e-6, 1e-8)
 
@@ -77,11 +73,7 @@ def main() -> None:
                          "against": "INS 0.1 s", **r})
             print(f"{tr.name} {lat:5.1f}°  {name + ' vs INS 0.1 s':42s} " + "  ".join(
                 f"{d}: {a:.3f}–{b:.3f}" for d, (a, b) in r.items()), flush=True)
-    out = ROOT / "results" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "map_directions.json").write_text(json.dumps(
-        {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "rows": rows}, indent=2))
-    print(f"wrote {out / 'map_directions.json'}")
+    write_json("map_directions", rows)
 
 
 if __name__ == "__main__":

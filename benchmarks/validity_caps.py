@@ -12,16 +12,11 @@ one; printed per parameter as max circular errors and their ratio. Writes
 
 from __future__ import annotations
 
-import json
-import time
-from pathlib import Path
-
 import numpy as np
+from _results import write_json
 
 from tolsynth import flights, ins
 from tolsynth.errormodel import ErrorModel, validity_kind
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
@@ -44,11 +39,7 @@ def main() -> None:
                          "ratio": float(b / a) if a > 0 else None})
             print(f"{tr.name} {p.name:10s} cap {p.to_display(cap):10.4g} {p.display_unit:7s} "
                   f"linear {a:11.1f} m  second order {b:9.2f} m  ratio {b / a:.2e}", flush=True)
-    out = ROOT / "results" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "validity_caps.json").write_text(json.dumps(
-        {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "rows": rows}, indent=2))
-    print(f"wrote {out / 'validity_caps.json'}")
+    write_json("validity_caps", rows)
 
 
 if __name__ == "__main__":
