@@ -48,7 +48,8 @@ class _Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line (raised, printed by :func:`main`)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+        where = self.prog[len(PROG):].strip()        # the subcommand, if any
+        raise UsageError(f"{where + ': ' if where else ''}{message} (see '{self.prog} --help')")
 
 
 def _formatter(prog: str) -> argparse.HelpFormatter:
@@ -108,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--dt-s", type=_positive_float, default=1.0,
                    help="sampling interval [s] (default 1)")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    g.add_argument("--quiet", action="store_true", help="print nothing on success")
 
     v = sub.add_parser("verify", help="fly error combinations through the nonlinear INS",
                        formatter_class=_formatter,
@@ -250,7 +252,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from . import pipeline
 
     paths = pipeline.generate(args.count, args.seed, args.duration_s, args.dt_s, args.out)
-    print(f"wrote {len(paths)} flights to {args.out}")
+    if not args.quiet:
+        print(f"wrote {len(paths)} flights to {args.out}")
     return 0
 
 
