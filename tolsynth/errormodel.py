@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import units
+from . import earth, units
 from .errors import InputError
 
 
@@ -132,6 +132,12 @@ GROUPS: dict[str, tuple[str, ...]] = {}
 for _p in CATALOGUE.values():
     GROUPS.setdefault(_p.group, ())
     GROUPS[_p.group] = GROUPS[_p.group] + (_p.name,)
+
+
+def dimensionless(F: np.ndarray, model: ErrorModel) -> np.ndarray:
+    """N = F D⁻¹ / R* (paper 3.2): position maps (…, r, m) in metres per SI unit → the
+    dimensionless maps of κ = D z (paper 3.1)."""
+    return F / (earth.R_STAR * model.scale)
 
 
 class ErrorModel:

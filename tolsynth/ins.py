@@ -102,12 +102,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import attitude, earth
-from .errormodel import ErrorModel
+from .errormodel import ErrorModel, dimensionless
 from .errors import InputError
 from .increments import frame_increment as _frame_increment
 from .increments import nav_rates as _nav_rates
 from .increments import true_increments as _true_increments
-from .maps import dimensionless
 from .trajectory import Trajectory, require_rest
 
 ALIGNMENTS = ("ground", "none")

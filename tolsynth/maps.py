@@ -9,15 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import attitude, earth, increments
-from .errormodel import ErrorModel
+from .errormodel import ErrorModel, dimensionless
 from .errors import InputError
 from .trajectory import Trajectory, require_rest
-
-
-def dimensionless(F: np.ndarray, model: ErrorModel) -> np.ndarray:
-    """N = F D⁻¹ / R* (paper 3.2): position maps (…, r, m) in metres per SI unit → the
-    dimensionless maps of κ = D z (paper 3.1)."""
-    return F / (earth.R_STAR * model.scale)
 
 
 @dataclass(eq=False)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -30,7 +30,6 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from .results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
 
 
 DPI = 110
@@ -286,7 +285,10 @@ def _param_bars(ax: Axes | None, names: Sequence[str], values: np.ndarray, label
     return ax
 
 
-def plot_ball(result: BallResult, ax: Axes | None = None) -> Axes:
+# The result arguments are tolsynth.results objects (BallResult, BoxResult, WorstCaseResult,
+# EllipsoidResult), typed structurally here: this module does not import the results module
+# that dispatches to it (no import cycle).
+def plot_ball(result: Any, ax: Axes | None = None) -> Axes:
     """Per-trajectory radii of the largest ball (paper Table 2), the overall one dashed."""
     ax = _axes(ax)
     per = result.per_trajectory
@@ -303,7 +305,7 @@ def plot_ball(result: BallResult, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def plot_box(result: BoxResult, ax: Axes | None = None) -> Axes:
+def plot_box(result: Any, ax: Axes | None = None) -> Axes:
     """Guaranteed half-widths per parameter, dimensionless κ_j (log scale)."""
     ax = _axes(ax, (7.0, 0.28 * len(result.halfwidth_kappa) + 1.5))
     model = result.mapset.model
@@ -314,7 +316,7 @@ def plot_box(result: BoxResult, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def plot_worst_case(result: WorstCaseResult, ax: Axes | None = None) -> Axes:
+def plot_worst_case(result: Any, ax: Axes | None = None) -> Axes:
     """Error vs time of the maximising combination on its trajectory (paper Fig. 3)."""
     ax = _axes(ax)
     c = result.curves
@@ -332,7 +334,7 @@ def plot_worst_case(result: WorstCaseResult, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def plot_ellipsoid(result: EllipsoidResult, ax: Axes | None = None) -> Axes:
+def plot_ellipsoid(result: Any, ax: Axes | None = None) -> Axes:
     """Semi-axes of the inscribed ellipsoid (dimensionless, log scale)."""
     ax = _axes(ax)
     ax.semilogy(np.arange(1, len(result.semi_axes) + 1), np.sort(result.semi_axes)[::-1], "o-")

@@ -12,9 +12,8 @@ G_i = N_i / ρ*_i with ρ*_i = R(t_i)/R* (paper 3.2); "dimensionless" results (b
 κ half-widths) are therefore exactly the paper's. A 1-row block (square tolerance per
 axis, azimuth) is |g_i κ| ≤ 1: for a box it is linear, Σ_j |g_ij| h_j ≤ 1.
 
-Each requirement also offers its own exact NumPy check (:meth:`Requirement.check_box`,
-:meth:`Requirement.check_point`) and its own CVXPY piece (:meth:`Requirement.box_constraints`);
-the solvers in :mod:`tolsynth.solve` use the concatenated :class:`Rows` of all requirements.
+The exact NumPy checks (:meth:`Rows.box_ratio`, :meth:`Rows.point_ratio`) and the solvers
+in :mod:`tolsynth.solve` work on the concatenated :class:`Rows` of all requirements.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import earth, zonotope
+from . import zonotope
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -159,30 +158,6 @@ class Requirement:
         return Rows(G, linear, idx.astype(np.int64), np.zeros(len(idx), np.int64),
                     tol.astype(float), [label], [unit], [self.kind])
 
-    # ---- per-requirement exact checks and CVXPY pieces ---------------------------------
-    def check_box(self, mapset: MapSet, h_kappa: np.ndarray) -> float:
-        """Exact max over epochs of max_{|κ|≤h} error/tolerance (≤ 1 means met)."""
-        r = self.rows(mapset)
-        return float(r.box_ratio(h_kappa)[0].max(initial=0.0))
-
-    def check_point(self, mapset: MapSet, kappa: np.ndarray) -> float:
-        """Exact max over epochs of error/tolerance for one point κ."""
-        r = self.rows(mapset)
-        return float(r.point_ratio(kappa).max(initial=0.0))
-
-    def box_constraints(self, mapset: MapSet, h, rows_idx: np.ndarray | None = None) -> list:
-        """CVXPY constraints 'box |κ| ≤ h meets the requirement' on the given rows (all if None).
-
-        ``h`` is a CVXPY expression of shape (m,) in κ units (exact, via sign patterns).
-        """
-        from .solve import box_cones
-
-        r = self.rows(mapset)
-        if rows_idx is not None:
-            r = r.take(rows_idx)
-        return box_cones(r, h)
-
-
 def _tolerance_values(name: str, value: float | None, fn, t: np.ndarray) -> np.ndarray:
     if fn is None:
         if value is None:
@@ -230,12 +205,6 @@ class CircularTolerance(Requirement):
                                 np.asarray(mapset.t, float)[idx])
         return self._block(np.asarray(mapset.F)[idx], mapset.model.scale, tol, idx,
                            "position circular", "m")
-
-    def rho_star(self, t: np.ndarray) -> np.ndarray:
-        """ρ*(t) = R(t)/R* (paper 3.2)."""
-        return _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
-                                 np.asarray(t, float)) / earth.R_STAR
-
 
 class SquareTolerance(Requirement):
     """|δr₁(t_i)| ≤ a and |δr₂(t_i)| ≤ a (model-frame axes), metres: two 1-row blocks."""

@@ -1,0 +1,86 @@
+"""Architecture: no import cycle inside the package (module-level and lazy imports alike),
+and the reference INS does not import the linear model it verifies."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "tolsynth"
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PKG.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module → the package modules it imports anywhere in its source (AST: top level,
+    inside functions, under TYPE_CHECKING)."""
+    mods = {_module_name(p): p for p in PKG.rglob("*.py")}
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for mod, path in mods.items():
+        is_pkg = path.name == "__init__.py"
+        base = mod.split(".") if is_pkg else mod.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    root = base[: len(base) - (node.level - 1)] if node.level > 1 else base
+                    prefix = ".".join(root + ([node.module] if node.module else []))
+                else:
+                    prefix = node.module or ""
+                # `from . import x` imports the module x; `from .m import f` imports m
+                targets = ([prefix] if node.module else []) + [f"{prefix}.{a.name}"
+                                                               for a in node.names]
+            for t in targets:
+                if t in mods and t != mod:
+                    graph[mod].add(t)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    out, state, stack = [], {}, []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph[n]):
+            if state.get(m) == 1:
+                out.append(stack[stack.index(m):] + [m])
+            elif m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+    return out
+
+
+def test_no_import_cycles() -> None:
+    cycles = _cycles(import_graph())
+    assert not cycles, "import cycles: " + "; ".join(" → ".join(c) for c in cycles)
+
+
+def test_reference_ins_does_not_import_the_linear_model() -> None:
+    graph = import_graph()
+    seen, todo = set(), ["tolsynth.ins"]
+    while todo:
+        n = todo.pop()
+        for m in graph.get(n, ()):
+            if m not in seen:
+                seen.add(m)
+                todo.append(m)
+    assert "tolsynth.maps" not in seen and "tolsynth.linearity" not in seen
+
+
+def test_graph_sees_lazy_imports() -> None:
+    """The checker itself: a function-level import counts (pipeline imports solve lazily)."""
+    assert "tolsynth.solve" in import_graph()["tolsynth.pipeline"]
