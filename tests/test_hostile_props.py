@@ -264,7 +264,8 @@ def adsb_frames(draw: st.DrawFn) -> pd.DataFrame:
             df = df.drop(columns=[col])
         elif kind == "scale":
             fac = draw(st.sampled_from([math.pi / 180.0, 1000.0, -1.0, 0.0]))
-            df[col] = pd.to_numeric(df[col], errors="coerce") * fac
+            # via str: a Python int beyond float range would make pandas raise OverflowError
+            df[col] = pd.to_numeric(df[col].astype(str), errors="coerce") * fac
         df = df.astype(object)
     return df
 

@@ -549,6 +549,8 @@ def _numeric(series: pd.Series, col: str, src: str, line_offset: int | None) -> 
     i = int(np.flatnonzero(bad)[0])
     if text is not None and np.isnan(x[i]):
         s = str(text.iloc[i])
+        if len(s) > 40:                # a cell that swallowed a row (stray quote): its start
+            s = s[:37] + "..."
         if s == "":
             msg = "empty value"
         elif s.lower() in _NAN_WORDS:
