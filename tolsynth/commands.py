@@ -1,0 +1,203 @@
+"""Back ends of the CLI commands other than ``solve``: ``tolsynth maps`` (:func:`write_maps`),
+``generate`` (:func:`generate`) and ``verify`` (:func:`verify`, with :func:`parse_point`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import units
+from .errormodel import CATALOGUE, GROUPS, ErrorModel
+from .errors import InputError, ProblemError, UnitError
+from .geometry import linear_curve
+from .inputs import build_requirements, fly_combination, load_flights, si_vector
+from .problem import Problem, load_problem
+
+__all__ = ["write_maps", "generate", "verify", "parse_point"]
+
+
+def _model_from_arg(spec: str | None) -> ErrorModel:
+    if spec is None:
+        return ErrorModel.named("standard21")
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    if len(names) == 1:
+        if names[0] in CATALOGUE:
+            return ErrorModel(names)
+        return ErrorModel.named(names[0])
+    return ErrorModel(names)
+
+
+def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21",
+               alignment: str = "ground", step: str | None = None,
+               equations: str = "complete", overwrite: bool = False) -> dict:
+    """``tolsynth maps``: write t, F, N, params, V, A of one trajectory to ``out`` (.npz).
+
+    ``out`` is written exactly as named (no ``.npz`` is appended), atomically, and never over
+    the input or over a file tolsynth did not write unless ``overwrite``."""
+    from . import maps as mp
+    from .outputs import check_target, owned, write_file
+    from .trajectory import read_trajectory
+
+    outp = check_target(out, kind="file", inputs=[traj_path])
+    if outp.exists() and not overwrite and not owned(outp.parent, outp.name, check_hash=True):
+        raise InputError(f"--out {out}: the file exists and was not written by tolsynth (or "
+                         "was changed since); refusing to overwrite it (remove it, choose "
+                         "another name or add --overwrite)")
+    em = _model_from_arg(model)
+    traj = read_trajectory(traj_path)
+    equations = mp.resolve_equations(equations)
+    step = step or mp.default_step(equations)
+    mk = mp.compute_maps(traj, em, alignment, step, equations)
+    arrays = dict(t=np.asarray(mk.t), F=np.asarray(mk.F), N=np.asarray(mk.N),
+                  params=np.array(em.names), V=np.asarray(mk.V), A=np.asarray(mk.A),
+                  scale=em.scale, options=json.dumps({"alignment": alignment, "step": step,
+                                                      "equations": equations,
+                                                      "trajectory": str(traj_path)}))
+    write_file(out, lambda fh: np.savez(fh, **arrays), command="maps", inputs=[traj_path],
+               overwrite=True)
+    return {"n": int(mk.t.shape[0]), "m": em.m, "model": em.label or ",".join(em.names),
+            "step": step, "equations": equations}
+
+
+def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | Path
+             ) -> list[Path]:
+    """``tolsynth generate``: synthetic flights → ``out/<name>.csv`` (the set replaces an
+    earlier set this command wrote there as a whole; other files are never overwritten)."""
+    from .flights import generate_set, write_set
+    from .limits import check_synthetic_size
+    from .outputs import OutputDir
+
+    if dt_s > duration_s:
+        raise InputError(f"--dt-s {dt_s:g} must not exceed --duration-s {duration_s:g}")
+    check_synthetic_size(count, duration_s, dt_s, "--count/--duration-s/--dt-s")
+    names = [f"synthetic_{k:03d}.csv" for k in range(count)]
+    target = OutputDir(out, command="generate", expected=names)
+    target.check()
+    trajs = generate_set(count, seed, duration_s=duration_s, dt=dt_s)
+    stage = target.stage()
+    try:
+        write_set(trajs, stage)
+    except BaseException:
+        target.abort()
+        raise
+    written = target.commit()
+    return [Path(out) / n for n in written]
+
+
+def parse_point(text: str, model: ErrorModel) -> np.ndarray:
+    """``'nu0_1=0.01 deg/h, df0=50 ug'`` → z (m,) SI; unnamed parameters are 0; a group name
+    sets all its members."""
+    z = np.zeros(model.m)
+    seen: set[str] = set()
+    for item in [s for s in text.split(",") if s.strip()]:
+        if "=" not in item:
+            raise InputError(f"--point: expected NAME=VALUE UNIT, got {item.strip()!r}")
+        name, val = (s.strip() for s in item.split("=", 1))
+        if name in model.names:
+            idx = [model.index(name)]
+        elif name in GROUPS:
+            idx = [i for i, n in enumerate(model.names) if n in GROUPS[name]]
+            if not idx:
+                raise InputError(f"--point: group '{name}' has no member in the model")
+        else:
+            raise InputError(f"--point: unknown parameter or group '{name}' (model: "
+                             f"{', '.join(model.names)})")
+        for i in idx:
+            p = model.params[i]
+            if p.name in seen:
+                raise InputError(f"--point: parameter '{p.name}' given twice")
+            seen.add(p.name)
+            try:
+                z[i] = units.parse_quantity(val, p.dimension, where=f"--point {name}")
+            except UnitError:
+                raise
+    return z
+
+
+def verify(problem: str | Path | Problem | None = None,
+           trajectories: Sequence[str | Path] | None = None, point: str | None = None,
+           spec_vertex: bool = False, ball_point: bool = False, radius_m: float | None = None,
+           out_dir: str | Path | None = None, model: str | None = None,
+           alignment: str | None = None, step: str | None = None, equations: str | None = None,
+           quiet: bool = True) -> dict:
+    """``tolsynth verify``: fly a combination through the nonlinear INS on each flight and
+    compare with the linear model. Returns {'text', 'rows'}; writes verify.csv/.png to out_dir.
+    """
+    from . import maps as mp
+
+    prob: Problem | None = None
+    if problem is not None:
+        prob = problem if isinstance(problem, Problem) else load_problem(problem)
+        em = prob.error_model() if model is None else _model_from_arg(model)
+        trajs = load_flights(prob, quiet)
+        align = alignment or prob.model.alignment
+        stp, eqs = step or prob.model.step, equations or prob.model.equations
+        horizon = prob.tolerance.horizon_s
+        radius = radius_m if radius_m is not None else prob.tolerance.radius_m
+    else:
+        from .trajectory import read_trajectory
+
+        em = _model_from_arg(model)
+        trajs = [read_trajectory(t) for t in trajectories or []]
+        align, stp, eqs = alignment or "ground", step, equations or "complete"
+        horizon, radius = None, radius_m
+    cut = [t.until(horizon) if horizon is not None else t for t in trajs]
+    maps = mp.compute_maps_many(cut, em, align, stp, eqs, progress=not quiet)
+    combos: list[tuple[str, str | None, np.ndarray]] = []
+    if point is not None:
+        combos.append(("point", None, parse_point(point, em)))
+    else:
+        assert prob is not None
+        from . import solve
+
+        mapset = mp.MapSet.stack(maps, horizon, prob.tolerance.stride_s)
+        reqs = build_requirements(prob)
+        if spec_vertex:
+            if prob.worst_case is None:
+                raise ProblemError(f"{prob.source}: [worst_case] spec: missing (needed by "
+                                   "--spec-vertex)")
+            w = solve.worst_case(mapset, reqs, si_vector(em, prob.worst_case.spec))
+            combos.append(("worst vertex of the spec", w.trajectory, np.asarray(w.combination_si)))
+        else:
+            b = solve.ball(mapset, reqs, cross_check=False)
+            combos.append(("ball tangent point", b.trajectory, np.asarray(b.tangent_si)))
+    rows: list[dict] = []
+    curves: list[dict] = []
+    lines = []
+    for label, tname, z in combos:
+        for k, mk in enumerate(maps):
+            if tname is not None and mk.trajectory != tname:
+                continue
+            lin = linear_curve(mk, z)
+            ins_err, drift0 = fly_combination(cut[k], em, z, align)
+            t = np.asarray(cut[k].time - cut[k].time[0])
+            curves.append({"label": f"{label} on {mk.trajectory}", "t": mk.t, "linear": lin,
+                           "ins": ins_err, "t_ins": t})
+            lines.append(f"{label} on {mk.trajectory}: nonlinear INS max {ins_err.max():.1f} m "
+                         f"(at {t[int(np.argmax(ins_err))]:.0f} s), linear model max "
+                         f"{lin.max():.1f} m, at the end {ins_err[-1]:.1f} m / {lin[-1]:.1f} m "
+                         f"(zero-error INS run drifts {drift0:.1f} m; subtracted)")
+            step_s = max(1, int(round(300.0 / max(np.median(np.diff(t)), 1e-9))))
+            lines.append("    time_s   INS_m   linear_m")
+            for i in list(range(0, len(t), step_s)) + ([len(t) - 1] if (len(t) - 1) % step_s
+                                                       else []):
+                lines.append(f"  {t[i]:8.0f} {ins_err[i]:8.1f} {lin[i]:9.1f}")
+                rows.append({"combination": label, "trajectory": mk.trajectory,
+                             "time_s": float(t[i]), "ins_m": float(ins_err[i]),
+                             "linear_m": float(lin[i])})
+    if out_dir is not None:
+        import pandas as pd
+
+        from . import plots
+
+        od = Path(out_dir)
+        od.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame(rows).to_csv(od / "verify.csv", index=False)
+        plots.error_vs_time(curves, od / "verify.png", radius_m=radius or 0.0,
+                            horizon_s=horizon, title="Nonlinear INS vs linear model")
+        lines.append(f"wrote {od / 'verify.csv'} and {od / 'verify.png'}")
+    return {"text": "\n".join(lines), "rows": rows, "curves": curves}

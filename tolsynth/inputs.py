@@ -1,0 +1,130 @@
+"""Inputs of a solve: the problem's flights (validated against its horizon and stride) and
+its requirement objects, a parameter dict as a vector, and one combination flown through
+the nonlinear INS. Shared by :mod:`tolsynth.pipeline` and :mod:`tolsynth.commands`.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .errormodel import ErrorModel
+from .errors import ProblemError
+from .problem import Problem
+
+__all__ = ["load_flights", "check_epochs", "build_requirements", "si_vector",
+           "fly_combination", "progress_bar"]
+
+
+def progress_bar(total: int, desc: str, quiet: bool):
+    """A tqdm bar on stderr (disabled when ``quiet``)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=quiet, file=sys.stderr, leave=False,
+                dynamic_ncols=True)
+
+
+def load_flights(problem: Problem, quiet: bool = True) -> list:
+    """The problem's trajectories (synthetic set or files), validated against the horizon."""
+    ts = problem.trajectories
+    if ts.synthetic:
+        from .flights import generate_set
+
+        trajs = generate_set(int(ts.count or 1), int(ts.seed or 0),
+                             duration_s=float(ts.duration_s or 0.0), dt=float(ts.dt_s))
+    else:
+        from .trajectory import read_trajectory
+
+        trajs = []
+        bar = progress_bar(len(ts.files), "reading flights", quiet)
+        for f in ts.files:
+            trajs.append(read_trajectory(f))
+            bar.update()
+        bar.close()
+        names = [t.name for t in trajs]
+        if len(set(names)) != len(names):  # same stem in two directories
+            from dataclasses import replace
+
+            trajs = [replace(t, name=f"{t.name}_{k}") for k, t in enumerate(trajs)]
+    h = problem.tolerance.horizon_s
+    if h is not None:
+        for t, src in zip(trajs, ts.files or [None] * len(trajs), strict=True):
+            if t.duration + 1e-6 < h:
+                raise ProblemError(f"{problem.source}: [tolerance] horizon_s: {h:g} s is longer "
+                                   f"than the flight {src.name if src else t.name} "
+                                   f"({t.duration:g} s)")
+    return trajs
+
+
+def check_epochs(problem: Problem, trajs: list) -> int:
+    """Refuse a [tolerance] that leaves no epoch 0 < t <= horizon on the stride grid (the
+    same selection as :meth:`tolsynth.maps.MapSet.stack`), naming the key; returns the
+    number of epochs kept."""
+    tol = problem.tolerance
+    total, any_in_horizon, steps = 0, False, []
+    for tr in trajs:
+        t = np.asarray(tr.time, float) - float(tr.time[0])
+        steps.append(float(t[1]) if t.size > 1 else float("inf"))
+        keep = t > 0
+        if tol.horizon_s is not None:
+            keep &= t <= tol.horizon_s + 1e-9
+        any_in_horizon |= bool(keep.any())
+        if tol.stride_s:
+            keep &= np.mod(t + 1e-6, tol.stride_s) < 2e-6 + 1e-9 * tol.stride_s
+        total += int(keep.sum())
+    if total:
+        return total
+    if not any_in_horizon:
+        raise ProblemError(f"{problem.source}: [tolerance] horizon_s: {tol.horizon_s:g} s is "
+                           f"shorter than one sample of the flights (first step "
+                           f"{min(steps):g} s): no epoch to constrain")
+    raise ProblemError(f"{problem.source}: [tolerance] stride_s: {tol.stride_s:g} s hits no "
+                       f"sample time of the flights (first step {min(steps):g} s) up to the "
+                       "horizon; use a multiple of the sampling step")
+
+
+def build_requirements(problem: Problem, *, stride: bool = True) -> list:
+    """Requirement objects of :mod:`tolsynth.requirements` for the problem's [tolerance].
+
+    ``stride=False`` drops the epoch stride: the requirements then cover every epoch (used
+    for the all-epoch certification of :func:`certify_all_epochs`)."""
+    from dataclasses import replace
+
+    from . import requirements as rq
+
+    tol = problem.tolerance if stride else replace(problem.tolerance, stride_s=None)
+    table = np.array(tol.radius_table, float) if tol.radius_table else None
+    reqs: list = []
+    if tol.kind == "circular":
+        reqs.append(rq.CircularTolerance(tol.radius_m, tol.horizon_s, tol.stride_s,
+                                         radius_fn=table))
+    else:
+        reqs.append(rq.SquareTolerance(tol.radius_m, tol.horizon_s, tol.stride_s,
+                                       **({"radius_fn": table} if table is not None else {})))
+    if tol.velocity_mps is not None:
+        reqs.append(rq.VelocityTolerance(tol.velocity_mps, tol.horizon_s, tol.stride_s))
+    if tol.tilt_rad is not None or tol.azimuth_rad is not None:
+        reqs.append(rq.AttitudeTolerance(tol.tilt_rad, tol.azimuth_rad, tol.horizon_s,
+                                         tol.stride_s))
+    return reqs
+
+
+def si_vector(model: ErrorModel, values: dict[str, float], default: float = 0.0) -> np.ndarray:
+    """{param: SI} → (m,) in the model's order (``default`` where a parameter is absent)."""
+    return np.array([values.get(n, default) for n in model.names], float)
+
+
+def fly_combination(traj, model: ErrorModel, z_si: np.ndarray, alignment: str) -> tuple[np.ndarray, float]:
+    """Circular error [m] of the nonlinear INS caused by z, and the zero-error run's drift.
+
+    Runs z and 0 in one batch; the error caused by z is ||δr(z) − δr(0)|| (removes the
+    INS's own discretisation/IMU-sampling drift, reported as the second value = max ||δr(0)||).
+    """
+    from . import ins
+
+    res = ins.fly(traj, model, np.stack([np.asarray(z_si, float), np.zeros(model.m)]),
+                  alignment=alignment)
+    pe = np.asarray(res.pos_err)
+    return np.linalg.norm(pe[0] - pe[1], axis=-1), float(np.max(np.asarray(
+        res.circular_error)[1]))
