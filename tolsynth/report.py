@@ -14,10 +14,13 @@ import datetime as _dt
 import html
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from .verdicts import Verdict, certificate_of, verdicts
 
 CSS = """
 body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:0;color:#1d2733;
@@ -112,6 +115,228 @@ def _cert(c: Mapping[str, Any] | None) -> str:
                 ("active epochs / all", f"{c.get('active_epochs')} / {c.get('n_epochs')}")])
 
 
+@dataclass
+class _Page:
+    """What the sections share: the summary, its tables, the figures and where they are."""
+
+    summary: Mapping[str, Any]
+    tables: Mapping[str, pd.DataFrame]
+    out: Path
+    embed: bool
+    figs: Mapping[str, str]
+
+    def figure(self, name: str) -> str:
+        return _figure(name, self.figs, self.out, self.embed)
+
+    @property
+    def tolerance(self) -> Mapping[str, Any]:
+        return self.summary.get("problem", {}).get("tolerance", {})
+
+    def box_names(self) -> list[str]:
+        return [n for n, s in self.summary.items()
+                if n.startswith("box_") and isinstance(s, Mapping)]
+
+
+#: A section: (nav anchor, nav label, HTML) or None when the summary has nothing for it.
+Section = tuple[str, str, str] | None
+
+
+def _verdict_badge(v: Verdict) -> _Raw:
+    return _Raw(f'<span class="{"ok" if v.ok else "bad"}">{_e(v.text)}</span>')
+
+
+def _cards(page: _Page) -> str:
+    """Headline cards: the ball radius, then one card per verdict (from the certificates)."""
+    s = page.summary
+    cards: list[tuple[str, str]] = []
+    if "ball" in s:
+        cards.append(("largest ball radius (dimensionless)", _num(s["ball"]["radius"])))
+    for v in verdicts(s):
+        if v.name.startswith("box_"):
+            cards.append((f"box ({v.name[4:]}): {'guaranteed' if v.ok else 'NOT guaranteed'}",
+                          f"gap {_num(s[v.name].get('gap'), '.2g')}"))
+        elif v.name == "worst_case":
+            cards.append(("worst error of the spec ("
+                          + ("meets the tolerance" if v.ok else "does not meet the tolerance")
+                          + ")", f"{_num(s['worst_case'].get('max_error_m'), '.1f')} m"))
+    return "".join(f'<div class="card"><div class="v">{v}</div><div class="k">{_e(k)}'
+                   f"</div></div>" for k, v in cards)
+
+
+def _tolerance_text(tol: Mapping[str, Any]) -> str:
+    R = tol.get("radius_m")
+    return (f"{tol.get('kind')} ≤ {_num(R)} m" if R is not None
+            else f"{tol.get('kind')} R(t) table {tol.get('radius_table')}")
+
+
+def _problem_section(page: _Page) -> Section:
+    p, tol = page.summary.get("problem", {}), page.tolerance
+    html_ = ('<h2 id="problem">Problem</h2>' + _kv([
+        ("source", p.get("source")), ("trajectories", p.get("n_trajectories")),
+        ("epochs (all trajectories, after stride)", p.get("n_epochs")),
+        ("parameters (m)", len(p.get("model", []))),
+        ("tolerance", _tolerance_text(tol)), ("horizon [s]", tol.get("horizon_s")),
+        ("stride [s]", tol.get("stride_s")), ("ρ* = R / R*", p.get("rho_star")),
+    ]) + "<details><summary>problem file (TOML)</summary><pre>"
+        f"{_e(p.get('toml', ''))}</pre></details>")
+    return "problem", "Problem", html_
+
+
+def _ball_section(page: _Page) -> Section:
+    if "ball" not in page.summary:
+        return None
+    b = page.summary["ball"]
+    parts = ['<h2 id="ball">Largest ball (paper §3–4)</h2>',
+             "<p>r = ρ*/max<sub>i</sub> σ₁(N<sub>i</sub>); the tangent point r·v₁ at the "
+             "maximising epoch is the worst combination of small errors.</p>",
+             _kv([("radius (dimensionless)", b.get("radius")),
+                  ("CVXPY cross-check radius", b.get("radius_cvx")),
+                  ("tangent trajectory", b.get("trajectory")),
+                  ("tangent time [s]", b.get("time_s"))])]
+    if "ball" in page.tables:
+        parts.append("<h3>Tangent point (worst combination of small errors)</h3>")
+        parts.append(_frame(page.tables["ball"], ["parameter", "group", "tangent_nav",
+                                                  "nav_unit", "tangent_si", "si_unit",
+                                                  "tangent_dimensionless"]))
+    parts.append(page.figure("radii"))
+    parts.append(_cert(certificate_of(page.summary, "ball")))
+    return "ball", "Ball", "".join(parts)
+
+
+def _box_table(page: _Page, boxes: list[str]) -> str:
+    """Half-widths of every box side by side (and the worst case's spec)."""
+    merged = None
+    for n in boxes:
+        if n not in page.tables:
+            continue
+        df = page.tables[n][["parameter", "group", "halfwidth_nav", "nav_unit"]].rename(
+            columns={"halfwidth_nav": f"{n[4:]} half-width"})
+        merged = df if merged is None else merged.merge(
+            df.drop(columns=["group", "nav_unit"]), on="parameter")
+    if merged is None:
+        return ""
+    wc = page.tables.get("worst_case")
+    if wc is not None and "spec_halfwidth_nav" in wc:
+        merged["spec (worst_case)"] = wc["spec_halfwidth_nav"].values
+    return _frame(merged)
+
+
+def _box_section(page: _Page) -> Section:
+    boxes = page.box_names()
+    if not boxes:
+        return None
+    parts = ['<h2 id="box">Largest box: independent per-sensor tolerances</h2>',
+             "<p>box ⊂ Z exactly, via the sign patterns of the 2-D zonotopes "
+             "N<sub>i</sub>·box (NOTES §4); every reported box passed the full exact "
+             "check over all epochs of all trajectories when marked guaranteed.</p>",
+             _box_table(page, boxes), page.figure("tolerances")]
+    for n in boxes:
+        s = page.summary[n]
+        parts.append(f"<h3>{_e(n[4:])} objective</h3>")
+        parts.append(_kv([("objective value", s.get("objective_value")),
+                          ("relaxation bound", s.get("objective_upper")),
+                          ("closed form (uniform)", s.get("uniform_closed_form")),
+                          ("binding trajectory", s.get("worst_trajectory")),
+                          ("binding time [s]", s.get("worst_time_s"))]))
+        parts.append(_cert(certificate_of(page.summary, n)))
+    return "box", "Box", "".join(parts)
+
+
+def _worst_case_section(page: _Page) -> Section:
+    if "worst_case" not in page.summary:
+        return None
+    w = page.summary["worst_case"]
+    verdict = next(v for v in verdicts(page.summary) if v.name == "worst_case")
+    R = page.tolerance.get("radius_m")
+    parts = ['<h2 id="worst">Worst case of the given spec</h2>',
+             _kv([("verdict (certificate)", _verdict_badge(verdict)),
+                  ("max circular error [m]", w.get("max_error_m")),
+                  ("tolerance R [m]", R if R is not None else _tolerance_text(page.tolerance)),
+                  ("max error / tolerance", w.get("max_ratio")),
+                  ("binding requirement", w.get("block")),
+                  ("trajectory", w.get("trajectory")), ("time [s]", w.get("time_s"))])]
+    if "worst_case" in page.tables:
+        parts.append(_frame(page.tables["worst_case"],
+                            ["parameter", "group", "combination_nav", "nav_unit",
+                             "spec_halfwidth_nav", "combination_si", "si_unit"]))
+    parts.append(page.figure("sources"))
+    parts.append(_cert(certificate_of(page.summary, "worst_case")))
+    return "worst", "Worst case", "".join(parts)
+
+
+def _ellipsoid_section(page: _Page) -> Section:
+    if "ellipsoid" not in page.summary:
+        return None
+    e = page.summary["ellipsoid"]
+    parts = ['<h2 id="ellipsoid">Max-volume ellipsoid</h2>',
+             _kv([("geometric-mean radius", e.get("geo_mean_radius")),
+                  ("relaxation bound", e.get("geo_mean_upper"))])]
+    if "ellipsoid" in page.tables:
+        parts.append(_frame(page.tables["ellipsoid"]))
+    parts.append(_cert(certificate_of(page.summary, "ellipsoid")))
+    return "ellipsoid", "Ellipsoid", "".join(parts)
+
+
+_VERIFY_INTRO = (
+    "<p>Each combination is flown through the full nonlinear strapdown INS (self-aligned at "
+    "rest from its corrupted sensors, altitude aided) on its trajectory. The error caused by "
+    "the combination is the difference of that run and a run with zero instrument errors "
+    "flown in the same batch; the zero-error run's own drift (integration, IMU sampling) is "
+    "listed as <code>ins_zero_error_drift_m</code>.</p>")
+_EXTREME_INTRO = (
+    "<h3>Extreme points of every result (validity of the linearisation)</h3><p>A result is "
+    "guaranteed only if the nonlinear INS stays within the tolerance (to the linear model's "
+    "measured accuracy, <code>linearisation_tolerance</code>) at all of them and they lie "
+    "inside the linear model's validity limits.</p>")
+
+
+def _extreme_points_table(ext: Mapping[str, Any]) -> str:
+    rows = [{"result": task, "point": p["point"], "trajectory": p["trajectory"],
+             "linear max error/tolerance": p["linear_ratio_max"],
+             "INS max error/tolerance": p["ins_ratio_max"],
+             "INS max circular error [m]": p["ins_max_error_m"],
+             "verdict": chk["nonlinear_check"]}
+            for task, chk in ext.items() for p in chk["points"]]
+    return _frame(pd.DataFrame(rows))
+
+
+def _verify_section(page: _Page) -> Section:
+    parts = ['<h2 id="verify">Verification through the nonlinear INS (paper Fig. 3)</h2>']
+    ver = page.summary.get("verify")
+    if ver:
+        parts.append(_VERIFY_INTRO)
+        df = pd.DataFrame([{"combination": k, **v} for k, v in ver.items()
+                           if k != "extreme_points"])
+        if len(df):
+            parts.append(_frame(df))
+        ext = ver.get("extreme_points", {})
+        if ext:
+            parts.append(_EXTREME_INTRO + _extreme_points_table(ext))
+    else:
+        parts.append("<p>Not flown (output.verify = false).</p>")
+    parts.append(page.figure("error_vs_time"))
+    return "verify", "Verification", "".join(parts)
+
+
+def _set_section(page: _Page) -> Section:
+    if not any(k in page.figs for k in ("cylinders", "projection")):
+        return None
+    return "set", "Guaranteed set", ('<h2 id="set">The guaranteed set</h2>'
+                                     + page.figure("cylinders") + page.figure("projection"))
+
+
+def _run_section(page: _Page) -> Section:
+    s = page.summary
+    return "run", "Run", ('<h2 id="run">Run</h2>'
+                          "<h3>Timings [s]</h3>" + _kv(list(s.get("timings", {}).items()))
+                          + "<h3>Versions</h3>" + _kv(list(s.get("versions", {}).items())))
+
+
+#: The page's sections in order; each returns None when the summary has no such result.
+SECTIONS = (_problem_section, _ball_section, _box_section, _worst_case_section,
+            _ellipsoid_section, _verify_section, _set_section, _run_section)
+
+
 def write_report(summary: Mapping[str, Any], tables: Mapping[str, pd.DataFrame],
                  out_dir: str | Path, *, embed: bool = False,
                  filename: str = "report.html") -> Path:
@@ -119,173 +344,21 @@ def write_report(summary: Mapping[str, Any], tables: Mapping[str, pd.DataFrame],
 
     ``tables``: {result name: result.to_pandas()} (e.g. 'ball', 'box_uniform', 'worst_case').
     ``embed``: put the PNGs into the page as base64 instead of referencing the files.
+    Every verdict on the page is read from the certificates (:mod:`tolsynth.verdicts`).
     """
     out = Path(out_dir)
-    figs: Mapping[str, str] = summary.get("figures", {}) or {}
-    p = summary.get("problem", {})
-    tol = p.get("tolerance", {})
-    R = tol.get("radius_m")
-    parts: list[str] = []
-    nav = ['<nav><a href="#problem">Problem</a>']
-    cards: list[tuple[str, str]] = []
-
-    # ---- headline cards ----------------------------------------------------------------
-    if "ball" in summary:
-        cards.append(("largest ball radius (dimensionless)", _num(summary["ball"]["radius"])))
-    for name, s in summary.items():
-        if name.startswith("box_") and isinstance(s, dict):
-            ok = s.get("guaranteed")
-            cards.append((f"box ({name[4:]}): {'guaranteed' if ok else 'NOT guaranteed'}",
-                          f"gap {_num(s.get('gap'), '.2g')}"))
-    if "worst_case" in summary:
-        w = summary["worst_case"]
-        exceeds = R is not None and w.get("max_error_m") is not None and w["max_error_m"] > R
-        cards.append(("worst error of the spec" + (" (exceeds R)" if exceeds else " (within R)"),
-                      f"{_num(w.get('max_error_m'), '.1f')} m"))
-    card_html = "".join(f'<div class="card"><div class="v">{v}</div><div class="k">{_e(k)}'
-                        f"</div></div>" for k, v in cards)
-
-    # ---- problem ------------------------------------------------------------------------
-    tol_txt = (f"{tol.get('kind')} ≤ {_num(R)} m" if R is not None
-               else f"{tol.get('kind')} R(t) table {tol.get('radius_table')}")
-    parts.append('<h2 id="problem">Problem</h2>')
-    parts.append(_kv([
-        ("source", p.get("source")), ("trajectories", p.get("n_trajectories")),
-        ("epochs (all trajectories, after stride)", p.get("n_epochs")),
-        ("parameters (m)", len(p.get("model", []))),
-        ("tolerance", tol_txt), ("horizon [s]", tol.get("horizon_s")),
-        ("stride [s]", tol.get("stride_s")), ("ρ* = R / R*", p.get("rho_star")),
-    ]))
-    parts.append("<details><summary>problem file (TOML)</summary><pre>"
-                 f"{_e(p.get('toml', ''))}</pre></details>")
-
-    # ---- ball -----------------------------------------------------------------------------
-    if "ball" in summary:
-        b = summary["ball"]
-        nav.append('<a href="#ball">Ball</a>')
-        parts.append('<h2 id="ball">Largest ball (paper §3–4)</h2>')
-        parts.append("<p>r = ρ*/max<sub>i</sub> σ₁(N<sub>i</sub>); the tangent point r·v₁ at the "
-                     "maximising epoch is the worst combination of small errors.</p>")
-        parts.append(_kv([("radius (dimensionless)", b.get("radius")),
-                          ("CVXPY cross-check radius", b.get("radius_cvx")),
-                          ("tangent trajectory", b.get("trajectory")),
-                          ("tangent time [s]", b.get("time_s"))]))
-        if "ball" in tables:
-            parts.append("<h3>Tangent point (worst combination of small errors)</h3>")
-            parts.append(_frame(tables["ball"], ["parameter", "group", "tangent_nav", "nav_unit",
-                                                 "tangent_si", "si_unit",
-                                                 "tangent_dimensionless"]))
-        parts.append(_figure("radii", figs, out, embed))
-        parts.append(_cert(b.get("certificate")))
-
-    # ---- boxes ----------------------------------------------------------------------------
-    boxes = [n for n in summary if n.startswith("box_") and isinstance(summary[n], dict)]
-    if boxes:
-        nav.append('<a href="#box">Box</a>')
-        parts.append('<h2 id="box">Largest box: independent per-sensor tolerances</h2>')
-        parts.append("<p>box ⊂ Z exactly, via the sign patterns of the 2-D zonotopes "
-                     "N<sub>i</sub>·box (NOTES §4); every reported box passed the full exact "
-                     "check over all epochs of all trajectories when marked guaranteed.</p>")
-        merged = None
-        for n in boxes:
-            if n not in tables:
-                continue
-            df = tables[n][["parameter", "group", "halfwidth_nav", "nav_unit"]].rename(
-                columns={"halfwidth_nav": f"{n[4:]} half-width"})
-            merged = df if merged is None else merged.merge(
-                df.drop(columns=["group", "nav_unit"]), on="parameter")
-        if merged is not None:
-            if "worst_case" in tables and "spec_halfwidth_nav" in tables["worst_case"]:
-                merged["spec (worst_case)"] = tables["worst_case"]["spec_halfwidth_nav"].values
-            parts.append(_frame(merged))
-        parts.append(_figure("tolerances", figs, out, embed))
-        for n in boxes:
-            s = summary[n]
-            parts.append(f"<h3>{_e(n[4:])} objective</h3>")
-            parts.append(_kv([("objective value", s.get("objective_value")),
-                              ("relaxation bound", s.get("objective_upper")),
-                              ("closed form (uniform)", s.get("uniform_closed_form")),
-                              ("binding trajectory", s.get("worst_trajectory")),
-                              ("binding time [s]", s.get("worst_time_s"))]))
-            parts.append(_cert(s.get("certificate")))
-
-    # ---- worst case -----------------------------------------------------------------------
-    if "worst_case" in summary:
-        w = summary["worst_case"]
-        nav.append('<a href="#worst">Worst case</a>')
-        parts.append('<h2 id="worst">Worst case of the given spec</h2>')
-        parts.append(_kv([("max circular error [m]", w.get("max_error_m")),
-                          ("tolerance R [m]", R),
-                          ("max error / tolerance", w.get("max_ratio")),
-                          ("trajectory", w.get("trajectory")), ("time [s]", w.get("time_s"))]))
-        if "worst_case" in tables:
-            parts.append(_frame(tables["worst_case"],
-                                ["parameter", "group", "combination_nav", "nav_unit",
-                                 "spec_halfwidth_nav", "combination_si", "si_unit"]))
-        parts.append(_figure("sources", figs, out, embed))
-
-    if "ellipsoid" in summary:
-        e = summary["ellipsoid"]
-        nav.append('<a href="#ellipsoid">Ellipsoid</a>')
-        parts.append('<h2 id="ellipsoid">Max-volume ellipsoid</h2>')
-        parts.append(_kv([("geometric-mean radius", e.get("geo_mean_radius")),
-                          ("relaxation bound", e.get("geo_mean_upper"))]))
-        if "ellipsoid" in tables:
-            parts.append(_frame(tables["ellipsoid"]))
-        parts.append(_cert(e.get("certificate")))
-
-    # ---- verification and figures ---------------------------------------------------------
-    nav.append('<a href="#verify">Verification</a>')
-    parts.append('<h2 id="verify">Verification through the nonlinear INS (paper Fig. 3)</h2>')
-    ver = summary.get("verify")
-    if ver:
-        parts.append("<p>Each combination is flown through the full nonlinear strapdown INS "
-                     "(self-aligned at rest from its corrupted sensors, altitude aided) on its "
-                     "trajectory. The error caused by the combination is the difference of that "
-                     "run and a run with zero instrument errors flown in the same batch; the "
-                     "zero-error run's own drift (integration, IMU sampling) is listed as "
-                     "<code>ins_zero_error_drift_m</code>.</p>")
-        df = pd.DataFrame([{"combination": k, **v} for k, v in ver.items()
-                           if k != "extreme_points"])
-        if len(df):
-            parts.append(_frame(df))
-        ext = ver.get("extreme_points", {})
-        if ext:
-            parts.append("<h3>Extreme points of every result (validity of the linearisation)"
-                         "</h3><p>A result is guaranteed only if the nonlinear INS stays within "
-                         "the tolerance (to the linear model's measured accuracy, "
-                         "<code>linearisation_tolerance</code>) at all of them and they lie "
-                         "inside the linear model's validity limits.</p>")
-            rows = [{"result": task, "point": p["point"], "trajectory": p["trajectory"],
-                     "linear max error/tolerance": p["linear_ratio_max"],
-                     "INS max error/tolerance": p["ins_ratio_max"],
-                     "INS max circular error [m]": p["ins_max_error_m"],
-                     "verdict": chk["nonlinear_check"]}
-                    for task, chk in ext.items() for p in chk["points"]]
-            parts.append(_frame(pd.DataFrame(rows)))
-    else:
-        parts.append("<p>Not flown (output.verify = false).</p>")
-    parts.append(_figure("error_vs_time", figs, out, embed))
-    if any(k in figs for k in ("cylinders", "projection")):
-        nav.append('<a href="#set">Guaranteed set</a>')
-        parts.append('<h2 id="set">The guaranteed set</h2>')
-        parts.append(_figure("cylinders", figs, out, embed))
-        parts.append(_figure("projection", figs, out, embed))
-
-    # ---- timings & versions ---------------------------------------------------------------
-    nav.append('<a href="#run">Run</a>')
-    parts.append('<h2 id="run">Run</h2>')
-    parts.append("<h3>Timings [s]</h3>" + _kv(list(summary.get("timings", {}).items())))
-    parts.append("<h3>Versions</h3>" + _kv(list(summary.get("versions", {}).items())))
-    nav.append("</nav>")
-
+    page = _Page(summary, tables, out, embed, summary.get("figures", {}) or {})
+    sections = [s for s in (f(page) for f in SECTIONS) if s is not None]
+    nav = "<nav>" + "".join(f'<a href="#{a}">{_e(label)}</a>' for a, label, _ in sections) \
+        + "</nav>"
+    title = _e(summary.get("problem", {}).get("title", "tolsynth report"))
     when = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
-    page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<title>{_e(p.get('title', 'tolsynth report'))}</title><style>{CSS}</style></head>"
-            f"<body><main><h1>{_e(p.get('title', 'tolsynth report'))}</h1>"
-            f"<div class='sub'>tolsynth report · {when} · guaranteed strapdown-INS "
-            f"instrument-error tolerances</div>{''.join(nav)}<div class='cards'>{card_html}"
-            f"</div>{''.join(parts)}</main></body></html>")
+    page_html = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+                 f"<title>{title}</title><style>{CSS}</style></head>"
+                 f"<body><main><h1>{title}</h1>"
+                 f"<div class='sub'>tolsynth report · {when} · guaranteed strapdown-INS "
+                 f"instrument-error tolerances</div>{nav}<div class='cards'>{_cards(page)}"
+                 f"</div>{''.join(h for _, _, h in sections)}</main></body></html>")
     path = out / filename
-    path.write_text(page, encoding="utf-8")
+    path.write_text(page_html, encoding="utf-8")
     return path
