@@ -6,6 +6,13 @@ rest of the package receives SI numbers and resolved paths only. Every error is 
 
     problems/x.toml: [tolerance] radius_m: must be > 0, got -5
 
+Structure: :class:`_Checker` holds the validation helpers (typed reads, one-line errors);
+one parser function per table builds its frozen spec — ``_parse_model`` ([model]),
+``_parse_trajectories`` ([trajectories]), ``_parse_tolerance`` ([tolerance]),
+``_parse_ball``, ``_parse_box``, ``_parse_worst_case``, ``_parse_output`` — and
+``_parse_problem`` runs them in order and checks across tables. A new table is a key of
+:data:`SCHEMA`, a spec dataclass, a parser and one line in ``_parse_problem``.
+
 Layout of a problem file (NOTES §6; every table except [trajectories] and [tolerance] is
 optional)::
 
@@ -267,7 +274,7 @@ class Problem:
         if base_dir is None:
             sp = Path(source)
             base_dir = sp.parent if sp.suffix == ".toml" else Path(".")
-        return _Validator(source, Path(base_dir)).problem(d, check_files=check_files)
+        return _parse_problem(_Checker(source, Path(base_dir)), d, check_files=check_files)
 
     def error_model(self) -> ErrorModel:
         return self.model.error_model()
@@ -275,10 +282,6 @@ class Problem:
     def to_toml(self) -> str:
         """The problem as TOML text (round-trips through :func:`load_problem`)."""
         return to_toml(self.data)
-
-    @property
-    def n_trajectories(self) -> int:
-        return len(self.trajectories.files) or int(self.trajectories.count or 0)
 
 
 def load_problem(path: str | Path, *, check_files: bool = True) -> Problem:
@@ -306,7 +309,10 @@ def default_problem() -> Problem:
 
 # ----------------------------------------------------------------------------- validation
 
-class _Validator:
+class _Checker:
+    """Validation helpers shared by the table parsers: one-line :class:`ProblemError` naming
+    the file, the table and the key; typed reads of numbers, booleans, choices, quantities."""
+
     def __init__(self, source: str, base_dir: Path) -> None:
         self.source = source
         self.base = base_dir
@@ -378,202 +384,6 @@ class _Validator:
                                         f"got {v!r}{_suggest(v, choices)}")
         return v
 
-    # -- sections -----------------------------------------------------------------------
-    def problem(self, d: Mapping[str, Any], *, check_files: bool) -> Problem:
-        if not isinstance(d, Mapping):
-            raise ProblemError(f"{self.source}: must be a TOML table, got {_tname(d)}")
-        d = copy.deepcopy(dict(d))
-        self.check_keys(d, "")
-        title = d.get("title", Path(self.source).stem)
-        if not isinstance(title, str):
-            raise self.fail("", "title", f"must be a string, got {_tname(title)}")
-        if "description" in d and not isinstance(d["description"], str):
-            raise self.fail("", "description", "must be a string")
-        model = self.model(self.table(d, "model") or {})
-        trajs = self.trajectories(self.table(d, "trajectories", required=True) or {})
-        tol = self.tolerance(self.table(d, "tolerance", required=True) or {})
-        ball_t = self.table(d, "ball")
-        ball_cc = False
-        if ball_t is not None:
-            ball_cc = self.boolean(ball_t, "ball", "cross_check", True)
-        box_t = self.table(d, "box")
-        box = self.box(box_t, model) if box_t is not None else None
-        wc_t = self.table(d, "worst_case")
-        wc = self.worst_case(wc_t, model) if wc_t is not None else None
-        ell = self.table(d, "ellipsoid") is not None
-        out = self.output(self.table(d, "output") or {})
-        if ball_t is None and box is None and wc is None and not ell:
-            raise self.fail("", None, "nothing to compute: add at least one of the tables "
-                                      "[ball], [box], [worst_case], [ellipsoid]")
-        self.horizon(trajs, tol, check_files)
-        return Problem(source=self.source, title=title, trajectories=trajs, model=model,
-                       tolerance=tol, ball=ball_t is not None, ball_cross_check=ball_cc,
-                       box=box, worst_case=wc, ellipsoid=ell, output=out, data=d,
-                       base_dir=self.base)
-
-    def model(self, t: Mapping[str, Any]) -> ModelSpec:
-        params = t.get("parameters", "standard21")
-        label: str | None
-        if isinstance(params, str):
-            if params not in MODELS:
-                raise self.fail("model", "parameters", f"unknown model {params!r}"
-                                f"{_suggest(params, tuple(MODELS))} (known: {', '.join(MODELS)}, "
-                                "or a list of parameter names)")
-            names, label = MODELS[params], params
-        elif isinstance(params, list):
-            if not params:
-                raise self.fail("model", "parameters", "empty list")
-            for p in params:
-                if not isinstance(p, str):
-                    raise self.fail("model", "parameters", f"names must be strings, got {p!r}")
-                if p not in CATALOGUE:
-                    raise self.fail("model", "parameters", f"unknown parameter {p!r}"
-                                    f"{_suggest(p, tuple(CATALOGUE))}")
-            dup = [p for p in params if params.count(p) > 1]
-            if dup:
-                raise self.fail("model", "parameters", f"parameter {dup[0]!r} listed twice")
-            names, label = tuple(params), None
-        else:
-            raise self.fail("model", "parameters", f"must be a model name or a list of "
-                                                   f"names, got {_tname(params)}")
-        from .maps import default_step, resolve_equations
-
-        equations = resolve_equations(self.choice(t, "model", "equations", EQUATIONS, "complete"))
-        step = self.choice(t, "model", "step", STEPS, default_step(equations))
-        if step == "increments" and equations != "complete":
-            raise self.fail("model", "step", f"'increments' integrates the complete model; "
-                                             f"equations = '{equations}' use 'heun' or 'euler'")
-        return ModelSpec(parameters=tuple(names), label=label,
-                         alignment=self.choice(t, "model", "alignment", ALIGNMENTS, "ground"),
-                         step=step, equations=equations)
-
-    def trajectories(self, t: Mapping[str, Any]) -> TrajectorySpec:
-        has_f, has_s = "files" in t, "synthetic" in t
-        if has_f == has_s:
-            raise self.fail("trajectories", None, "give exactly one of 'files' (paths/globs) "
-                                                  "or 'synthetic' = {count, seed, duration_s}")
-        if has_f:
-            files = t["files"]
-            if isinstance(files, str):
-                files = [files]
-            if not isinstance(files, list) or not files:
-                raise self.fail("trajectories", "files", "must be a non-empty list of "
-                                                         "paths or globs")
-            out: list[Path] = []
-            for f in files:
-                if not isinstance(f, str):
-                    raise self.fail("trajectories", "files", f"entries must be strings, got {f!r}")
-                pattern = Path(f) if Path(f).is_absolute() else self.base / f
-                # a file of that exact name wins over a glob reading ('flight[1].csv');
-                # the problem's directory is never read as a pattern ('[proj]/p.toml')
-                if glob.has_magic(f) and not pattern.is_file():
-                    if Path(f).is_absolute():
-                        found = glob.glob(f)
-                    else:
-                        found = [str(self.base / h) for h in glob.glob(f, root_dir=self.base)]
-                    hits = sorted(Path(h) for h in found)
-                    hits = [h for h in hits if h.is_file()]
-                    if not hits:
-                        raise self.fail("trajectories", "files", f"glob {f!r} matches no file "
-                                        f"(relative to {self._base_name()})")
-                    out.extend(hits)
-                else:
-                    if not pattern.is_file():
-                        raise self.fail("trajectories", "files", f"file {f!r} not found "
-                                        f"(relative to {self._base_name()})")
-                    out.append(pattern)
-            seen: list[Path] = []
-            for p in out:
-                if p.resolve() not in [s.resolve() for s in seen]:
-                    seen.append(p)
-            return TrajectorySpec(files=tuple(seen))
-        s = t["synthetic"]
-        if not isinstance(s, dict):
-            raise self.fail("trajectories", "synthetic", "must be a table {count, seed, "
-                                                         "duration_s}")
-        self.check_keys(s, "trajectories.synthetic")
-        key = "trajectories"
-        count = self._int(s, "count", minimum=1)
-        seed = self._int(s, "seed", minimum=0)
-        dur = self._num(s, "duration_s", required=True)
-        assert dur is not None
-        dt = self._num(s, "dt_s", required=False) or 1.0
-        if dt > dur:
-            raise self.fail(key, "synthetic.dt_s", f"must be <= duration_s ({_fmt(dur)}), "
-                                                   f"got {_fmt(dt)}")
-        from .errors import SizeError
-        from .limits import check_synthetic_size
-
-        try:
-            check_synthetic_size(count, dur, dt, "synthetic")
-        except SizeError as exc:
-            raise self.fail(key, "synthetic", str(exc).split(": ", 1)[1]) from None
-        return TrajectorySpec(count=count, seed=seed, duration_s=dur, dt_s=dt)
-
-    def _int(self, s: Mapping[str, Any], k: str, minimum: int) -> int:
-        if k not in s:
-            raise self.fail("trajectories", f"synthetic.{k}", "missing (required)")
-        v = s[k]
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail("trajectories", f"synthetic.{k}",
-                            f"must be an integer, got {_tname(v)} {v!r}")
-        if v < minimum:
-            raise self.fail("trajectories", f"synthetic.{k}", f"must be >= {minimum}, got {v}")
-        return v
-
-    def _num(self, s: Mapping[str, Any], k: str, required: bool) -> float | None:
-        return self.number({f"synthetic.{k}": s[k]} if k in s else {}, "trajectories",
-                           f"synthetic.{k}", required=required, time=True)
-
-    def tolerance(self, t: Mapping[str, Any]) -> ToleranceSpec:
-        kind = self.choice(t, "tolerance", "kind", KINDS, "circular")
-        table: list[tuple[float, float]] = []
-        if "radius_table" in t:
-            if "radius_m" in t:
-                raise self.fail("tolerance", "radius_table", "give either radius_m or "
-                                                             "radius_table, not both")
-            rt = t["radius_table"]
-            if not isinstance(rt, list) or not rt:
-                raise self.fail("tolerance", "radius_table", "must be a non-empty list of "
-                                                             "[t_s, R_m] pairs")
-            for k, row in enumerate(rt):
-                ok = (isinstance(row, list) and len(row) == 2 and all(
-                    isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                    for x in row))
-                if not ok:
-                    raise self.fail("tolerance", f"radius_table[{k}]",
-                                    f"must be a pair [t_s, R_m] of numbers, got {row!r}")
-                tk, rk = float(row[0]), float(row[1])
-                if tk < 0:
-                    raise self.fail("tolerance", f"radius_table[{k}]",
-                                    f"time must be >= 0, got {_fmt(tk)}")
-                if rk <= 0:
-                    raise self.fail("tolerance", f"radius_table[{k}]",
-                                    f"radius must be > 0, got {_fmt(rk)}")
-                self.radius_range(rk, f"radius_table[{k}]")
-                if table and tk <= table[-1][0]:
-                    raise self.fail("tolerance", f"radius_table[{k}]",
-                                    "times must increase strictly")
-                table.append((tk, rk))
-            radius = None
-        else:
-            radius = self.number(t, "tolerance", "radius_m", required=True, length=True)
-            assert radius is not None
-            self.radius_range(radius, "radius_m")
-        horizon = self.number(t, "tolerance", "horizon_s", time=True)
-        stride = self.number(t, "tolerance", "stride_s", default=10.0, time=True)
-        assert stride is not None
-        if horizon is not None and stride > horizon:
-            raise self.fail("tolerance", "stride_s", f"must be <= horizon_s ({_fmt(horizon)}), "
-                                                     f"got {_fmt(stride)}")
-        vel = self.number(t, "tolerance", "velocity_mps")
-        tilt = self.number(t, "tolerance", "tilt_arcsec")
-        az = self.number(t, "tolerance", "azimuth_arcmin")
-        return ToleranceSpec(kind=kind, radius_m=radius, horizon_s=horizon, stride_s=stride,
-                             radius_table=tuple(table), velocity_mps=vel,
-                             tilt_rad=None if tilt is None else tilt * units.ARCSEC,
-                             azimuth_rad=None if az is None else az * units.ARCSEC * 60.0)
-
     def radius_range(self, r: float, key: str) -> None:
         lo, hi = RADIUS_RANGE_M
         if not lo <= r <= hi:
@@ -625,125 +435,372 @@ class _Validator:
         raise self.fail(table, key, f"unknown parameter or group {name!r}"
                         f"{_suggest(name, tuple(model.parameters) + tuple(GROUPS))}")
 
-    def box(self, t: Mapping[str, Any], model: ModelSpec) -> BoxSpec:
-        obj = t.get("objective", "uniform")
-        objs = [obj] if isinstance(obj, str) else obj
-        if not isinstance(objs, list) or not objs:
-            raise self.fail("box", "objective", "must be 'uniform', 'logvolume' or a list "
-                                                "of them")
-        for o in objs:
-            if not isinstance(o, str) or o not in OBJECTIVES:
-                raise self.fail("box", "objective", f"must be one of 'uniform', 'logvolume', "
-                                f"got {o!r}{_suggest(str(o), OBJECTIVES)}")
-        if len(set(objs)) != len(objs):
-            raise self.fail("box", "objective", "an objective is listed twice")
-        shape = self.quantities(t, "box", "shape", model) if "shape" in t else {}
-        caps = self.quantities(t, "box", "caps", model) if "caps" in t else {}
-        floors = (self.quantities(t, "box", "floors", model, sign="nonnegative")
-                  if "floors" in t else {})
-        fixed = (self.quantities(t, "box", "fixed", model, sign="nonnegative")
-                 if "fixed" in t else {})
-        if shape and set(shape) != set(model.parameters):
-            miss = [p for p in model.parameters if p not in shape]
-            raise self.fail("box", "shape", f"must give every parameter of the model; "
-                                            f"missing {', '.join(miss[:4])}"
-                                            f"{' …' if len(miss) > 4 else ''}")
-        for p, f in floors.items():
-            if p in caps and f > caps[p]:
-                raise self.fail("box", f"floors.{p}", "floor is larger than the cap")
-        for p in fixed:
-            if p in caps or p in floors:
-                raise self.fail("box", f"fixed.{p}", "a fixed parameter cannot also have a "
-                                                     "cap or a floor")
-        weights: dict[str, float] = {}
-        if "weights" in t:
-            w = t["weights"]
-            if not isinstance(w, dict):
-                raise self.fail("box", "weights", f"must be a table {{param or group = "
-                                                  f"number}}, got {_tname(w)}")
-            for name, val in w.items():
-                for m in self.members(name, "box", f"weights.{name}", model):
-                    x = self.number({f"weights.{name}": val}, "box", f"weights.{name}")
-                    assert x is not None
-                    if x > MAX_WEIGHT:
-                        raise self.fail("box", f"weights.{name}", f"must be <= "
-                                        f"{_fmt(MAX_WEIGHT)}, got {_fmt(x)}")
-                    weights[m] = x
-        groups: list[tuple[str, ...]] = []
-        if "groups" in t:
-            g = t["groups"]
-            if not isinstance(g, list):
-                raise self.fail("box", "groups", f"must be a list of group names or lists "
-                                                 f"of parameters, got {_tname(g)}")
-            used: dict[str, int] = {}
-            for k, item in enumerate(g):
-                if isinstance(item, str):
-                    mem = self.members(item, "box", f"groups[{k}]", model)
-                elif isinstance(item, list) and item and all(isinstance(x, str) for x in item):
-                    mem = []
-                    for x in item:
-                        mem.extend(self.members(x, "box", f"groups[{k}]", model))
-                else:
-                    raise self.fail("box", f"groups[{k}]", f"must be a group name or a list "
-                                                           f"of parameter names, got {item!r}")
-                for m in mem:
-                    if m in used:
-                        raise self.fail("box", f"groups[{k}]", f"parameter {m!r} is already "
-                                                               f"in groups[{used[m]}]")
-                    used[m] = k
-                fx = [m for m in mem if m in fixed]
-                if fx and len(fx) != len(mem):
-                    raise self.fail("box", f"groups[{k}]", f"mixes fixed ({fx[0]}) and free "
-                                                           "parameters")
-                if len(mem) > 1:
-                    groups.append(tuple(mem))
-        if len(fixed) == len(model.parameters):
-            raise self.fail("box", "fixed", "every parameter is fixed: nothing to optimise")
-        return BoxSpec(objectives=tuple(objs), shape=shape, caps=caps, floors=floors,
-                       weights=weights, groups=tuple(groups), fixed=fixed)
-
-    def worst_case(self, t: Mapping[str, Any], model: ModelSpec) -> WorstCaseSpec:
-        if "spec" not in t:
-            raise self.fail("worst_case", "spec", "missing (required): {param or group = "
-                                                  "\"value unit\"}")
-        spec = self.quantities(t, "worst_case", "spec", model, sign="nonnegative")
-        miss = [p for p in model.parameters if p not in spec]
-        if miss:
-            raise self.fail("worst_case", "spec", f"must give every parameter of the model "
-                            f"(use \"0\" to exclude one); missing {', '.join(miss[:4])}"
-                            f"{' …' if len(miss) > 4 else ''}")
-        return WorstCaseSpec(spec=spec)
-
-    def output(self, t: Mapping[str, Any]) -> OutputSpec:
-        d = t.get("dir", f"out/{Path(self.source).stem.strip('<>') or 'problem'}")
-        if not isinstance(d, str) or not d:
-            raise self.fail("output", "dir", f"must be a non-empty string, got {d!r}")
-        p = Path(d)
-        return OutputSpec(dir=p if p.is_absolute() else self.base / p,
-                          plots=self.boolean(t, "output", "plots", True),
-                          report=self.boolean(t, "output", "report", True),
-                          verify=self.boolean(t, "output", "verify", True))
-
-    def horizon(self, trajs: TrajectorySpec, tol: ToleranceSpec, check_files: bool) -> None:
-        if tol.horizon_s is None:
-            return
-        if trajs.synthetic:
-            assert trajs.duration_s is not None
-            if tol.horizon_s > trajs.duration_s + 1e-9:
-                raise self.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
-                                f"than the flights (synthetic duration_s = "
-                                f"{_fmt(trajs.duration_s)} s)")
-            return
-        if not check_files:
-            return
-        for f in trajs.files:
-            dur = _file_duration(f)
-            if dur is not None and tol.horizon_s > dur + 1e-6:
-                raise self.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
-                                f"than the flight {f.name} ({_fmt(dur)} s)")
-
     def _base_name(self) -> str:
         return str(self.base) if str(self.base) not in ("", ".") else "the current directory"
+
+
+# ----------------------------------------------------------------------------- table parsers
+
+def _parse_top(c: _Checker, d: dict) -> str:
+    """Top level: known tables only, ``title`` and ``description``; returns the title."""
+    c.check_keys(d, "")
+    title = d.get("title", Path(c.source).stem)
+    if not isinstance(title, str):
+        raise c.fail("", "title", f"must be a string, got {_tname(title)}")
+    if "description" in d and not isinstance(d["description"], str):
+        raise c.fail("", "description", "must be a string")
+    return title
+
+
+def _parse_ball(c: _Checker, t: Mapping[str, Any]) -> bool:
+    """[ball]: returns ``cross_check`` (the CVXPY free-centre check, default true)."""
+    return c.boolean(t, "ball", "cross_check", True)
+
+
+def _parse_problem(c: _Checker, d: Mapping[str, Any], *, check_files: bool) -> Problem:
+    """The whole file: one parser per table, in this order (the first error wins), then the
+    checks across tables (something to compute; horizon against the flights)."""
+    if not isinstance(d, Mapping):
+        raise ProblemError(f"{c.source}: must be a TOML table, got {_tname(d)}")
+    d = copy.deepcopy(dict(d))
+    title = _parse_top(c, d)
+    model = _parse_model(c, c.table(d, "model") or {})
+    trajs = _parse_trajectories(c, c.table(d, "trajectories", required=True) or {})
+    tol = _parse_tolerance(c, c.table(d, "tolerance", required=True) or {})
+    ball_t = c.table(d, "ball")
+    ball_cc = _parse_ball(c, ball_t) if ball_t is not None else False
+    box_t = c.table(d, "box")
+    box = _parse_box(c, box_t, model) if box_t is not None else None
+    wc_t = c.table(d, "worst_case")
+    wc = _parse_worst_case(c, wc_t, model) if wc_t is not None else None
+    ell = c.table(d, "ellipsoid") is not None          # [ellipsoid] takes no keys
+    out = _parse_output(c, c.table(d, "output") or {})
+    if ball_t is None and box is None and wc is None and not ell:
+        raise c.fail("", None, "nothing to compute: add at least one of the tables "
+                               "[ball], [box], [worst_case], [ellipsoid]")
+    _check_horizon(c, trajs, tol, check_files)
+    return Problem(source=c.source, title=title, trajectories=trajs, model=model,
+                   tolerance=tol, ball=ball_t is not None, ball_cross_check=ball_cc,
+                   box=box, worst_case=wc, ellipsoid=ell, output=out, data=d,
+                   base_dir=c.base)
+
+
+def _parse_model(c: _Checker, t: Mapping[str, Any]) -> ModelSpec:
+    params = t.get("parameters", "standard21")
+    label: str | None
+    if isinstance(params, str):
+        if params not in MODELS:
+            raise c.fail("model", "parameters", f"unknown model {params!r}"
+                            f"{_suggest(params, tuple(MODELS))} (known: {', '.join(MODELS)}, "
+                            "or a list of parameter names)")
+        names, label = MODELS[params], params
+    elif isinstance(params, list):
+        if not params:
+            raise c.fail("model", "parameters", "empty list")
+        for p in params:
+            if not isinstance(p, str):
+                raise c.fail("model", "parameters", f"names must be strings, got {p!r}")
+            if p not in CATALOGUE:
+                raise c.fail("model", "parameters", f"unknown parameter {p!r}"
+                                f"{_suggest(p, tuple(CATALOGUE))}")
+        dup = [p for p in params if params.count(p) > 1]
+        if dup:
+            raise c.fail("model", "parameters", f"parameter {dup[0]!r} listed twice")
+        names, label = tuple(params), None
+    else:
+        raise c.fail("model", "parameters", f"must be a model name or a list of "
+                                               f"names, got {_tname(params)}")
+    from .maps import default_step, resolve_equations
+
+    equations = resolve_equations(c.choice(t, "model", "equations", EQUATIONS, "complete"))
+    step = c.choice(t, "model", "step", STEPS, default_step(equations))
+    if step == "increments" and equations != "complete":
+        raise c.fail("model", "step", f"'increments' integrates the complete model; "
+                                         f"equations = '{equations}' use 'heun' or 'euler'")
+    return ModelSpec(parameters=tuple(names), label=label,
+                     alignment=c.choice(t, "model", "alignment", ALIGNMENTS, "ground"),
+                     step=step, equations=equations)
+
+
+def _trajectory_files(c: _Checker, files: Any) -> TrajectorySpec:
+    """[trajectories] files: paths or globs relative to the problem file, deduplicated."""
+    if isinstance(files, str):
+        files = [files]
+    if not isinstance(files, list) or not files:
+        raise c.fail("trajectories", "files", "must be a non-empty list of "
+                                                 "paths or globs")
+    out: list[Path] = []
+    for f in files:
+        if not isinstance(f, str):
+            raise c.fail("trajectories", "files", f"entries must be strings, got {f!r}")
+        pattern = Path(f) if Path(f).is_absolute() else c.base / f
+        # a file of that exact name wins over a glob reading ('flight[1].csv');
+        # the problem's directory is never read as a pattern ('[proj]/p.toml')
+        if glob.has_magic(f) and not pattern.is_file():
+            if Path(f).is_absolute():
+                found = glob.glob(f)
+            else:
+                found = [str(c.base / h) for h in glob.glob(f, root_dir=c.base)]
+            hits = sorted(Path(h) for h in found)
+            hits = [h for h in hits if h.is_file()]
+            if not hits:
+                raise c.fail("trajectories", "files", f"glob {f!r} matches no file "
+                                f"(relative to {c._base_name()})")
+            out.extend(hits)
+        else:
+            if not pattern.is_file():
+                raise c.fail("trajectories", "files", f"file {f!r} not found "
+                                f"(relative to {c._base_name()})")
+            out.append(pattern)
+    seen: list[Path] = []
+    for p in out:
+        if p.resolve() not in [s.resolve() for s in seen]:
+            seen.append(p)
+    return TrajectorySpec(files=tuple(seen))
+
+
+def _parse_trajectories(c: _Checker, t: Mapping[str, Any]) -> TrajectorySpec:
+    has_f, has_s = "files" in t, "synthetic" in t
+    if has_f == has_s:
+        raise c.fail("trajectories", None, "give exactly one of 'files' (paths/globs) "
+                                              "or 'synthetic' = {count, seed, duration_s}")
+    if has_f:
+        return _trajectory_files(c, t["files"])
+    s = t["synthetic"]
+    if not isinstance(s, dict):
+        raise c.fail("trajectories", "synthetic", "must be a table {count, seed, "
+                                                     "duration_s}")
+    c.check_keys(s, "trajectories.synthetic")
+    key = "trajectories"
+    count = _synthetic_int(c, s, "count", minimum=1)
+    seed = _synthetic_int(c, s, "seed", minimum=0)
+    dur = _synthetic_number(c, s, "duration_s", required=True)
+    assert dur is not None
+    dt = _synthetic_number(c, s, "dt_s", required=False) or 1.0
+    if dt > dur:
+        raise c.fail(key, "synthetic.dt_s", f"must be <= duration_s ({_fmt(dur)}), "
+                                               f"got {_fmt(dt)}")
+    from .errors import SizeError
+    from .limits import check_synthetic_size
+
+    try:
+        check_synthetic_size(count, dur, dt, "synthetic")
+    except SizeError as exc:
+        raise c.fail(key, "synthetic", str(exc).split(": ", 1)[1]) from None
+    return TrajectorySpec(count=count, seed=seed, duration_s=dur, dt_s=dt)
+
+
+def _synthetic_int(c: _Checker, s: Mapping[str, Any], k: str, minimum: int) -> int:
+    if k not in s:
+        raise c.fail("trajectories", f"synthetic.{k}", "missing (required)")
+    v = s[k]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise c.fail("trajectories", f"synthetic.{k}",
+                        f"must be an integer, got {_tname(v)} {v!r}")
+    if v < minimum:
+        raise c.fail("trajectories", f"synthetic.{k}", f"must be >= {minimum}, got {v}")
+    return v
+
+
+def _synthetic_number(c: _Checker, s: Mapping[str, Any], k: str, required: bool) -> float | None:
+    return c.number({f"synthetic.{k}": s[k]} if k in s else {}, "trajectories",
+                       f"synthetic.{k}", required=required, time=True)
+
+
+def _radius_table(c: _Checker, rt: Any) -> list[tuple[float, float]]:
+    """[tolerance] radius_table: [[t_s, R_m], ...], times increasing strictly."""
+    table: list[tuple[float, float]] = []
+    if not isinstance(rt, list) or not rt:
+        raise c.fail("tolerance", "radius_table", "must be a non-empty list of "
+                                                     "[t_s, R_m] pairs")
+    for k, row in enumerate(rt):
+        ok = (isinstance(row, list) and len(row) == 2 and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in row))
+        if not ok:
+            raise c.fail("tolerance", f"radius_table[{k}]",
+                            f"must be a pair [t_s, R_m] of numbers, got {row!r}")
+        tk, rk = float(row[0]), float(row[1])
+        if tk < 0:
+            raise c.fail("tolerance", f"radius_table[{k}]",
+                            f"time must be >= 0, got {_fmt(tk)}")
+        if rk <= 0:
+            raise c.fail("tolerance", f"radius_table[{k}]",
+                            f"radius must be > 0, got {_fmt(rk)}")
+        c.radius_range(rk, f"radius_table[{k}]")
+        if table and tk <= table[-1][0]:
+            raise c.fail("tolerance", f"radius_table[{k}]",
+                            "times must increase strictly")
+        table.append((tk, rk))
+    return table
+
+
+def _parse_tolerance(c: _Checker, t: Mapping[str, Any]) -> ToleranceSpec:
+    kind = c.choice(t, "tolerance", "kind", KINDS, "circular")
+    table: list[tuple[float, float]] = []
+    if "radius_table" in t:
+        if "radius_m" in t:
+            raise c.fail("tolerance", "radius_table", "give either radius_m or "
+                                                         "radius_table, not both")
+        table = _radius_table(c, t["radius_table"])
+        radius = None
+    else:
+        radius = c.number(t, "tolerance", "radius_m", required=True, length=True)
+        assert radius is not None
+        c.radius_range(radius, "radius_m")
+    horizon = c.number(t, "tolerance", "horizon_s", time=True)
+    stride = c.number(t, "tolerance", "stride_s", default=10.0, time=True)
+    assert stride is not None
+    if horizon is not None and stride > horizon:
+        raise c.fail("tolerance", "stride_s", f"must be <= horizon_s ({_fmt(horizon)}), "
+                                                 f"got {_fmt(stride)}")
+    vel = c.number(t, "tolerance", "velocity_mps")
+    tilt = c.number(t, "tolerance", "tilt_arcsec")
+    az = c.number(t, "tolerance", "azimuth_arcmin")
+    return ToleranceSpec(kind=kind, radius_m=radius, horizon_s=horizon, stride_s=stride,
+                         radius_table=tuple(table), velocity_mps=vel,
+                         tilt_rad=None if tilt is None else tilt * units.ARCSEC,
+                         azimuth_rad=None if az is None else az * units.ARCSEC * 60.0)
+
+
+def _box_objectives(c: _Checker, t: Mapping[str, Any]) -> list[str]:
+    """[box] objective: one name or a list of distinct names of OBJECTIVES."""
+    obj = t.get("objective", "uniform")
+    objs = [obj] if isinstance(obj, str) else obj
+    if not isinstance(objs, list) or not objs:
+        raise c.fail("box", "objective", "must be 'uniform', 'logvolume' or a list "
+                                            "of them")
+    for o in objs:
+        if not isinstance(o, str) or o not in OBJECTIVES:
+            raise c.fail("box", "objective", f"must be one of 'uniform', 'logvolume', "
+                            f"got {o!r}{_suggest(str(o), OBJECTIVES)}")
+    if len(set(objs)) != len(objs):
+        raise c.fail("box", "objective", "an objective is listed twice")
+    return objs
+
+
+def _box_weights(c: _Checker, t: Mapping[str, Any], model: ModelSpec) -> dict[str, float]:
+    """[box] weights: {param or group: number} → {param: weight}."""
+    weights: dict[str, float] = {}
+    if "weights" in t:
+        w = t["weights"]
+        if not isinstance(w, dict):
+            raise c.fail("box", "weights", f"must be a table {{param or group = "
+                                              f"number}}, got {_tname(w)}")
+        for name, val in w.items():
+            for m in c.members(name, "box", f"weights.{name}", model):
+                x = c.number({f"weights.{name}": val}, "box", f"weights.{name}")
+                assert x is not None
+                if x > MAX_WEIGHT:
+                    raise c.fail("box", f"weights.{name}", f"must be <= "
+                                    f"{_fmt(MAX_WEIGHT)}, got {_fmt(x)}")
+                weights[m] = x
+    return weights
+
+
+def _box_groups(c: _Checker, t: Mapping[str, Any], model: ModelSpec,
+                fixed: dict[str, float]) -> list[tuple[str, ...]]:
+    """[box] groups: group names or lists of parameters → tied tuples (no singletons)."""
+    groups: list[tuple[str, ...]] = []
+    if "groups" in t:
+        g = t["groups"]
+        if not isinstance(g, list):
+            raise c.fail("box", "groups", f"must be a list of group names or lists "
+                                             f"of parameters, got {_tname(g)}")
+        used: dict[str, int] = {}
+        for k, item in enumerate(g):
+            if isinstance(item, str):
+                mem = c.members(item, "box", f"groups[{k}]", model)
+            elif isinstance(item, list) and item and all(isinstance(x, str) for x in item):
+                mem = []
+                for x in item:
+                    mem.extend(c.members(x, "box", f"groups[{k}]", model))
+            else:
+                raise c.fail("box", f"groups[{k}]", f"must be a group name or a list "
+                                                       f"of parameter names, got {item!r}")
+            for m in mem:
+                if m in used:
+                    raise c.fail("box", f"groups[{k}]", f"parameter {m!r} is already "
+                                                           f"in groups[{used[m]}]")
+                used[m] = k
+            fx = [m for m in mem if m in fixed]
+            if fx and len(fx) != len(mem):
+                raise c.fail("box", f"groups[{k}]", f"mixes fixed ({fx[0]}) and free "
+                                                       "parameters")
+            if len(mem) > 1:
+                groups.append(tuple(mem))
+    return groups
+
+
+def _parse_box(c: _Checker, t: Mapping[str, Any], model: ModelSpec) -> BoxSpec:
+    objs = _box_objectives(c, t)
+    shape = c.quantities(t, "box", "shape", model) if "shape" in t else {}
+    caps = c.quantities(t, "box", "caps", model) if "caps" in t else {}
+    floors = (c.quantities(t, "box", "floors", model, sign="nonnegative")
+              if "floors" in t else {})
+    fixed = (c.quantities(t, "box", "fixed", model, sign="nonnegative")
+             if "fixed" in t else {})
+    if shape and set(shape) != set(model.parameters):
+        miss = [p for p in model.parameters if p not in shape]
+        raise c.fail("box", "shape", f"must give every parameter of the model; "
+                                        f"missing {', '.join(miss[:4])}"
+                                        f"{' …' if len(miss) > 4 else ''}")
+    for p, f in floors.items():
+        if p in caps and f > caps[p]:
+            raise c.fail("box", f"floors.{p}", "floor is larger than the cap")
+    for p in fixed:
+        if p in caps or p in floors:
+            raise c.fail("box", f"fixed.{p}", "a fixed parameter cannot also have a "
+                                                 "cap or a floor")
+    weights = _box_weights(c, t, model)
+    groups = _box_groups(c, t, model, fixed)
+    if len(fixed) == len(model.parameters):
+        raise c.fail("box", "fixed", "every parameter is fixed: nothing to optimise")
+    return BoxSpec(objectives=tuple(objs), shape=shape, caps=caps, floors=floors,
+                   weights=weights, groups=tuple(groups), fixed=fixed)
+
+
+def _parse_worst_case(c: _Checker, t: Mapping[str, Any], model: ModelSpec) -> WorstCaseSpec:
+    if "spec" not in t:
+        raise c.fail("worst_case", "spec", "missing (required): {param or group = "
+                                              "\"value unit\"}")
+    spec = c.quantities(t, "worst_case", "spec", model, sign="nonnegative")
+    miss = [p for p in model.parameters if p not in spec]
+    if miss:
+        raise c.fail("worst_case", "spec", f"must give every parameter of the model "
+                        f"(use \"0\" to exclude one); missing {', '.join(miss[:4])}"
+                        f"{' …' if len(miss) > 4 else ''}")
+    return WorstCaseSpec(spec=spec)
+
+
+def _parse_output(c: _Checker, t: Mapping[str, Any]) -> OutputSpec:
+    d = t.get("dir", f"out/{Path(c.source).stem.strip('<>') or 'problem'}")
+    if not isinstance(d, str) or not d:
+        raise c.fail("output", "dir", f"must be a non-empty string, got {d!r}")
+    p = Path(d)
+    return OutputSpec(dir=p if p.is_absolute() else c.base / p,
+                      plots=c.boolean(t, "output", "plots", True),
+                      report=c.boolean(t, "output", "report", True),
+                      verify=c.boolean(t, "output", "verify", True))
+
+
+def _check_horizon(c: _Checker, trajs: TrajectorySpec, tol: ToleranceSpec, check_files: bool) -> None:
+    if tol.horizon_s is None:
+        return
+    if trajs.synthetic:
+        assert trajs.duration_s is not None
+        if tol.horizon_s > trajs.duration_s + 1e-9:
+            raise c.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
+                            f"than the flights (synthetic duration_s = "
+                            f"{_fmt(trajs.duration_s)} s)")
+        return
+    if not check_files:
+        return
+    for f in trajs.files:
+        dur = _file_duration(f)
+        if dur is not None and tol.horizon_s > dur + 1e-6:
+            raise c.fail("tolerance", "horizon_s", f"{_fmt(tol.horizon_s)} s is longer "
+                            f"than the flight {f.name} ({_fmt(dur)} s)")
 
 
 # ----------------------------------------------------------------------------- utilities
