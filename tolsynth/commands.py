@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -118,6 +119,97 @@ def parse_point(text: str, model: ErrorModel) -> np.ndarray:
     return z
 
 
+@dataclass
+class _VerifySetup:
+    """Flights (cut at the horizon), model and map options of a ``verify`` run."""
+
+    prob: Problem | None
+    em: ErrorModel
+    cut: list
+    align: str
+    step: str | None
+    equations: str
+    horizon: float | None
+    radius: float | None
+
+
+def _verify_setup(problem, trajectories, model, alignment, step, equations, radius_m,
+                  quiet) -> _VerifySetup:
+    if problem is not None:
+        prob = problem if isinstance(problem, Problem) else load_problem(problem)
+        em = prob.error_model() if model is None else _model_from_arg(model)
+        trajs = load_flights(prob, quiet)
+        horizon = prob.tolerance.horizon_s
+        cut = [t.until(horizon) if horizon is not None else t for t in trajs]
+        return _VerifySetup(prob, em, cut, alignment or prob.model.alignment,
+                            step or prob.model.step, equations or prob.model.equations,
+                            horizon, radius_m if radius_m is not None else
+                            prob.tolerance.radius_m)
+    from .trajectory import read_trajectory
+
+    trajs = [read_trajectory(t) for t in trajectories or []]
+    return _VerifySetup(None, _model_from_arg(model), trajs, alignment or "ground", step,
+                        equations or "complete", None, radius_m)
+
+
+def _verify_combination(vs: _VerifySetup, maps: list, point: str | None, spec_vertex: bool
+                        ) -> tuple[str, str | None, np.ndarray]:
+    """(label, trajectory or None for every flight, z SI) of the combination to fly: the
+    ``--point``, the spec's worst vertex or the ball's tangent point."""
+    from . import maps as mp
+
+    if point is not None:
+        return "point", None, parse_point(point, vs.em)
+    prob = vs.prob
+    assert prob is not None
+    from . import solve
+
+    mapset = mp.MapSet.stack(maps, vs.horizon, prob.tolerance.stride_s)
+    reqs = build_requirements(prob)
+    if spec_vertex:
+        if prob.worst_case is None:
+            raise ProblemError(f"{prob.source}: [worst_case] spec: missing (needed by "
+                               "--spec-vertex)")
+        w = solve.worst_case(mapset, reqs, si_vector(vs.em, prob.worst_case.spec))
+        return "worst vertex of the spec", w.trajectory, np.asarray(w.combination_si)
+    b = solve.ball(mapset, reqs, cross_check=False)
+    return "ball tangent point", b.trajectory, np.asarray(b.tangent_si)
+
+
+def _fly_on(vs: _VerifySetup, k: int, mk, label: str, z: np.ndarray, rows: list[dict],
+            curves: list[dict]) -> list[str]:
+    """Fly z on flight k; append its curve and table rows; return the text lines."""
+    lin = linear_curve(mk, z)
+    ins_err, drift0 = fly_combination(vs.cut[k], vs.em, z, vs.align)
+    t = np.asarray(vs.cut[k].time - vs.cut[k].time[0])
+    curves.append({"label": f"{label} on {mk.trajectory}", "t": mk.t, "linear": lin,
+                   "ins": ins_err, "t_ins": t})
+    lines = [f"{label} on {mk.trajectory}: nonlinear INS max {ins_err.max():.1f} m "
+             f"(at {t[int(np.argmax(ins_err))]:.0f} s), linear model max "
+             f"{lin.max():.1f} m, at the end {ins_err[-1]:.1f} m / {lin[-1]:.1f} m "
+             f"(zero-error INS run drifts {drift0:.1f} m; subtracted)",
+             "    time_s   INS_m   linear_m"]
+    step_s = max(1, int(round(300.0 / max(np.median(np.diff(t)), 1e-9))))
+    for i in list(range(0, len(t), step_s)) + ([len(t) - 1] if (len(t) - 1) % step_s else []):
+        lines.append(f"  {t[i]:8.0f} {ins_err[i]:8.1f} {lin[i]:9.1f}")
+        rows.append({"combination": label, "trajectory": mk.trajectory,
+                     "time_s": float(t[i]), "ins_m": float(ins_err[i]),
+                     "linear_m": float(lin[i])})
+    return lines
+
+
+def _write_verify(od: Path, rows: list[dict], curves: list[dict], vs: _VerifySetup) -> str:
+    import pandas as pd
+
+    from . import plots
+
+    od.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(od / "verify.csv", index=False)
+    plots.error_vs_time(curves, od / "verify.png", radius_m=vs.radius or 0.0,
+                        horizon_s=vs.horizon, title="Nonlinear INS vs linear model")
+    return f"wrote {od / 'verify.csv'} and {od / 'verify.png'}"
+
+
 def verify(problem: str | Path | Problem | None = None,
            trajectories: Sequence[str | Path] | None = None, point: str | None = None,
            spec_vertex: bool = False, ball_point: bool = False, radius_m: float | None = None,
@@ -125,79 +217,23 @@ def verify(problem: str | Path | Problem | None = None,
            alignment: str | None = None, step: str | None = None, equations: str | None = None,
            quiet: bool = True) -> dict:
     """``tolsynth verify``: fly a combination through the nonlinear INS on each flight and
-    compare with the linear model. Returns {'text', 'rows'}; writes verify.csv/.png to out_dir.
+    compare with the linear model. Returns {'text', 'rows', 'curves'}; writes
+    verify.csv/.png to out_dir. Without ``point`` or ``spec_vertex`` (= ``ball_point``)
+    the ball's tangent point is flown.
     """
     from . import maps as mp
 
-    prob: Problem | None = None
-    if problem is not None:
-        prob = problem if isinstance(problem, Problem) else load_problem(problem)
-        em = prob.error_model() if model is None else _model_from_arg(model)
-        trajs = load_flights(prob, quiet)
-        align = alignment or prob.model.alignment
-        stp, eqs = step or prob.model.step, equations or prob.model.equations
-        horizon = prob.tolerance.horizon_s
-        radius = radius_m if radius_m is not None else prob.tolerance.radius_m
-    else:
-        from .trajectory import read_trajectory
-
-        em = _model_from_arg(model)
-        trajs = [read_trajectory(t) for t in trajectories or []]
-        align, stp, eqs = alignment or "ground", step, equations or "complete"
-        horizon, radius = None, radius_m
-    cut = [t.until(horizon) if horizon is not None else t for t in trajs]
-    maps = mp.compute_maps_many(cut, em, align, stp, eqs, progress=not quiet)
-    combos: list[tuple[str, str | None, np.ndarray]] = []
-    if point is not None:
-        combos.append(("point", None, parse_point(point, em)))
-    else:
-        assert prob is not None
-        from . import solve
-
-        mapset = mp.MapSet.stack(maps, horizon, prob.tolerance.stride_s)
-        reqs = build_requirements(prob)
-        if spec_vertex:
-            if prob.worst_case is None:
-                raise ProblemError(f"{prob.source}: [worst_case] spec: missing (needed by "
-                                   "--spec-vertex)")
-            w = solve.worst_case(mapset, reqs, si_vector(em, prob.worst_case.spec))
-            combos.append(("worst vertex of the spec", w.trajectory, np.asarray(w.combination_si)))
-        else:
-            b = solve.ball(mapset, reqs, cross_check=False)
-            combos.append(("ball tangent point", b.trajectory, np.asarray(b.tangent_si)))
+    vs = _verify_setup(problem, trajectories, model, alignment, step, equations, radius_m,
+                       quiet)
+    maps = mp.compute_maps_many(vs.cut, vs.em, vs.align, vs.step, vs.equations,
+                                progress=not quiet)
+    label, tname, z = _verify_combination(vs, maps, point, spec_vertex)
     rows: list[dict] = []
     curves: list[dict] = []
-    lines = []
-    for label, tname, z in combos:
-        for k, mk in enumerate(maps):
-            if tname is not None and mk.trajectory != tname:
-                continue
-            lin = linear_curve(mk, z)
-            ins_err, drift0 = fly_combination(cut[k], em, z, align)
-            t = np.asarray(cut[k].time - cut[k].time[0])
-            curves.append({"label": f"{label} on {mk.trajectory}", "t": mk.t, "linear": lin,
-                           "ins": ins_err, "t_ins": t})
-            lines.append(f"{label} on {mk.trajectory}: nonlinear INS max {ins_err.max():.1f} m "
-                         f"(at {t[int(np.argmax(ins_err))]:.0f} s), linear model max "
-                         f"{lin.max():.1f} m, at the end {ins_err[-1]:.1f} m / {lin[-1]:.1f} m "
-                         f"(zero-error INS run drifts {drift0:.1f} m; subtracted)")
-            step_s = max(1, int(round(300.0 / max(np.median(np.diff(t)), 1e-9))))
-            lines.append("    time_s   INS_m   linear_m")
-            for i in list(range(0, len(t), step_s)) + ([len(t) - 1] if (len(t) - 1) % step_s
-                                                       else []):
-                lines.append(f"  {t[i]:8.0f} {ins_err[i]:8.1f} {lin[i]:9.1f}")
-                rows.append({"combination": label, "trajectory": mk.trajectory,
-                             "time_s": float(t[i]), "ins_m": float(ins_err[i]),
-                             "linear_m": float(lin[i])})
+    lines: list[str] = []
+    for k, mk in enumerate(maps):
+        if tname is None or mk.trajectory == tname:
+            lines += _fly_on(vs, k, mk, label, z, rows, curves)
     if out_dir is not None:
-        import pandas as pd
-
-        from . import plots
-
-        od = Path(out_dir)
-        od.mkdir(parents=True, exist_ok=True)
-        pd.DataFrame(rows).to_csv(od / "verify.csv", index=False)
-        plots.error_vs_time(curves, od / "verify.png", radius_m=radius or 0.0,
-                            horizon_s=horizon, title="Nonlinear INS vs linear model")
-        lines.append(f"wrote {od / 'verify.csv'} and {od / 'verify.png'}")
+        lines.append(_write_verify(Path(out_dir), rows, curves, vs))
     return {"text": "\n".join(lines), "rows": rows, "curves": curves}
