@@ -120,6 +120,18 @@ def cylinders(N: np.ndarray, t: np.ndarray, rho: float | np.ndarray, path: str |
                          .astype(int))] if len(late) else late
     fig = plt.figure(figsize=(13.0, 4.8))
     ax3 = fig.add_subplot(1, 5, (1, 2), projection="3d")
+    _cylinders_3d(ax3, G, sel, t, scale, L, names, unit, title)
+    for panel, (a, b) in enumerate([(0, 1), (0, 2), (1, 2)]):
+        _cylinder_section(fig.add_subplot(1, 5, 3 + panel), G, live, scale, L, names, unit,
+                          a, b)
+    fig.suptitle("thin: cylinders of the epochs cut by the plane; bold/filled: their "
+                 "intersection (the guaranteed set's section)", fontsize=8, y=0.02)
+    return _save(fig, path)
+
+
+def _cylinders_3d(ax3, G: np.ndarray, sel: np.ndarray, t: np.ndarray, scale: np.ndarray,
+                  L: float, names: Sequence[str], unit: str, title: str) -> None:
+    """3-D wireframes of the cylinders ``sel`` of G (k, 2, 3) within ±L (κ) on ``ax3``."""
     cmap = plt.get_cmap("viridis")
     ph = np.linspace(0.0, 2.0 * np.pi, 60)
     Ld = L * np.abs(scale)
@@ -154,28 +166,30 @@ def cylinders(N: np.ndarray, t: np.ndarray, rho: float | np.ndarray, path: str |
     ax3.tick_params(labelsize=6)
     ax3.legend(fontsize=6, loc="upper left")
     ax3.set_title(title, fontsize=9)
+
+
+def _cylinder_section(ax, G: np.ndarray, live: np.ndarray, scale: np.ndarray, L: float,
+                      names: Sequence[str], unit: str, a: int, b: int) -> None:
+    """The cylinders (thin) and their intersection (bold) cut by the plane of parameters
+    a, b through 0, within ±L (κ)."""
+    Ld = L * np.abs(scale)
     ang = np.linspace(0.0, 2.0 * np.pi, 361)
     d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    for panel, (a, b) in enumerate([(0, 1), (0, 2), (1, 2)]):
-        ax = fig.add_subplot(1, 5, 3 + panel)
-        for i in live[:: max(1, len(live) // 60)]:
-            e = _ellipse_2d(G[i][:, [a, b]], 1.0)
-            if e is not None:
-                ax.plot(e[:, 0] * scale[a], e[:, 1] * scale[b], color="C0", lw=0.4, alpha=0.3)
-        nr = np.linalg.norm(np.einsum("krc,ac->akr", G[:, :, [a, b]], d), axis=2).max(axis=1)
-        sec = d / np.where(nr > 0, nr, np.nan)[:, None]
-        ax.fill(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", alpha=0.35, lw=0)
-        ax.plot(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", lw=1.8)
-        ax.set_xlim(-Ld[a], Ld[a])
-        ax.set_ylim(-Ld[b], Ld[b])
-        ax.set_xlabel(f"{names[a]} [{unit}]", fontsize=8)
-        ax.set_ylabel(f"{names[b]} [{unit}]", fontsize=8)
-        ax.tick_params(labelsize=6)
-        ax.grid(alpha=0.3)
-        ax.set_title(f"section {names[a]}–{names[b]}", fontsize=8)
-    fig.suptitle("thin: cylinders of the epochs cut by the plane; bold/filled: their "
-                 "intersection (the guaranteed set's section)", fontsize=8, y=0.02)
-    return _save(fig, path)
+    for i in live[:: max(1, len(live) // 60)]:
+        e = _ellipse_2d(G[i][:, [a, b]], 1.0)
+        if e is not None:
+            ax.plot(e[:, 0] * scale[a], e[:, 1] * scale[b], color="C0", lw=0.4, alpha=0.3)
+    nr = np.linalg.norm(np.einsum("krc,ac->akr", G[:, :, [a, b]], d), axis=2).max(axis=1)
+    sec = d / np.where(nr > 0, nr, np.nan)[:, None]
+    ax.fill(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", alpha=0.35, lw=0)
+    ax.plot(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", lw=1.8)
+    ax.set_xlim(-Ld[a], Ld[a])
+    ax.set_ylim(-Ld[b], Ld[b])
+    ax.set_xlabel(f"{names[a]} [{unit}]", fontsize=8)
+    ax.set_ylabel(f"{names[b]} [{unit}]", fontsize=8)
+    ax.tick_params(labelsize=6)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"section {names[a]}–{names[b]}", fontsize=8)
 
 
 def projection(points: np.ndarray, path: str | Path, *, i: int, j: int, names: Sequence[str],
