@@ -23,6 +23,10 @@ import numpy as np
 from . import earth, units
 from .errors import InputError
 
+#: Initial alignment of the INS: "ground" (self-aligned at rest from its own corrupted
+#: sensors, NOTES §3 E4) or "none" (initial errors zero). Used by the maps and the INS.
+ALIGNMENTS = ("ground", "none")
+
 
 @dataclass(frozen=True)
 class Parameter:

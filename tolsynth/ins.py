@@ -102,14 +102,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import attitude, earth
-from .errormodel import ErrorModel, dimensionless
+from .errormodel import ALIGNMENTS, ErrorModel, dimensionless
 from .errors import InputError
 from .increments import frame_increment as _frame_increment
 from .increments import nav_rates as _nav_rates
 from .increments import true_increments as _true_increments
 from .trajectory import Trajectory, require_rest
 
-ALIGNMENTS = ("ground", "none")
 #: Default finite-difference step in the paper's dimensionless units κ = D z (eq. 3.1).
 #: The inscribed ball of the paper has radius 1.1e-5 for a 2 km tolerance, i.e. the
 #: most sensitive direction gives ≈ 2000 m / 1.1e-5 per unit κ; a step of 5e-7 gives

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import attitude, earth, increments
-from .errormodel import ErrorModel, dimensionless
+from .errormodel import ALIGNMENTS, ErrorModel, dimensionless
 from .errors import InputError
 from .trajectory import Trajectory, require_rest
 
@@ -82,6 +82,9 @@ class MapSet:
     A: np.ndarray
     model: ErrorModel
     names: tuple[str, ...]
+    #: The epoch selection :meth:`stack` applied (None: not restricted).
+    horizon_s: float | None = None
+    stride_s: float | None = None
 
     @property
     def N(self) -> np.ndarray:
@@ -100,12 +103,7 @@ class MapSet:
         """Stack per-trajectory maps, keeping epochs 0 < t <= horizon on a stride grid."""
         ts, trs, fs, vs, as_ = [], [], [], [], []
         for k, mp in enumerate(maps):
-            keep = np.ones(mp.t.shape, bool)
-            if horizon_s is not None:
-                keep &= mp.t <= horizon_s + 1e-9
-            if stride_s is not None and stride_s > 0:
-                phase = np.mod(mp.t + 1e-6, stride_s)
-                keep &= phase < 2e-6 + 1e-9 * stride_s
+            keep = select_epochs(mp.t, horizon_s, stride_s)
             ts.append(mp.t[keep])
             trs.append(np.full(int(keep.sum()), k))
             fs.append(mp.F[keep])
@@ -114,7 +112,35 @@ class MapSet:
             as_.append(mp.A[keep] if full else np.full((int(keep.sum()), 3, mp.model.m), np.nan))
         return cls(np.concatenate(ts), np.concatenate(trs), np.concatenate(fs),
                    np.concatenate(vs), np.concatenate(as_), maps[0].model,
-                   tuple(mp.trajectory for mp in maps))
+                   tuple(mp.trajectory for mp in maps), horizon_s,
+                   float(stride_s) if stride_s else None)
+
+
+def select_epochs(t: np.ndarray, horizon_s: float | None = None,
+                  stride_s: float | None = None) -> np.ndarray:
+    """Epochs kept by a horizon and a stride grid (the one epoch selection of the package).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Epoch times [s] from the start of the trajectory.
+    horizon_s : float, optional
+        Keep t ≤ horizon_s [s] (None: no limit).
+    stride_s : float, optional
+        Keep only t on the grid 0, stride_s, 2 stride_s, … [s] (None or 0: every epoch).
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True for the kept epochs.
+    """
+    t = np.asarray(t, float)
+    keep = np.ones(t.shape, bool)
+    if horizon_s is not None:
+        keep &= t <= horizon_s + 1e-9
+    if stride_s is not None and stride_s > 0:
+        keep &= np.mod(t + 1e-6, stride_s) < 2e-6 + 1e-9 * stride_s
+    return keep
 
 
 #: State of the paper's horizontal error equations (2.1): y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃).
@@ -132,7 +158,6 @@ STEPS = ("increments", "heun", "euler")
 #: (NOTES §3; ``corrected`` is the earlier name of it); ``printed``: (1.2) as printed.
 EQUATIONS = ("complete", "paper", "printed")
 EQUATION_ALIASES = {"corrected": "paper"}
-ALIGNMENTS = ("ground", "none")
 
 
 def resolve_equations(equations: str) -> str:

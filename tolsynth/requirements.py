@@ -26,6 +26,7 @@ import numpy as np
 
 from . import zonotope
 from .errors import InputError
+from .maps import select_epochs
 
 if TYPE_CHECKING:
     from .maps import MapSet
@@ -92,8 +93,7 @@ class Rows:
         G = self.G
         P = np.einsum("kim,kjm->kij", G, G)
         a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
-        disc = np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
-        lam1 = np.maximum(0.5 * (a + c) + disc, 0.0)
+        lam1 = np.maximum(largest_eigenvalue_2x2(P), 0.0)
         s1 = np.sqrt(lam1)
         # eigenvector of P for λ₁ (robust choice of the two formulas)
         w1 = np.stack([b, lam1 - a], axis=1)
@@ -106,6 +106,20 @@ class Rows:
         nv = np.linalg.norm(v, axis=1)
         v = np.where(nv[:, None] > 0, v / np.where(nv > 0, nv, 1.0)[:, None], 0.0)
         return s1, v
+
+    def ellipsoid_eigenvalue(self, X: np.ndarray) -> np.ndarray:
+        """λ_max(G_k X G_kᵀ) per row (K,) = σ₁(G_k B)² for X = B Bᵀ (m, m)."""
+        return largest_eigenvalue_2x2(np.einsum("kim,mn,kjn->kij", self.G, X, self.G))
+
+    def ellipsoid_ratio(self, X: np.ndarray) -> np.ndarray:
+        """Exact max_{||u||≤1} ||G_k B u|| = σ₁(G_k B) per row (K,) for X = B Bᵀ (m, m)."""
+        return np.sqrt(np.maximum(self.ellipsoid_eigenvalue(X), 0.0))
+
+
+def largest_eigenvalue_2x2(P: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue of symmetric 2×2 matrices P (K, 2, 2) → (K,) (closed form)."""
+    a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
+    return 0.5 * (a + c) + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
 
 
 def concat_rows(parts: Sequence[Rows]) -> Rows:
@@ -136,14 +150,7 @@ class Requirement:
     # ---- epoch selection -------------------------------------------------------------
     def epochs(self, mapset: MapSet) -> np.ndarray:
         """Indices of the MapSet epochs this requirement constrains."""
-        t = np.asarray(mapset.t, float)
-        keep = np.ones(t.shape, bool)
-        if self.horizon_s is not None:
-            keep &= t <= self.horizon_s + 1e-9
-        if self.stride_s:
-            ph = np.mod(t + 1e-6, self.stride_s)
-            keep &= ph < 2e-6 + 1e-9 * self.stride_s
-        return np.flatnonzero(keep)
+        return np.flatnonzero(select_epochs(mapset.t, self.horizon_s, self.stride_s))
 
     def rows(self, mapset: MapSet) -> Rows:  # pragma: no cover - abstract
         raise NotImplementedError

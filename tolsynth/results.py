@@ -8,7 +8,6 @@ of paper eq. 3.1).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -47,7 +46,10 @@ class Certificate:
     linear model's validity limits), ``nonlinear_check`` ('passed', 'failed' or 'not run':
     the extreme points flown through the nonlinear INS), ``nonlinear_ratio_max`` (the
     INS's max error/tolerance there) and ``linearisation_tolerance`` (the linear model's
-    measured accuracy the INS is allowed beyond the tolerance).
+    measured accuracy the INS is allowed beyond the tolerance). ``epochs_covered`` the number
+    of distinct epochs the exact check covered, ``stride_s`` the epoch grid it used [s] (None:
+    every epoch up to the horizon) and ``coverage`` a one-line description of those epochs;
+    :func:`tolsynth.certify.certify` extends a stride-grid certificate to every epoch.
     """
 
     status: str
@@ -66,11 +68,14 @@ class Certificate:
     nonlinear_check: str = "not run"
     nonlinear_ratio_max: float | None = None
     linearisation_tolerance: float | None = None
+    epochs_covered: int | None = None
+    stride_s: float | None = None
+    coverage: str = ""
 
     def to_dict(self) -> dict:
         d = asdict(self)
         for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation",
-                  "nonlinear_ratio_max", "linearisation_tolerance"):
+                  "nonlinear_ratio_max", "linearisation_tolerance", "stride_s"):
             d[k] = _f(d[k])
         d["timings"] = {k: _f(v) for k, v in self.timings.items()}
         return d
@@ -394,10 +399,3 @@ def write_tables(results: dict, out_dir: str | Path) -> tuple[Path, Path]:
                 width = max(len(str(c.value)) if c.value is not None else 0 for c in col)
                 ws.column_dimensions[col[0].column_letter].width = min(max(10, width + 2), 60)
     return csv_path, xlsx_path
-
-
-def write_summary(results: dict, path: str | Path) -> Path:
-    """summary.json: {problem: result.summary()}."""
-    p = Path(path)
-    p.write_text(json.dumps({k: v.summary() for k, v in results.items()}, indent=2))
-    return p
