@@ -9,8 +9,12 @@ column j is scaled by its single-parameter limit c_j = 1/max_k ||G_k e_j|| (the 
 Big problems are solved by *constraint generation*: a reduced conic problem on the most
 binding epochs (its optimum is an upper bound — a relaxation), an exact NumPy check over
 ALL epochs (zonotope vertex formula, :mod:`tolsynth.zonotope`), the most violated rows are
-added, repeat until the max relative violation ≤ ``tol`` (1e-7). The reported solution is
-then scaled down to be exactly feasible (a lower bound) and is certified by the full check.
+added, repeat until the max relative violation ≤ ``tol`` (1e-7, :func:`generate`, one loop
+for the ball's cross-check, the box and the ellipsoid). The reported solution is then
+scaled down to be exactly feasible (a lower bound) and is certified by the full check of
+:mod:`tolsynth.checks` (one threshold, ``GUARANTEE_TOL``). Box objectives are classes
+registered in :mod:`tolsynth.objectives`. A result solved on a stride grid is extended to
+every epoch by :func:`tolsynth.certify.certify`.
 One CVXPY problem with all 10⁵ … 10⁷ cones is never built (Clarabel fails on 7.5e4 here).
 
 Clarabel is called through ``problem.get_problem_data`` / ``solve_via_data`` so that its
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -29,8 +33,10 @@ import cvxpy as cp
 import numpy as np
 import pandas as pd
 
-from . import units, zonotope
+from . import checks, units, zonotope
+from .checks import GUARANTEE_TOL
 from .errors import InaccurateError, InfeasibleError, InputError, SolverError, UnboundedError
+from .objectives import BoxObjective, BoxSetup, BoxVariables, get_objective
 from .requirements import Rows, build_rows
 from .results import BallResult, BoxResult, Certificate, EllipsoidResult, WorstCaseResult
 
@@ -39,7 +45,11 @@ if TYPE_CHECKING:
     from .requirements import Reqs
 
 
-TOL = 1e-7
+#: Relative violation at which constraint generation stops (the reduced problem's solution
+#: is then scaled down to be exactly feasible and certified by :mod:`tolsynth.checks`).
+GENERATION_TOL = 1e-7
+#: The certification threshold (alias of :data:`tolsynth.checks.GUARANTEE_TOL`).
+TOL = GUARANTEE_TOL
 
 
 #: Per-parameter values: {parameter or group name: SI value or "value unit"} or an (m,)
@@ -107,27 +117,8 @@ def solve_clarabel(problem: cp.Problem, what: str = "problem", **opts) -> SolveI
 
 
 # ----------------------------------------------------------------------------------------
-# Cones of "box |κ| ≤ h inside ||G κ|| ≤ 1"
+# Cuts and row selection
 # ----------------------------------------------------------------------------------------
-def box_cones(rows: Rows, h) -> list:
-    """Exact CVXPY constraints for a box |κ| ≤ h (expression (m,)) on all given rows.
-
-    Non-linear rows: ||G_k diag(s_kp) h|| ≤ 1 for the m sign patterns (one vectorised SOC);
-    linear rows: Σ_j |g_kj| h_j ≤ 1.
-    """
-    cons = []
-    lin = rows.linear
-    if (~lin).any():
-        G = rows.G[~lin]
-        s = zonotope.sign_patterns(G).astype(float)                  # (K, m, m)
-        M = (G[:, None, :, :] * s[:, :, None, :]).reshape(-1, 2, rows.m)
-        M = np.unique(M, axis=0)
-        cons.append(cp.SOC(np.ones(len(M)), cp.vstack([M[:, 0, :] @ h, M[:, 1, :] @ h]), axis=0))
-    if lin.any():
-        cons.append(np.abs(rows.G[lin, 0, :]) @ h <= 1.0)
-    return cons
-
-
 def _row_patterns(rows: Rows, idx: np.ndarray, h: np.ndarray, per_row: int
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Top ``per_row`` sign patterns (by vertex norm at h) of rows idx → (row ids, patterns)."""
@@ -143,28 +134,55 @@ def _row_patterns(rows: Rows, idx: np.ndarray, h: np.ndarray, per_row: int
 
 
 class _Cuts:
-    """Set of (row, sign pattern) cuts of the reduced problem (deduplicated)."""
+    """Cuts of the reduced box problem: (row, sign pattern) pairs for 2-row blocks
+    (deduplicated up to sign) and whole 1-row (linear) blocks."""
 
     def __init__(self, m: int) -> None:
         self.rid = np.zeros(0, np.int64)
         self.pat = np.zeros((0, m), np.int8)
+        self.linear_rows: list[int] = []
         self._seen: set[bytes] = set()
 
     def add(self, rid: np.ndarray, pat: np.ndarray) -> int:
-        n = 0
+        """Add (row, pattern) pairs not present yet (either sign); returns how many."""
         keep = []
         for k, (r, p) in enumerate(zip(rid, pat, strict=True)):
             key = int(r).to_bytes(8, "little") + p.tobytes()
-            key2 = int(r).to_bytes(8, "little") + (-p).tobytes()
-            if key in self._seen or key2 in self._seen:
+            key_neg = int(r).to_bytes(8, "little") + (-p).tobytes()
+            if key in self._seen or key_neg in self._seen:
                 continue
             self._seen.add(key)
             keep.append(k)
-            n += 1
         if keep:
             self.rid = np.concatenate([self.rid, rid[keep]])
             self.pat = np.concatenate([self.pat, pat[keep].astype(np.int8)])
-        return n
+        return len(keep)
+
+    def add_violated(self, rows: Rows, bad: np.ndarray, verts: np.ndarray, h: np.ndarray,
+                     patterns_per_row: int) -> int:
+        """Add the violated rows ``bad``: each 2-row block's maximising pattern (from the
+        exact check's vertices ``verts`` (K, m)) and its next best ones at h (m,); each
+        1-row block whole. Returns the number of new cuts."""
+        nonlinear = bad[~rows.linear[bad]]
+        added = 0
+        if len(nonlinear):
+            added += self.add(nonlinear, np.where(verts[nonlinear] < 0, -1, 1).astype(np.int8))
+            added += self.add(*_row_patterns(rows, nonlinear, h, patterns_per_row))
+        known = set(self.linear_rows)
+        new_linear = [int(k) for k in bad[rows.linear[bad]] if int(k) not in known]
+        self.linear_rows += new_linear
+        return added + len(new_linear)
+
+    def constraints(self, rows: Rows, h) -> list:
+        """CVXPY constraints of the cuts for the half-widths h (expression (m,)): one
+        vectorised SOC ||G_k diag(s) h|| ≤ 1 (first) and Σ_j |g_kj| h_j ≤ 1."""
+        cons = []
+        if len(self.rid):
+            Gc = rows.G[self.rid] * self.pat[:, None, :].astype(float)      # (n, 2, m)
+            cons.append(cp.SOC(np.ones(len(Gc)), _cone_pair(Gc, h), axis=0))
+        if self.linear_rows:
+            cons.append(np.abs(rows.G[np.array(self.linear_rows), 0, :]) @ h <= 1.0)
+        return cons
 
 
 def _column_limits(G: np.ndarray) -> np.ndarray:
@@ -202,16 +220,101 @@ def _where(rows: Rows, mapset: MapSet, k: int) -> tuple[str, float, int]:
 
 
 # ----------------------------------------------------------------------------------------
+# One constraint-generation loop (ball cross-check, box, ellipsoid)
+# ----------------------------------------------------------------------------------------
+@dataclass
+class Generation:
+    """Outcome of :func:`generate`: rounds run, the last round's solver info, the max
+    violation of each round (exact check over all rows) and the time in the rounds [s]."""
+
+    rounds: int
+    info: SolveInfo | None
+    history: list[float]
+    round_s: float
+
+
+def generate(solve_round: Callable[[], tuple[SolveInfo, np.ndarray]],
+             add_violated: Callable[[np.ndarray, np.ndarray], int], *, tol: float,
+             max_rounds: int) -> Generation:
+    """Constraint generation (NOTES §4 "Scale"): solve the reduced problem, check every row
+    exactly, add the violated ones, repeat.
+
+    Parameters
+    ----------
+    solve_round : callable () -> (SolveInfo, ndarray of shape (K,))
+        Builds and solves the reduced problem on the current rows and returns the exact
+        per-row ratio (≤ 1 where the row holds) of its solution over ALL K rows.
+    add_violated : callable (bad (n,) int, violation (K,)) -> int
+        Adds (some of) the violated rows ``bad`` to the reduced problem; returns how many
+        constraints it added (0 stops the loop: nothing left to add).
+    tol : float
+        Stop when max(ratio − 1) ≤ tol (relative violation).
+    max_rounds : int
+        Upper limit of rounds.
+
+    Returns
+    -------
+    Generation
+    """
+    history: list[float] = []
+    info, round_s, rounds = None, 0.0, 0
+    for rounds in range(1, max_rounds + 1):  # noqa: B007 (rounds reported)
+        started = time.perf_counter()
+        info, ratio = solve_round()
+        round_s += time.perf_counter() - started
+        violation = ratio - 1.0
+        history.append(float(violation.max()))
+        bad = np.flatnonzero(violation > tol)
+        if len(bad) == 0 or add_violated(bad, violation) == 0:
+            break
+    return Generation(rounds, info, history, round_s)
+
+
+def _new_rows(bad: np.ndarray, active: np.ndarray) -> np.ndarray:
+    return bad[~np.isin(bad, active)]
+
+
+def _coverage(rows: Rows, mapset: MapSet, req: Reqs) -> dict:
+    """Certificate fields saying which epochs the exact check covered."""
+    stride = checks.grid_stride(mapset, req)
+    n, text = checks.coverage(rows, stride)
+    return {"epochs_covered": n, "stride_s": stride, "coverage": text}
+
+
+def _cone_pair(G: np.ndarray, x) -> cp.Expression:
+    """(2, n) stack of the two rows of G (n, 2, m) applied to the expression x (m,)."""
+    return cp.vstack([G[:, 0, :] @ x, G[:, 1, :] @ x])
+
+
+# ----------------------------------------------------------------------------------------
 # Ball
 # ----------------------------------------------------------------------------------------
-def ball(mapset: MapSet, req: Reqs, *, cross_check: bool = True, tol: float = TOL,
+def ball(mapset: MapSet, req: Reqs, *, cross_check: bool = True, tol: float = GENERATION_TOL,
          max_rounds: int = 30) -> BallResult:
     """Largest ball ||κ|| ≤ r in the guaranteed set: r = 1/max_k σ₁(G_k) (= ρ*/max σ₁(N_i)).
 
     Tangent point κ* = r v₁ at the maximising epoch; sign fixed so that the component of
-    largest magnitude is positive. ``per_trajectory``: radius, time and epoch of each
-    trajectory's own binding epoch (paper Table 2). The cross-check maximises r with a free
-    centre c (||G_k c|| + r σ₁(G_k) ≤ 1) by constraint generation.
+    largest magnitude is positive. The cross-check maximises r with a free centre c
+    (||G_k c|| + r σ₁(G_k) ≤ 1) by constraint generation.
+
+    Parameters
+    ----------
+    mapset : MapSet
+        Maps of E epochs, m parameters.
+    req : Requirement or sequence of Requirement
+        The tolerances (their rows are intersected).
+    cross_check : bool
+        Also solve the free-centre CVXPY problem (``radius_cvx``).
+    tol : float
+        Relative violation at which the cross-check's generation stops.
+    max_rounds : int
+        Rounds of constraint generation of the cross-check.
+
+    Returns
+    -------
+    BallResult
+        ``radius`` (dimensionless, κ-space), ``tangent_kappa`` (m,), ``per_trajectory``
+        {name: radius, time_s, epoch of that trajectory's binding epoch (paper Table 2)}.
     """
     t0 = time.perf_counter()
     rows = build_rows(mapset, req)
@@ -220,81 +323,98 @@ def ball(mapset: MapSet, req: Reqs, *, cross_check: bool = True, tol: float = TO
         raise UnboundedError("ball: the errors never influence the constrained quantities "
                              "(all maps are zero): the radius is unbounded")
     k = int(np.argmax(s1))
-    r = 1.0 / s1[k]
-    v = v1[k]
-    j = int(np.argmax(np.abs(v)))
-    if v[j] < 0:
-        v = -v
-    tangent = r * v
+    radius = 1.0 / s1[k]
+    tangent = radius * _positive_largest(v1[k])
     traj, tsec, ep = _where(rows, mapset, k)
-    per = {}
-    rt = np.asarray(mapset.traj)[rows.epoch]
-    for ti, name in enumerate(mapset.names):
-        sel = np.flatnonzero(rt == ti)
-        if len(sel) == 0:
-            continue
-        kk = sel[int(np.argmax(s1[sel]))]
-        per[str(name)] = {"radius": float(1.0 / s1[kk]) if s1[kk] > 0 else float("inf"),
-                          "time_s": float(mapset.t[rows.epoch[kk]]),
-                          "epoch": int(rows.epoch[kk])}
     t1 = time.perf_counter()
-    r_cvx = None
-    info = None
-    rounds = 0
-    active = np.zeros(0, np.int64)
+    radius_cvx, info, rounds, active = None, None, 0, np.zeros(0, np.int64)
     if cross_check:
-        Gs = rows.G * r                       # scaled: max σ₁ = 1, variables O(1)
-        ss = s1 * r
-        active = np.argsort(-ss)[:min(20, rows.K)]
-        for rounds in range(1, max_rounds + 1):  # noqa: B007
-            c = cp.Variable(rows.m)
-            rr = cp.Variable(nonneg=True)
-            Ga = Gs[active]
-            X = cp.vstack([Ga[:, 0, :] @ c, Ga[:, 1, :] @ c])
-            prob = cp.Problem(cp.Maximize(rr), [cp.SOC(1.0 - rr * ss[active], X, axis=0)])
-            info = solve_clarabel(prob, "ball cross-check")
-            cv, rv = np.asarray(c.value), float(rr.value)
-            lhs = np.linalg.norm(Gs @ cv, axis=1) + rv * ss
-            viol = lhs - 1.0
-            bad = np.flatnonzero(viol > tol)
-            bad = bad[~np.isin(bad, active)]
-            if len(bad) == 0:
-                break
-            active = np.union1d(active, bad[np.argsort(-viol[bad])][:200])
-        r_cvx = rv * r
+        radius_cvx, info, rounds, active = _ball_cross_check(rows, s1, radius, tol, max_rounds)
     t2 = time.perf_counter()
+    maxviol = float(np.max(checks.ball_ratio(rows, radius)) - 1.0)
     cert = Certificate(
         status="closed form" + (f"; cross-check {info.status}" if info else ""),
         primal_objective=info.primal if info else None,
         dual_objective=info.dual if info else None,
         duality_gap=info.duality_gap if info else None,
-        gap=abs(r_cvx - r) / r if r_cvx is not None else 0.0,
-        max_violation=float(np.max(s1) * r - 1.0), rounds=rounds,
+        gap=abs(radius_cvx - radius) / radius if radius_cvx is not None else 0.0,
+        max_violation=maxviol, rounds=rounds,
         active_epochs=len(np.unique(rows.epoch[active])), active_cones=len(active),
-        n_epochs=rows.K, guaranteed=True,
-        timings={"closed_form_s": t1 - t0, "cross_check_s": t2 - t1})
-    return BallResult(radius=float(r), radius_cvx=r_cvx,
-                      radius_difference=(r_cvx - r) if r_cvx is not None else None,
-                      tangent_kappa=tangent, trajectory=traj, time_s=tsec, epoch=ep,
-                      per_trajectory=per, certificate=cert, mapset=mapset, requirement=req,
-                      options={"cross_check": cross_check, "tol": tol})
+        n_epochs=rows.K, guaranteed=checks.is_guaranteed(maxviol),
+        timings={"closed_form_s": t1 - t0, "cross_check_s": t2 - t1},
+        **_coverage(rows, mapset, req))
+    return BallResult(radius=float(radius), radius_cvx=radius_cvx,
+                      radius_difference=(radius_cvx - radius) if radius_cvx is not None
+                      else None, tangent_kappa=tangent, trajectory=traj, time_s=tsec, epoch=ep,
+                      per_trajectory=_ball_per_trajectory(rows, mapset, s1),
+                      certificate=cert, mapset=mapset, requirement=req,
+                      options={"cross_check": cross_check, "tol": tol,
+                               "max_rounds": max_rounds})
+
+
+def _positive_largest(v: np.ndarray) -> np.ndarray:
+    """v with the sign that makes its largest-magnitude component positive."""
+    return -v if v[int(np.argmax(np.abs(v)))] < 0 else v
+
+
+def _ball_per_trajectory(rows: Rows, mapset: MapSet, s1: np.ndarray) -> dict:
+    """{trajectory: radius, time_s, epoch} at each trajectory's own binding row."""
+    per = {}
+    row_traj = np.asarray(mapset.traj)[rows.epoch]
+    for ti, name in enumerate(mapset.names):
+        sel = np.flatnonzero(row_traj == ti)
+        if len(sel) == 0:
+            continue
+        k = sel[int(np.argmax(s1[sel]))]
+        per[str(name)] = {"radius": float(1.0 / s1[k]) if s1[k] > 0 else float("inf"),
+                          "time_s": float(mapset.t[rows.epoch[k]]),
+                          "epoch": int(rows.epoch[k])}
+    return per
+
+
+def _ball_cross_check(rows: Rows, s1: np.ndarray, radius: float, tol: float, max_rounds: int
+                      ) -> tuple[float, SolveInfo, int, np.ndarray]:
+    """Free-centre ball max r s.t. ||G_k c|| + r σ₁(G_k) ≤ 1 by constraint generation.
+
+    Rows are scaled by the closed-form radius (max σ₁ = 1, variables O(1)). Returns
+    (radius, last solver info, rounds, active rows).
+    """
+    G_scaled, s1_scaled = rows.G * radius, s1 * radius
+    active = np.argsort(-s1_scaled)[:min(20, rows.K)]
+    last: dict = {}
+
+    def solve_round() -> tuple[SolveInfo, np.ndarray]:
+        centre, r = cp.Variable(rows.m), cp.Variable(nonneg=True)
+        cone = cp.SOC(1.0 - r * s1_scaled[active], _cone_pair(G_scaled[active], centre),
+                      axis=0)
+        info = solve_clarabel(cp.Problem(cp.Maximize(r), [cone]), "ball cross-check")
+        last["r"] = float(r.value)
+        lhs = np.linalg.norm(G_scaled @ np.asarray(centre.value), axis=1) + last["r"] * s1_scaled
+        return info, lhs
+
+    def add_violated(bad: np.ndarray, violation: np.ndarray) -> int:
+        nonlocal active
+        bad = _new_rows(bad, active)
+        active = np.union1d(active, bad[np.argsort(-violation[bad])][:200])
+        return len(bad)
+
+    gen = generate(solve_round, add_violated, tol=tol, max_rounds=max_rounds)
+    return last["r"] * radius, gen.info, gen.rounds, active
 
 
 # ----------------------------------------------------------------------------------------
 # Box
 # ----------------------------------------------------------------------------------------
-def _si_map(mapset: MapSet, spec, what: str, *, allow_groups: bool = True) -> dict[int, float]:
-    """{name or group: SI value or 'value unit'} → {index: SI value}."""
+def _si_map(mapset: MapSet, spec, what: str) -> dict[int, float]:
+    """{parameter or group: SI value or 'value unit'} or an (m,) SI array → {index: SI ≥ 0}."""
     model = mapset.model
     out: dict[int, float] = {}
     if spec is None:
         return out
     if isinstance(spec, dict):
         for key, val in spec.items():
-            idx = model.group_members(key) if allow_groups else [model.index(key)]
-            for i in idx:
-                p = model.params[i]
-                v = units.parse_quantity(val, p.dimension, where=f"{what} '{key}'")
+            for i in model.group_members(key):
+                v = units.parse_quantity(val, model.params[i].dimension, where=f"{what} '{key}'")
                 if not np.isfinite(v) or v < 0:
                     raise InputError(f"{what} '{key}': value must be finite and ≥ 0, got {val}")
                 out[i] = abs(v)
@@ -306,8 +426,104 @@ def _si_map(mapset: MapSet, spec, what: str, *, allow_groups: bool = True) -> di
     return {i: abs(float(v)) for i, v in enumerate(arr)}
 
 
-def _check_rows(rows: Rows, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return rows.box_ratio(h)
+def _kappa_vector(mapset: MapSet, spec, what: str, default: float = 0.0) -> np.ndarray:
+    """Per-parameter SI spec → κ vector (m,) (``default`` κ for missing parameters)."""
+    si = _si_map(mapset, spec, what)
+    D = mapset.model.scale
+    return np.array([si[i] * D[i] if i in si else default for i in range(mapset.model.m)])
+
+
+def _refuse_if_violated(rows: Rows, mapset: MapSet, h: np.ndarray, what: str, tol: float
+                        ) -> None:
+    """InfeasibleError if the box |κ| ≤ h (m,) already exceeds the tolerance somewhere."""
+    ratio, _ = rows.box_ratio(h)
+    if ratio.max() > 1.0 + tol:
+        k = int(np.argmax(ratio))
+        traj, tsec, _ = _where(rows, mapset, k)
+        raise InfeasibleError(f"box: {what} already violate the tolerance ({ratio[k]:.4g} × "
+                              f"tolerance on '{traj}' at t = {tsec:g} s)")
+
+
+def _tied_members(model, free: np.ndarray, groups) -> list[list[int]]:
+    """Variables of the box: index lists of tied groups (one SI half-width each), then one
+    singleton per remaining free parameter."""
+    taken = np.zeros(model.m, bool)
+    members: list[list[int]] = []
+    for g in groups or []:
+        names = [g] if isinstance(g, str) else list(g)
+        idx = sorted({i for nm in names for i in model.group_members(nm)})
+        idx = [i for i in idx if free[i]]
+        if taken[idx].any():
+            raise InputError(f"box groups: parameter listed in two tied groups ({names})")
+        if len(idx) > 1 and len({model.params[i].dimension for i in idx}) > 1:
+            raise InputError(f"box groups: tied group {names} mixes physical dimensions")
+        if idx:
+            taken[idx] = True
+            members.append(idx)
+    members += [[i] for i in range(model.m) if free[i] and not taken[i]]
+    return members
+
+
+def _caps(mapset: MapSet, caps, t_cube: float, default_caps: bool,
+          default_cap_factor: float | None, validity_caps: bool
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(caps (m,) κ in force, the user's/default caps alone, the validity caps) of a box."""
+    model = mapset.model
+    cap = np.full(model.m, np.inf)
+    if default_caps and default_cap_factor is not None and np.isfinite(t_cube):
+        cap[:] = default_cap_factor * t_cube
+    for i, v in _si_map(mapset, caps, "box caps").items():
+        cap[i] = v * model.scale[i]
+    valid = model.validity_caps() * model.scale if validity_caps else np.full(model.m, np.inf)
+    return np.minimum(cap, valid), cap, valid
+
+
+def _refuse_floor_above_cap(model, floor, cap, user_cap, valid, caps) -> None:
+    if not np.any(floor > cap):
+        return
+    i = int(np.argmax(floor > cap))
+    why = ("the linear model's validity limit" if valid[i] < user_cap[i] else
+           "default cap = factor × uniform cube" if caps is None or
+           model.names[i] not in caps else "")
+    D = model.scale
+    raise InfeasibleError(f"box: floor of '{model.names[i]}' ({floor[i] / D[i]:.4g} SI) "
+                          f"exceeds its cap ({cap[i] / D[i]:.4g} SI"
+                          + (f"; {why}" if why else "") + ")")
+
+
+def _box_setup(rows: Rows, mapset: MapSet, objective: BoxObjective, opts: dict,
+               tol: float) -> BoxSetup:
+    """Validate the box options (SI) and turn them into κ-space limits (:class:`BoxSetup`)."""
+    model = mapset.model
+    fixed = _si_map(mapset, opts["fixed"], "box fixed")
+    h0 = np.array([fixed.get(i, 0.0) * model.scale[i] for i in range(model.m)])
+    free = np.array([i not in fixed for i in range(model.m)])
+    if not free.any():
+        raise InputError("box: every parameter is fixed, nothing to optimise")
+    if fixed:
+        _refuse_if_violated(rows, mapset, h0, "the fixed values alone", tol)
+    members = _tied_members(model, free, opts["groups"])
+    shape = np.ones(model.m)
+    if opts["shape"] is not None:
+        shape = _kappa_vector(mapset, opts["shape"], "box shape")
+        if not np.any(shape > 0):
+            raise InputError("box shape: all reference half-widths are zero")
+    shape = np.where(free, shape, 0.0)
+    shape_ratio, _ = rows.box_ratio(shape)
+    cube_ratio = shape_ratio if opts["shape"] is None else rows.box_ratio(
+        np.where(free, 1.0, 0.0))[0]
+    t_cube = 1.0 / cube_ratio.max() if cube_ratio.max() > 0 else np.inf
+    cap, user_cap, valid = _caps(mapset, opts["caps"], t_cube, objective.default_caps,
+                                 opts["default_cap_factor"], opts["validity_caps"])
+    floor = _kappa_vector(mapset, opts["floors"], "box floors")
+    _refuse_floor_above_cap(model, floor, cap, user_cap, valid, opts["caps"])
+    if opts["floors"]:
+        _refuse_if_violated(rows, mapset, np.where(free, floor, 0.0) + h0,
+                            "the floors (with fixed values)", tol)
+    return BoxSetup(free=free, h0=h0, members=members, shape=shape, shape_ratio=shape_ratio,
+                    t_cube=float(t_cube), cap=cap, floor=floor,
+                    single_limit=_column_limits(rows.G), model=model,
+                    weights_spec=opts["weights"])
 
 
 def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | None = None,
@@ -315,322 +531,207 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
         groups: Sequence[str | Sequence[str]] | None = None, fixed: Spec | None = None,
         weights: Spec | None = None, *, default_cap_factor: float | None = 10.0,
         validity_caps: bool = True,
-        tol: float = TOL, max_rounds: int = 60, batch: int = 200, patterns_per_row: int = 4,
-        initial_rows: int = 64, cross_check: bool = True) -> BoxResult:
+        tol: float = GENERATION_TOL, max_rounds: int = 60, batch: int = 200,
+        patterns_per_row: int = 4, initial_rows: int = 64, cross_check: bool = True
+        ) -> BoxResult:
     """Largest axis-aligned box |κ_j| ≤ h_j inside the guaranteed set (exact).
 
-    ``objective``: 'uniform' — h = t w with w = ``shape`` (SI dict name/group → value, or (m,)
-    SI array; default equal dimensionless half-widths = the paper's cube); closed form
-    t = 1/max_k max_{box(w)} ||G_k κ||, also solved by CVXPY as cross-check. 'logvolume' —
-    maximise Σ w_j log h_j (``weights``, default 1) via cp.geo_mean.
-    ``caps``/``floors``: {name or group: SI value}; ``groups``: list of group/parameter-name
-    lists whose members share one SI half-width (e.g. ['nu0']); ``fixed``: {name: SI value}
-    known parameters, |z_j| = value enters the constraints but is not optimised.
-    Default caps (logvolume only; ``default_cap_factor`` None disables): each parameter
-    ≤ factor × the uniform-cube half-width (κ), so that parameters that barely matter do
-    not get absurd tolerances; user caps override them per parameter.
-    ``validity_caps`` (default): no half-width beyond the linear model's validity limit
-    (:meth:`tolsynth.errormodel.ErrorModel.validity_caps`), whatever the other caps say.
+    Parameters
+    ----------
+    mapset : MapSet
+        Maps of E epochs, m parameters.
+    req : Requirement or sequence of Requirement
+        The tolerances (their rows are intersected).
+    objective : str
+        A registered objective (:func:`tolsynth.objectives.objective_names`): 'uniform' —
+        h = t w with w = ``shape``, closed form t = 1/max_k max_{box(w)} ||G_k κ|| (also
+        solved by CVXPY as cross-check unless ``cross_check=False``); 'logvolume' —
+        maximise Σ w_j log h_j (``weights``, default 1).
+    shape : dict or array_like, shape (m,), optional
+        Reference half-widths of 'uniform' ({parameter or group: SI value or 'value unit'}
+        or SI values); default equal dimensionless half-widths (the paper's cube).
+    caps, floors : dict or array_like, optional
+        Upper / lower limits of the half-widths (SI, as ``shape``).
+    groups : list of (str or list of str), optional
+        Parameters or groups whose members share one SI half-width (e.g. ['nu0']).
+    fixed : dict or array_like, optional
+        Known parameters: |z_j| = value enters the constraints but is not optimised.
+    weights : dict or array_like, optional
+        Log-volume weights per parameter or group.
+    default_cap_factor : float or None
+        Objectives with default caps (logvolume): each half-width ≤ factor × the uniform
+        cube (κ), so that parameters that barely matter do not get absurd tolerances; user
+        caps override it per parameter; None disables.
+    validity_caps : bool
+        No half-width beyond the linear model's validity limit
+        (:meth:`tolsynth.errormodel.ErrorModel.validity_caps`).
+    tol, max_rounds, batch, patterns_per_row, initial_rows
+        Constraint generation: stopping relative violation, rounds, violated rows added per
+        round, sign patterns per row, rows of the first reduced problem.
+
+    Returns
+    -------
+    BoxResult
+        ``halfwidth_kappa`` (m,) exactly feasible half-widths (κ; ``halfwidth_si`` SI), the
+        relaxation's ``upper_kappa``, objective values and the :class:`Certificate`.
     """
     t0 = time.perf_counter()
-    if objective not in ("uniform", "logvolume"):
-        raise InputError(f"box: unknown objective '{objective}' (use 'uniform' or 'logvolume')")
-    model = mapset.model
-    m, D = model.m, model.scale
+    obj = get_objective(objective)
     rows = build_rows(mapset, req)
-    nz = np.flatnonzero(np.any(rows.G != 0, axis=(1, 2)))
-    climit = _column_limits(rows.G)                      # κ units, inf if no influence
-    fixed_si = _si_map(mapset, fixed, "box fixed")
-    h0 = np.zeros(m)
-    for i, v in fixed_si.items():
-        h0[i] = v * D[i]
-    free = np.array([i not in fixed_si for i in range(m)])
-    if not free.any():
-        raise InputError("box: every parameter is fixed, nothing to optimise")
-    # fixed values alone
-    if fixed_si:
-        rr, _ = _check_rows(rows, h0)
-        if rr.max() > 1.0 + tol:
-            k = int(np.argmax(rr))
-            tr, ts, _ = _where(rows, mapset, k)
-            raise InfeasibleError(f"box: the fixed values alone already violate the tolerance "
-                                  f"({rr[k]:.4g} × tolerance on '{tr}' at t = {ts:g} s)")
-    # variables: one per free parameter or tied group
-    var_of = -np.ones(m, np.int64)
-    members: list[list[int]] = []
-    for g in groups or []:
-        names = [g] if isinstance(g, str) else list(g)
-        idx = sorted({i for nm in names for i in model.group_members(nm)})
-        idx = [i for i in idx if free[i]]
-        if any(var_of[i] >= 0 for i in idx):
-            raise InputError(f"box groups: parameter listed in two tied groups ({names})")
-        if len(idx) > 1 and len({model.params[i].dimension for i in idx}) > 1:
-            raise InputError(f"box groups: tied group {names} mixes physical dimensions")
-        if idx:
-            for i in idx:
-                var_of[i] = len(members)
-            members.append(idx)
-    for i in range(m):
-        if free[i] and var_of[i] < 0:
-            var_of[i] = len(members)
-            members.append([i])
-    # uniform reference shape (κ)
-    if shape is None:
-        w = np.ones(m)
-    else:
-        ssi = _si_map(mapset, shape, "box shape")
-        w = np.array([ssi.get(i, 0.0) * D[i] for i in range(m)])
-        if not np.any(w > 0):
-            raise InputError("box shape: all reference half-widths are zero")
-    w = np.where(free, w, 0.0)
-    wr, _ = _check_rows(rows, w)
-    if wr.max() <= 0:
-        if objective == "uniform":
-            raise UnboundedError("box: the shape's parameters never influence the constrained "
-                                 "error, the uniform scale is unbounded")
-    t_cube = None
-    cube_r = wr if shape is None else _check_rows(rows, np.where(free, 1.0, 0.0))[0]
-    t_cube = 1.0 / cube_r.max() if cube_r.max() > 0 else np.inf
-    # caps and floors (κ)
-    cap = np.full(m, np.inf)
-    if objective == "logvolume" and default_cap_factor is not None and np.isfinite(t_cube):
-        cap[:] = default_cap_factor * t_cube
-    for i, v in _si_map(mapset, caps, "box caps").items():
-        cap[i] = v * D[i]
-    vcaps = model.validity_caps() * D if validity_caps else np.full(m, np.inf)
-    user_cap = cap.copy()
-    cap = np.minimum(cap, vcaps)
-    floor = np.zeros(m)
-    for i, v in _si_map(mapset, floors, "box floors").items():
-        floor[i] = v * D[i]
-    if np.any(floor > cap):
-        i = int(np.argmax(floor > cap))
-        why = ("the linear model's validity limit" if vcaps[i] < user_cap[i] else
-               "default cap = factor × uniform cube" if caps is None or
-               model.names[i] not in caps else "")
-        raise InfeasibleError(f"box: floor of '{model.names[i]}' ({floor[i] / D[i]:.4g} SI) "
-                              f"exceeds its cap ({cap[i] / D[i]:.4g} SI"
-                              + (f"; {why}" if why else "") + ")")
-    if floors:
-        rr, _ = _check_rows(rows, np.where(free, floor, 0.0) + h0)
-        if rr.max() > 1.0 + tol:
-            k = int(np.argmax(rr))
-            tr, ts, _ = _where(rows, mapset, k)
-            raise InfeasibleError(f"box: the floors (with fixed values) already violate the "
-                                  f"tolerance ({rr[k]:.4g} × tolerance on '{tr}' at t = {ts:g} s)")
+    opts = {"shape": shape, "caps": caps, "floors": floors, "groups": groups, "fixed": fixed,
+            "weights": weights, "default_cap_factor": default_cap_factor,
+            "validity_caps": validity_caps}
+    setup = _box_setup(rows, mapset, obj, opts, tol)
+    var = obj.variables(setup)
+    closed = obj.closed_form(setup, var)
+    opts.update(tol=tol, max_rounds=max_rounds, batch=batch,
+                patterns_per_row=patterns_per_row, initial_rows=initial_rows,
+                cross_check=cross_check, t_cube=setup.t_cube)
+    if closed is not None and not cross_check:
+        return _closed_form_box(rows, mapset, req, objective, setup, var, closed, opts, t0)
+    cuts = _initial_cuts(rows, mapset, obj, setup, var, initial_rows, patterns_per_row)
+    last: dict = {}
 
-    # affine map h = T y + h0 ; per-variable scaling so y = O(1)
-    if objective == "uniform":
-        T = w[:, None].copy()
-        sig = np.array([1.0 / wr.max() if wr.max() > 0 else 1.0])
-        T = T * sig
-        vcap = np.array([np.min(np.where(w > 0, cap / np.where(w > 0, T[:, 0], 1), np.inf))])
-        vfloor = np.array([np.max(np.where(w > 0, floor / np.where(w > 0, T[:, 0], 1), 0.0))])
-        vweight = np.ones(1)
-        lim = np.array([np.min(np.where(w > 0, climit / np.where(w > 0, T[:, 0], 1), np.inf))])
-    else:
-        nv = len(members)
-        T = np.zeros((m, nv))
-        vcap, vfloor, vweight, lim = (np.zeros(nv) for _ in range(4))
-        wts = np.ones(m) if weights is None else np.zeros(m)
-        if weights is not None:
-            if isinstance(weights, dict):
-                for key, val in weights.items():
-                    for i in model.group_members(key):
-                        wts[i] = float(val)
-            else:
-                wts = np.asarray(weights, float)
-                if wts.shape != (m,):
-                    raise InputError(f"box weights: expected {m} values, got {wts.shape}")
-            if np.any(wts < 0):
-                raise InputError("box weights must be ≥ 0")
-        for v, idx in enumerate(members):
-            Dm = D[idx]
-            sc = np.min(np.where(np.isfinite(climit[idx]), climit[idx] / Dm, np.inf))
-            if not np.isfinite(sc):
-                capv = np.min(cap[idx] / Dm)
-                if not np.isfinite(capv):
-                    raise UnboundedError(f"box: parameter '{model.names[idx[0]]}' never "
-                                         f"influences the constrained error and has no cap")
-                sc = capv
-            T[idx, v] = Dm * sc
-            vcap[v] = np.min(cap[idx] / T[idx, v])
-            vfloor[v] = np.max(floor[idx] / T[idx, v])
-            vweight[v] = wts[idx].sum()
-            lim[v] = np.min(climit[idx] / T[idx, v])          # single-parameter limit (≥ y)
-        if not np.any(vweight > 0):
-            raise InputError("box: all log-volume weights are zero")
-    nv = T.shape[1]
-    ub = np.minimum(vcap, lim)            # both implied by the full problem → valid relaxation
-    active_v = np.isfinite(lim)           # variables that enter any constraint
-    # closed form for uniform without fixed values
-    closed = None
-    if objective == "uniform" and not fixed_si:
-        closed = float(min(1.0, vcap[0])) * sig[0]
-    if closed is not None and np.any(closed * w < floor * (1 - 1e-12)):
-        i = int(np.argmax(floor - closed * w))
-        raise InfeasibleError(f"box: the uniform box cannot reach the floor of "
-                              f"'{model.names[i]}' ({floor[i] / D[i]:.4g} SI)")
-    if closed is not None and not cross_check:            # closed form only, exact check
-        h_c = closed * w + h0
-        rc, _ = _check_rows(rows, h_c)
-        kc = int(np.argmax(rc))
-        tr, tsec, _ = _where(rows, mapset, kc)
-        mv = float(rc.max() - 1.0)
-        cert = Certificate(status="closed form", gap=0.0, max_violation=mv, rounds=0,
-                           n_epochs=rows.K, guaranteed=bool(mv <= 1e-12),
-                           timings={"total_s": time.perf_counter() - t0})
-        return BoxResult(halfwidth_kappa=h_c, upper_kappa=h_c, objective=objective,
-                         objective_value=closed, objective_upper=closed,
-                         uniform_closed_form=closed, scale_t=closed, certificate=cert,
-                         worst_trajectory=tr, worst_time_s=tsec, mapset=mapset,
-                         requirement=req, options={"shape": shape, "caps": caps, "tol": tol,
-                                                   "t_cube": float(t_cube)})
-    # ---- constraint generation ---------------------------------------------------------
-    y_guess = np.minimum(np.where(np.isfinite(ub), ub, 1.0), 1.0)
-    if objective == "logvolume":
-        y_guess = np.minimum(np.full(nv, 1.0), ub) * 0.0 + np.minimum(
-            ub, (t_cube if np.isfinite(t_cube) else 1.0) / np.max(T, axis=0))
-    h_guess = T @ y_guess + h0
-    if objective == "uniform" and not fixed_si:
-        r_all = wr * (sig[0] * y_guess[0])          # homogeneous: no second full check
-    else:
-        r_all, _ = _check_rows(rows, h_guess)
-    cuts = _Cuts(m)
-    lin_cut = []
-    init = _pick(rows, mapset, r_all, nz, initial_rows)
-    nl = init[~rows.linear[init]]
-    if len(nl):
-        cuts.add(*_row_patterns(rows, nl, h_guess, patterns_per_row))
-    lin_cut = list(init[rows.linear[init]])
-    history = []
-    info = None
-    y_val = None
-    t_solve = 0.0
-    for rnd in range(1, max_rounds + 1):  # noqa: B007 (rounds reported)
-        y = cp.Variable(nv, nonneg=True)
-        hexpr = T @ y + h0
-        cons = []
-        if len(cuts.rid):
-            Gc = rows.G[cuts.rid] * cuts.pat[:, None, :].astype(float)      # (n, 2, m)
-            cons.append(cp.SOC(np.ones(len(Gc)),
-                               cp.vstack([Gc[:, 0, :] @ hexpr, Gc[:, 1, :] @ hexpr]), axis=0))
-        if lin_cut:
-            cons.append(np.abs(rows.G[np.array(lin_cut), 0, :]) @ hexpr <= 1.0)
-        fin = np.isfinite(ub)
-        if fin.any():
-            cons.append(y[fin] <= ub[fin])
-        if np.any(vfloor > 0):
-            cons.append(y >= vfloor)
-        if objective == "uniform":
-            obj = cp.Maximize(y[0])
-        else:
-            pw = vweight[active_v & (vweight > 0)]
-            obj = cp.Maximize(cp.geo_mean(y[np.flatnonzero(active_v & (vweight > 0))],
-                                          p=list(pw / pw.sum())))
-        prob = cp.Problem(obj, cons)
-        ts = time.perf_counter()
+    def solve_round() -> tuple[SolveInfo, np.ndarray]:
+        y = cp.Variable(var.n, nonneg=True)
+        prob = cp.Problem(cp.Maximize(obj.expression(y, var)),
+                          cuts.constraints(rows, var.T @ y + setup.h0) + _bounds(y, var))
         info = solve_clarabel(prob, f"box ({objective})")
-        t_solve += time.perf_counter() - ts
         y_val = np.maximum(np.asarray(y.value, float), 0.0)
-        y_val[~active_v] = ub[~active_v]      # no influence: at the cap (not in objective)
-        h_up = T @ y_val + h0
-        ratio, verts = _check_rows(rows, h_up)
-        viol = ratio - 1.0
-        history.append(float(viol.max()))
-        bad = np.flatnonzero(viol > tol)
-        if len(bad) == 0:
-            break
-        bad = _pick(rows, mapset, viol, bad, batch)
-        nlb = bad[~rows.linear[bad]]
-        added = 0
-        if len(nlb):
-            # the maximising pattern of each violated row + its next best ones
-            added += cuts.add(nlb, np.where(verts[nlb] < 0, -1, 1).astype(np.int8))
-            added += cuts.add(*_row_patterns(rows, nlb, h_up, patterns_per_row))
-        lb_ = [int(k) for k in bad[rows.linear[bad]] if int(k) not in set(lin_cut)]
-        lin_cut += lb_
-        added += len(lb_)
-        if added == 0:
-            break
-    t1 = time.perf_counter()
-    # ---- exact feasible lower bound ------------------------------------------------------
-    y_up = y_val.copy()                   # ratio: full exact check of the last round
-    if not fixed_si:
+        y_val[~var.constrained] = var.upper[~var.constrained]   # at the cap (no influence)
+        ratio, verts = rows.box_ratio(var.T @ y_val + setup.h0)
+        last.update(prob=prob, y=y_val, ratio=ratio, verts=verts)
+        return info, ratio
+
+    def add_violated(bad: np.ndarray, violation: np.ndarray) -> int:
+        bad = _pick(rows, mapset, violation, bad, batch)
+        h = var.T @ last["y"] + setup.h0
+        return cuts.add_violated(rows, bad, last["verts"], h, patterns_per_row)
+
+    gen = generate(solve_round, add_violated, tol=tol, max_rounds=max_rounds)
+    opts["violation_history"] = gen.history
+    return _box_result(rows, mapset, req, obj, setup, var, closed, cuts, last, gen, opts, t0)
+
+
+def _bounds(y: cp.Variable, var: BoxVariables) -> list:
+    """y ≤ upper (where finite) and y ≥ floor (where positive): implied by the full problem."""
+    upper = var.upper
+    cons = []
+    finite = np.isfinite(upper)
+    if finite.any():
+        cons.append(y[finite] <= upper[finite])
+    if np.any(var.floor > 0):
+        cons.append(y >= var.floor)
+    return cons
+
+
+def _initial_cuts(rows: Rows, mapset: MapSet, obj: BoxObjective, setup: BoxSetup,
+                  var: BoxVariables, initial_rows: int, patterns_per_row: int) -> _Cuts:
+    """Rows most binding at the objective's initial guess, with their leading patterns."""
+    y_guess = obj.initial_guess(setup, var)
+    h_guess = var.T @ y_guess + setup.h0
+    ratio = obj.initial_ratio(setup, y_guess)
+    if ratio is None:
+        ratio, _ = rows.box_ratio(h_guess)
+    influential = np.flatnonzero(np.any(rows.G != 0, axis=(1, 2)))
+    init = _pick(rows, mapset, ratio, influential, initial_rows)
+    cuts = _Cuts(rows.m)
+    nonlinear = init[~rows.linear[init]]
+    if len(nonlinear):
+        cuts.add(*_row_patterns(rows, nonlinear, h_guess, patterns_per_row))
+    cuts.linear_rows = list(init[rows.linear[init]])
+    return cuts
+
+
+def _box_lower_bound(rows: Rows, var: BoxVariables, setup: BoxSetup, y_up: np.ndarray,
+                     ratio: np.ndarray) -> np.ndarray:
+    """Scale the relaxation's y down to an exactly feasible one (κ-space homogeneous without
+    fixed values; bisection on the violated rows with them)."""
+    if np.all(setup.free):
         alpha = 1.0 / max(1.0, float(ratio.max()))
     else:
-        sel = np.flatnonzero(ratio > 1.0)
-        lo, hi = 0.0, 1.0
-        if len(sel):
-            sub = rows.take(sel)
+        alpha = 1.0
+        violated = np.flatnonzero(ratio > 1.0)
+        if len(violated):
+            sub = rows.take(violated)
+            lo, hi = 0.0, 1.0
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                if sub.box_ratio(T @ (mid * y_up) + h0)[0].max() <= 1.0:
+                if sub.box_ratio(var.T @ (mid * y_up) + setup.h0)[0].max() <= 1.0:
                     lo = mid
                 else:
                     hi = mid
             alpha = lo
-        else:
-            alpha = 1.0
-    y_low = np.where(active_v, alpha * y_up, y_up)
-    h_low = T @ y_low + h0
-    ratio_low, verts_low = _check_rows(rows, h_low)
+    return np.where(var.constrained, alpha * y_up, y_up)
+
+
+def _binding_table(rows: Rows, mapset: MapSet, cuts: _Cuts, prob: cp.Problem
+                   ) -> pd.DataFrame | None:
+    """Cuts of the last reduced problem with their dual values, largest first."""
+    if not (len(cuts.rid) and prob.constraints and isinstance(prob.constraints[0], cp.SOC)):
+        return None
+    dv = prob.constraints[0].dual_value
+    dual = np.asarray(dv[0] if isinstance(dv, list | tuple) else dv, float).ravel()
+    ep = rows.epoch[cuts.rid]
+    table = pd.DataFrame({"row": cuts.rid, "epoch": ep,
+                          "trajectory": [mapset.names[int(mapset.traj[e])] for e in ep],
+                          "time_s": np.asarray(mapset.t)[ep], "dual": dual[:len(ep)],
+                          "block": [rows.labels[b] for b in rows.block[cuts.rid]]})
+    return table.sort_values("dual", ascending=False).reset_index(drop=True)
+
+
+def _box_result(rows: Rows, mapset: MapSet, req: Reqs, obj: BoxObjective, setup: BoxSetup,
+                var: BoxVariables, closed: float | None, cuts: _Cuts, last: dict,
+                gen: Generation, opts: dict, t0: float) -> BoxResult:
+    """Exact feasible box from the last round, its bounds and certificate."""
+    t1 = time.perf_counter()
+    y_up = last["y"].copy()
+    y_low = _box_lower_bound(rows, var, setup, y_up, last["ratio"])
+    h_low = var.T @ y_low + setup.h0
+    ratio_low, _ = rows.box_ratio(h_low)
     maxviol = float(ratio_low.max() - 1.0)
-    kmax = int(np.argmax(ratio_low))
-    guaranteed = bool(maxviol <= 1e-12)
-
-    def objval(yv: np.ndarray) -> float:
-        if objective == "uniform":
-            return float(yv[0] * sig[0])
-        a = active_v & (vweight > 0)
-        return float(np.exp(np.sum(vweight[a] * np.log(np.maximum(yv[a], 1e-300)))
-                            / vweight[a].sum()))
-
-    up, lowv = objval(y_up), objval(y_low)
-    if info.dual is not None:       # Clarabel's dual bound of the relaxation (minimise −obj)
-        up = max(up, -info.dual * (float(sig[0]) if objective == "uniform" else 1.0))
-    gap = (up - lowv) / abs(up) if up != 0 else 0.0
-    # binding cones with duals
-    binding = None
-    if len(cuts.rid) and prob.constraints and isinstance(prob.constraints[0], cp.SOC):
-        dv = prob.constraints[0].dual_value
-        lam = np.asarray(dv[0] if isinstance(dv, list | tuple) else dv, float).ravel()
-        ep = rows.epoch[cuts.rid]
-        binding = pd.DataFrame({"row": cuts.rid, "epoch": ep,
-                                "trajectory": [mapset.names[int(mapset.traj[e])] for e in ep],
-                                "time_s": np.asarray(mapset.t)[ep], "dual": lam[:len(ep)],
-                                "block": [rows.labels[b] for b in rows.block[cuts.rid]]})
-        binding = binding.sort_values("dual", ascending=False).reset_index(drop=True)
-    tr, tsec, _ = _where(rows, mapset, kmax)
-    n_act = len(np.unique(rows.epoch[np.concatenate([cuts.rid, np.array(lin_cut, np.int64)])]))
+    info = gen.info
+    upper, lower = obj.value(y_up, var), obj.value(y_low, var)
+    if info.dual is not None:       # Clarabel's dual bound of the relaxation
+        upper = max(upper, obj.dual_bound(info.dual, var))
+    gap = (upper - lower) / abs(upper) if upper != 0 else 0.0
+    traj, tsec, _ = _where(rows, mapset, int(np.argmax(ratio_low)))
+    lin = np.array(cuts.linear_rows, np.int64)
     cert = Certificate(
         status=info.status, primal_objective=info.primal, dual_objective=info.dual,
-        duality_gap=info.duality_gap, gap=float(gap), max_violation=maxviol, rounds=rnd,
-        active_epochs=n_act, active_cones=len(cuts.rid) + len(lin_cut), n_epochs=rows.K,
-        guaranteed=guaranteed,
-        timings={"total_s": time.perf_counter() - t0, "solver_s": t_solve,
-                 "generation_s": t1 - t0 - t_solve})
-    scale_t = lowv if objective == "uniform" else None
+        duality_gap=info.duality_gap, gap=float(gap), max_violation=maxviol,
+        rounds=gen.rounds,
+        active_epochs=len(np.unique(rows.epoch[np.concatenate([cuts.rid, lin])])),
+        active_cones=len(cuts.rid) + len(lin), n_epochs=rows.K,
+        guaranteed=checks.is_guaranteed(maxviol),
+        timings={"total_s": time.perf_counter() - t0, "solver_s": gen.round_s,
+                 "generation_s": t1 - t0 - gen.round_s},
+        **_coverage(rows, mapset, req))
     return BoxResult(
-        halfwidth_kappa=h_low, upper_kappa=T @ y_up + h0, objective=objective,
-        objective_value=lowv, objective_upper=up, uniform_closed_form=closed, scale_t=scale_t,
-        certificate=cert, binding=binding, worst_trajectory=tr, worst_time_s=tsec,
-        mapset=mapset, requirement=req,
-        options={"shape": shape, "caps": caps, "floors": floors, "groups": groups,
-                 "fixed": fixed, "weights": weights, "default_cap_factor": default_cap_factor,
-                 "tol": tol, "violation_history": history, "t_cube": float(t_cube),
-                 "cap_kappa": cap.tolist()})
+        halfwidth_kappa=h_low, upper_kappa=var.T @ y_up + setup.h0, objective=obj.name,
+        objective_value=lower, objective_upper=upper, uniform_closed_form=closed,
+        scale_t=lower if obj.is_scaling else None, certificate=cert,
+        binding=_binding_table(rows, mapset, cuts, last["prob"]), worst_trajectory=traj,
+        worst_time_s=tsec, mapset=mapset, requirement=req,
+        options={**opts, "cap_kappa": setup.cap.tolist()})
 
 
-def uniform_box_closed_form(mapset: MapSet, req: Reqs,
-                            shape_kappa: np.ndarray | None = None) -> float:
-    """t = 1 / max_k max_{|κ|≤w} ||G_k κ|| for h = t w (w in κ; default the cube w = 1)."""
-    rows = build_rows(mapset, req)
-    w = np.ones(rows.m) if shape_kappa is None else np.asarray(shape_kappa, float)
-    r, _ = rows.box_ratio(w)
-    if r.max() <= 0:
-        raise UnboundedError("box: the shape never influences the constrained error")
-    return float(1.0 / r.max())
+def _closed_form_box(rows: Rows, mapset: MapSet, req: Reqs, objective: str, setup: BoxSetup,
+                     var: BoxVariables, closed: float, opts: dict, t0: float) -> BoxResult:
+    """The uniform box from its closed form alone, certified by the exact check."""
+    h = closed * setup.shape + setup.h0
+    ratio, _ = rows.box_ratio(h)
+    traj, tsec, _ = _where(rows, mapset, int(np.argmax(ratio)))
+    maxviol = float(ratio.max() - 1.0)
+    cert = Certificate(status="closed form", gap=0.0, max_violation=maxviol, rounds=0,
+                       n_epochs=rows.K, guaranteed=checks.is_guaranteed(maxviol),
+                       timings={"total_s": time.perf_counter() - t0},
+                       **_coverage(rows, mapset, req))
+    return BoxResult(halfwidth_kappa=h, upper_kappa=h, objective=objective,
+                     objective_value=closed, objective_upper=closed,
+                     uniform_closed_form=closed, scale_t=closed, certificate=cert,
+                     worst_trajectory=traj, worst_time_s=tsec, mapset=mapset,
+                     requirement=req, options=opts)
 
 
 # ----------------------------------------------------------------------------------------
@@ -732,8 +833,10 @@ def worst_case(mapset: MapSet, req: Reqs, spec: Spec | float, *, kind: str | Non
                        max_violation=max_ratio - 1.0, rounds=1, active_epochs=1,
                        # guaranteed: the spec provably meets the requirement at every epoch
                        n_epochs=rows.K,
-                       guaranteed=bool(bound_upper is None and max_ratio <= 1.0 + TOL),
-                       timings={"total_s": time.perf_counter() - t0})
+                       guaranteed=bool(bound_upper is None
+                                       and checks.is_guaranteed(max_ratio - 1.0)),
+                       timings={"total_s": time.perf_counter() - t0},
+                       **_coverage(rows, mapset, req))
     return WorstCaseResult(spec_kind=kind, max_ratio=max_ratio, max_error=max_err,
                            error_unit=rows.units[blk], block=rows.labels[blk],
                            max_error_m=max_err_m, combination_kappa=np.asarray(kappa, float),
@@ -742,7 +845,9 @@ def worst_case(mapset: MapSet, req: Reqs, spec: Spec | float, *, kind: str | Non
                            bound_upper=None if bound_upper is None
                            else bound_upper * float(rows.tol[k]),
                            spec_kappa=spec_kappa, mapset=mapset, requirement=req,
-                           options={"kind": kind, "linear": linear is not None})
+                           options={"kind": kind, "linear": linear is not None,
+                                    "radius": radius, "linear_limits": linear, "grid": grid,
+                                    "grid_tol": grid_tol, "max_grid_rows": max_grid_rows})
 
 
 def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_box: np.ndarray,
@@ -817,10 +922,67 @@ def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_bo
 # Ellipsoid
 # ----------------------------------------------------------------------------------------
 def _ell_ratio(rows: Rows, X: np.ndarray) -> np.ndarray:
-    """λ_max(G_k X G_kᵀ) per row = σ₁(G_k B)² (closed form of the 2×2 eigenvalue)."""
-    P = np.einsum("kim,mn,kjn->kij", rows.G, X, rows.G)
-    a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
-    return 0.5 * (a + c) + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
+    """λ_max(G_k X G_kᵀ) per row = σ₁(G_k B)² (kept for :mod:`tolsynth.pipeline`; see
+    :meth:`tolsynth.requirements.Rows.ellipsoid_eigenvalue`)."""
+    return rows.ellipsoid_eigenvalue(X)
+
+
+def _refuse_unbounded_ellipsoid(rows: Rows, mapset: MapSet, limits: np.ndarray) -> None:
+    """UnboundedError unless the rows constrain every direction of κ."""
+    m = rows.m
+    Gall = rows.G.reshape(-1, m)
+    nonzero = Gall[np.any(Gall != 0, 1)] if np.any(Gall != 0) else np.zeros((1, m))
+    if np.all(np.isfinite(limits)) and np.linalg.matrix_rank(nonzero) == m:
+        return
+    bad = [mapset.model.names[i] for i in np.flatnonzero(~np.isfinite(limits))]
+    raise UnboundedError("ellipsoid: the constraints leave a direction of κ unconstrained "
+                         f"(no influence: {', '.join(bad) or 'a combination of parameters'})"
+                         "; the volume is unbounded")
+
+
+def _ellipsoid_initial_rows(rows: Rows, mapset: MapSet, G_scaled: np.ndarray,
+                            s1: np.ndarray, initial_rows: int) -> np.ndarray:
+    """Worst σ₁ (local maxima), each column's binding row, and the rows binding random
+    directions (the ellipsoid is anisotropic)."""
+    m = rows.m
+    nonzero = np.flatnonzero(np.any(G_scaled != 0, axis=(1, 2)))
+    d = np.random.default_rng(0).normal(size=(m, 4 * m))
+    d /= np.linalg.norm(d, axis=0)
+    dn = np.linalg.norm(np.einsum("krm,md->krd", G_scaled, d), axis=1)        # (K, dirs)
+    return np.unique(np.r_[_pick(rows, mapset, s1, nonzero, initial_rows),
+                           np.argmax(np.einsum("krj,krj->kj", G_scaled, G_scaled), axis=0),
+                           np.argmax(dn, axis=0)])
+
+
+def _ellipsoid_problem(G_active: np.ndarray, ext_cap: np.ndarray, L: np.ndarray
+                       ) -> tuple[cp.Problem, cp.Variable]:
+    """Reduced max-det problem on the rows G_active (n, 2, m), preconditioned X = L Y Lᵀ.
+
+    σ₁(G Y^{1/2}) ≤ 1 ⇔ P = G Y Gᵀ ⪯ I₂ ⇔ 2 − (P₁₁ + P₂₂) ≥ ||(P₁₁ − P₂₂, 2P₁₂)||;
+    det(Y)^{1/m} via the lower-triangular certificate (Ben-Tal & Nemirovski):
+    [[Y, Z], [Zᵀ, Diag(Z)]] ⪰ 0, Z lower triangular, maximise geo_mean(diag Z)
+    (second-order cones instead of exponential cones: more robust in Clarabel).
+    """
+    m = L.shape[0]
+    iu = np.triu_indices(m)
+    mult = np.where(iu[0] == iu[1], 1.0, 2.0)
+    Y = cp.Variable((m, m), PSD=True)
+    Ga = G_active @ L
+    g1, g2 = Ga[:, 0, :], Ga[:, 1, :]
+    Q11 = g1[:, iu[0]] * g1[:, iu[1]] * mult
+    Q22 = g2[:, iu[0]] * g2[:, iu[1]] * mult
+    Q12 = 0.5 * (g1[:, iu[0]] * g2[:, iu[1]] + g2[:, iu[0]] * g1[:, iu[1]]) * mult
+    yv = Y[iu]
+    p11, p22, p12 = Q11 @ yv, Q22 @ yv, Q12 @ yv
+    cons = [cp.SOC(2.0 - p11 - p22, cp.vstack([p11 - p22, 2.0 * p12]), axis=0)]
+    Z = cp.Variable((m, m))
+    cons += [cp.bmat([[Y, Z], [Z.T, cp.diag(cp.diag(Z))]]) >> 0,
+             Z[np.triu_indices(m, 1)] == 0]
+    capped = np.flatnonzero(np.isfinite(ext_cap))
+    if capped.size:               # (L Y Lᵀ)_jj ≤ cap_j²
+        Lc = L[capped]
+        cons.append(cp.sum(cp.multiply(Lc @ Y, Lc), axis=1) <= ext_cap[capped] ** 2)
+    return cp.Problem(cp.Maximize(cp.geo_mean(cp.diag(Z))), cons), Y
 
 
 def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int = 60,
@@ -828,101 +990,87 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
               validity_caps: bool = True) -> EllipsoidResult:
     """Max-volume centred ellipsoid {B u: ||u|| ≤ 1} inside the guaranteed set.
 
-    With X = B Bᵀ ⪰ 0: σ₁(G_k B) ≤ 1 ⇔ P = G_k X G_kᵀ ⪯ I₂ ⇔ the 3-D cone
-    2 − (P₁₁ + P₂₂) ≥ ||(P₁₁ − P₂₂, 2P₁₂)|| (linear in X); maximise log det X. Solved in
-    columns scaled by the single-parameter limits; constraint generation + exact check.
-    ``validity_caps`` (default): the ellipsoid's extent along every parameter axis,
-    √X_jj, stays within the linear model's validity limit (linear constraints X_jj ≤ c_j²):
-    without them its long axes reach combinations (nearly a rotation of the whole IMU) far
-    outside the region where the linear maps describe the INS.
+    With X = B Bᵀ ⪰ 0: σ₁(G_k B) ≤ 1 ⇔ G_k X G_kᵀ ⪯ I₂ (a 3-D cone, linear in X); maximise
+    log det X. Solved in columns scaled by the single-parameter limits; constraint
+    generation + exact check.
+
+    Parameters
+    ----------
+    mapset : MapSet
+        Maps of E epochs, m parameters.
+    req : Requirement or sequence of Requirement
+        The tolerances.
+    tol : float
+        Generation stops when max_k λ_max(G_k X G_kᵀ) − 1 ≤ tol.
+    max_rounds, batch, initial_rows : int
+        Rounds, violated rows added per round, rows of the first reduced problem.
+    validity_caps : bool
+        The ellipsoid's extent along every parameter axis, √X_jj, stays within the linear
+        model's validity limit (X_jj ≤ c_j²): without them its long axes reach combinations
+        (nearly a rotation of the whole IMU) far outside where the linear maps hold.
+
+    Returns
+    -------
+    EllipsoidResult
+        ``shape_kappa`` X (m, m) in κ-space, ``semi_axes`` (m,), ``axes`` (m, m).
     """
     t0 = time.perf_counter()
     rows = build_rows(mapset, req)
-    m = rows.m
-    cl = _column_limits(rows.G)
-    Gall = rows.G.reshape(-1, m)
-    if not np.all(np.isfinite(cl)) or np.linalg.matrix_rank(Gall[np.any(Gall != 0, 1)]
-                                                            if np.any(Gall != 0) else
-                                                            np.zeros((1, m))) < m:
-        bad = [mapset.model.names[i] for i in np.flatnonzero(~np.isfinite(cl))]
-        raise UnboundedError("ellipsoid: the constraints leave a direction of κ unconstrained "
-                             f"(no influence: {', '.join(bad) or 'a combination of parameters'})"
-                             "; the volume is unbounded")
-    ext_cap = (mapset.model.validity_caps() * mapset.model.scale / cl if validity_caps
-               else np.full(m, np.inf))                      # √X_jj limits, scaled columns
-    Gs = rows.G * cl[None, None, :]
-    srows = Rows(Gs, rows.linear, rows.epoch, rows.block, rows.tol, rows.labels, rows.units,
-                 rows.kinds)
-    nz = np.flatnonzero(np.any(Gs != 0, axis=(1, 2)))
-    s1, _ = srows.sigma()
-    # initial rows: worst σ₁ (local maxima), each column's binding row, and the rows that
-    # bind random directions (the ellipsoid is anisotropic)
-    rng = np.random.default_rng(0)
-    d = rng.normal(size=(m, 4 * m))
-    d /= np.linalg.norm(d, axis=0)
-    dn = np.linalg.norm(np.einsum("krm,md->krd", Gs, d), axis=1)        # (K, dirs)
-    active = np.unique(np.r_[_pick(rows, mapset, s1, nz, initial_rows),
-                             np.argmax(np.einsum("krj,krj->kj", Gs, Gs), axis=0),
-                             np.argmax(dn, axis=0)])
-    iu = np.triu_indices(m)
-    mult = np.where(iu[0] == iu[1], 1.0, 2.0)
-    info = None
-    t_solve = 0.0
-    history = []
-    L = np.eye(m)              # preconditioner: X = L Y Lᵀ with L from the previous round
-    for rnd in range(1, max_rounds + 1):  # noqa: B007
-        X = cp.Variable((m, m), PSD=True)      # this is Y in the preconditioned coordinates
-        Ga = Gs[active] @ L
-        g1, g2 = Ga[:, 0, :], Ga[:, 1, :]
-        Q11 = g1[:, iu[0]] * g1[:, iu[1]] * mult
-        Q22 = g2[:, iu[0]] * g2[:, iu[1]] * mult
-        Q12 = 0.5 * (g1[:, iu[0]] * g2[:, iu[1]] + g2[:, iu[0]] * g1[:, iu[1]]) * mult
-        xv = X[iu]
-        p11, p22, p12 = Q11 @ xv, Q22 @ xv, Q12 @ xv
-        cons = [cp.SOC(2.0 - p11 - p22, cp.vstack([p11 - p22, 2.0 * p12]), axis=0)]
-        # det(X)^{1/m} via the lower-triangular certificate (Ben-Tal & Nemirovski):
-        # [[X, Z], [Zᵀ, Diag(Z)]] ⪰ 0, Z lower triangular, maximise geo_mean(diag Z)
-        # (second-order cones instead of exponential cones: more robust in Clarabel).
-        Z = cp.Variable((m, m))
-        cons += [cp.bmat([[X, Z], [Z.T, cp.diag(cp.diag(Z))]]) >> 0,
-                 Z[np.triu_indices(m, 1)] == 0]
-        capped = np.flatnonzero(np.isfinite(ext_cap))
-        if capped.size:               # (L Y Lᵀ)_jj ≤ cap_j²
-            Lc = L[capped]
-            cons.append(cp.sum(cp.multiply(Lc @ X, Lc), axis=1) <= ext_cap[capped] ** 2)
-        prob = cp.Problem(cp.Maximize(cp.geo_mean(cp.diag(Z))), cons)
-        ts = time.perf_counter()
+    limits = _column_limits(rows.G)
+    _refuse_unbounded_ellipsoid(rows, mapset, limits)
+    model = mapset.model
+    ext_cap = (model.validity_caps() * model.scale / limits if validity_caps
+               else np.full(rows.m, np.inf))                 # √X_jj limits, scaled columns
+    G_scaled = rows.G * limits[None, None, :]
+    srows = Rows(G_scaled, rows.linear, rows.epoch, rows.block, rows.tol, rows.labels,
+                 rows.units, rows.kinds)
+    active = _ellipsoid_initial_rows(rows, mapset, G_scaled, srows.sigma()[0], initial_rows)
+    last = {"L": np.eye(rows.m)}      # preconditioner X = L Y Lᵀ from the previous round
+
+    def solve_round() -> tuple[SolveInfo, np.ndarray]:
+        prob, Y = _ellipsoid_problem(G_scaled[active], ext_cap, last["L"])
         info = solve_clarabel(prob, "ellipsoid", tol_gap_abs=1e-9, tol_gap_rel=1e-9,
                               tol_feas=1e-9)
-        t_solve += time.perf_counter() - ts
-        Yv = np.asarray(X.value, float)
-        Xv = L @ (0.5 * (Yv + Yv.T)) @ L.T
-        Xv = 0.5 * (Xv + Xv.T)
-        r = _ell_ratio(srows, Xv)
-        history.append(float(r.max() - 1.0))
-        bad = np.flatnonzero(r - 1.0 > tol)
-        bad = bad[~np.isin(bad, active)]
-        if len(bad) == 0:
-            break
-        active = np.union1d(active, _pick(rows, mapset, r, bad, batch))
-        wv, Uv = np.linalg.eigh(Xv)
-        L = Uv * np.sqrt(np.maximum(wv, 1e-12 * wv.max()))
-    w, U = np.linalg.eigh(Xv)
+        Yv = np.asarray(Y.value, float)
+        Xv = last["L"] @ (0.5 * (Yv + Yv.T)) @ last["L"].T
+        last["X"], last["L_used"] = 0.5 * (Xv + Xv.T), last["L"]
+        last["ratio"] = srows.ellipsoid_eigenvalue(last["X"])
+        return info, last["ratio"]
+
+    def add_violated(bad: np.ndarray, violation: np.ndarray) -> int:
+        nonlocal active
+        bad = _new_rows(bad, active)
+        if len(bad):
+            active = np.union1d(active, _pick(rows, mapset, last["ratio"], bad, batch))
+            wv, Uv = np.linalg.eigh(last["X"])
+            last["L"] = Uv * np.sqrt(np.maximum(wv, 1e-12 * wv.max()))
+        return len(bad)
+
+    gen = generate(solve_round, add_violated, tol=tol, max_rounds=max_rounds)
+    return _ellipsoid_result(rows, srows, mapset, req, limits, last["X"], last["L_used"],
+                             gen, active, validity_caps, tol, t0)
+
+
+def _ellipsoid_result(rows: Rows, srows: Rows, mapset: MapSet, req: Reqs, limits: np.ndarray,
+                      X_scaled: np.ndarray, L: np.ndarray, gen: Generation,
+                      active: np.ndarray, validity_caps: bool, tol: float, t0: float
+                      ) -> EllipsoidResult:
+    """Exactly feasible ellipsoid (scaled down), its volume bounds and certificate."""
+    m, info = rows.m, gen.info
+    w, U = np.linalg.eigh(X_scaled)
     w = np.maximum(w, 0.0)
-    Xv = (U * w) @ U.T
-    r = _ell_ratio(srows, Xv)
-    lam = float(r.max())
-    X_low = Xv / max(1.0, lam)
-    gm_sol = float(np.exp(0.5 * np.sum(np.log(np.maximum(w, 1e-300))) / m))
-    gm_low = gm_sol / np.sqrt(max(1.0, lam))
+    X_scaled = (U * w) @ U.T
+    lam = float(srows.ellipsoid_eigenvalue(X_scaled).max())
+    gm_low = float(np.exp(0.5 * np.sum(np.log(np.maximum(w, 1e-300))) / m))
+    gm_up = gm_low
+    gm_low /= np.sqrt(max(1.0, lam))
     # the reduced problem is a relaxation; its dual objective bounds det(Y)^{1/m} from above
     # (det X = det(L)² det Y for the last round's preconditioner L)
-    ldet = float(2.0 * np.sum(np.log(np.abs(np.diag(np.linalg.qr(L)[1])))) / m)
-    gm_up = max(gm_sol, float(np.sqrt(max(-info.dual, 0.0) * np.exp(ldet)))) \
-        if info.dual is not None else gm_sol
-    # back to κ: X_κ = C X C, C = diag(c)
-    Xk = X_low * cl[:, None] * cl[None, :]
-    lam_k = float(_ell_ratio(rows, Xk).max())      # re-check in κ (rounding of the rescaling)
+    if info.dual is not None:
+        ldet = float(2.0 * np.sum(np.log(np.abs(np.diag(np.linalg.qr(L)[1])))) / m)
+        gm_up = max(gm_up, float(np.sqrt(max(-info.dual, 0.0) * np.exp(ldet))))
+    Xk = X_scaled / max(1.0, lam) * limits[:, None] * limits[None, :]     # back to κ
+    lam_k = float(rows.ellipsoid_eigenvalue(Xk).max())   # re-check in κ (rounding)
     if validity_caps:       # the caps exactly (solver accuracy)
         kcap = mapset.model.validity_caps() * mapset.model.scale
         lam_k = max(lam_k, float(np.max(np.diag(Xk) / kcap**2)))
@@ -931,20 +1079,22 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
         gm_low /= np.sqrt(lam_k)
     wk, Uk = np.linalg.eigh(Xk)
     sa = np.sqrt(np.maximum(wk, 0.0))
-    maxviol = float(np.sqrt(_ell_ratio(rows, Xk).max()) - 1.0)
-    gscale = float(np.exp(np.mean(np.log(cl))))
+    maxviol = float(rows.ellipsoid_ratio(Xk).max() - 1.0)
     cert = Certificate(status=info.status, primal_objective=info.primal,
                        dual_objective=info.dual, duality_gap=info.duality_gap,
-                       gap=float((gm_up - gm_low) / gm_up), max_violation=maxviol, rounds=rnd,
-                       active_epochs=len(np.unique(rows.epoch[active])),
+                       gap=float((gm_up - gm_low) / gm_up), max_violation=maxviol,
+                       rounds=gen.rounds, active_epochs=len(np.unique(rows.epoch[active])),
                        active_cones=len(active), n_epochs=rows.K,
-                       guaranteed=bool(maxviol <= 1e-9),
-                       timings={"total_s": time.perf_counter() - t0, "solver_s": t_solve})
+                       guaranteed=checks.is_guaranteed(maxviol),
+                       timings={"total_s": time.perf_counter() - t0, "solver_s": gen.round_s},
+                       **_coverage(rows, mapset, req))
+    gscale = float(np.exp(np.mean(np.log(limits))))
     return EllipsoidResult(shape_kappa=Xk, semi_axes=sa[::-1], axes=Uk[:, ::-1],
                            geo_mean_radius=float(np.exp(np.mean(np.log(np.maximum(sa, 1e-300))))),
                            geo_mean_upper=gm_up * gscale, certificate=cert, mapset=mapset,
-                           requirement=req, options={"tol": tol, "violation_history": history,
-                                                     "validity_caps": validity_caps})
+                           requirement=req,
+                           options={"tol": tol, "violation_history": gen.history,
+                                    "validity_caps": validity_caps})
 
 
 # ----------------------------------------------------------------------------------------
