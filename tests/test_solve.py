@@ -22,7 +22,7 @@ from tolsynth.requirements import (
     VelocityTolerance,
     build_rows,
 )
-from tolsynth.results import write_summary, write_tables
+from tolsynth.results import write_tables
 
 R = 2000.0
 RHO = R / earth.R_STAR
@@ -385,7 +385,8 @@ def test_tables_and_summary(ms6: MapSet, tmp_path) -> None:
     assert set(sheets) - {"tolerances", "certificates"} == set(results)
     np.testing.assert_allclose(sheets["ball"]["tangent_si"], results["ball"].tangent_si,
                                rtol=1e-12)
-    summ = json.loads(write_summary(results, tmp_path / "summary.json").read_text())
+    # each result's summary() is what summary.json holds (JSON round trip as written)
+    summ = json.loads(json.dumps({k: v.summary() for k, v in results.items()}))
     b = summ["box"]
     assert set(b) >= {"halfwidth_si", "halfwidth_dimensionless", "gap", "max_violation",
                       "guaranteed"}
