@@ -12,7 +12,6 @@ point. Writes results/bench/solve.json.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import platform
 import resource
@@ -24,31 +23,38 @@ from pathlib import Path
 import cvxpy as cp
 import numpy as np
 
-from tolsynth import earth, solve
+from tolsynth import solve, zonotope
 from tolsynth.errormodel import ErrorModel
-from tolsynth.maps import MapSet
+from tolsynth.flights import generate_set
+from tolsynth.maps import MapSet, compute_maps_many
 from tolsynth.requirements import CircularTolerance, SquareTolerance, build_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def build_mapset(n_flights: int, duration_s: float, seed: int) -> tuple[MapSet, str]:
-    model = ErrorModel.named("standard21")
-    try:
-        flights = importlib.import_module("tolsynth.flights")
-        maps = importlib.import_module("tolsynth.maps")
-        trajs = flights.generate_set(n_flights, seed=seed, duration_s=duration_s)
-        return MapSet.stack(maps.compute_maps_many(trajs, model)), "flights.generate_set + maps"
-    except (ImportError, AttributeError) as exc:  # fall back: clearly labelled random maps
-        print(f"!! flights/maps unavailable ({exc}); using RANDOM maps")
-        rng = np.random.default_rng(seed)
-        n = int(duration_s) + 1
-        t = np.tile(np.arange(n, dtype=float), n_flights)
-        N = rng.normal(size=(len(t), 2, model.m)) * (t[:, None, None] / duration_s) * 3.0
-        F = N * earth.R_STAR * model.scale
-        return (MapSet(t, np.repeat(np.arange(n_flights), n), F, F * 1e-3,
-                       np.concatenate([F, F[:, :1]], 1) * 1e-7, model,
-                       tuple(f"random{i}" for i in range(n_flights))), "RANDOM maps (fallback)")
+    """Maps of ``n_flights`` synthetic flights (model standard21), every epoch."""
+    trajs = generate_set(n_flights, seed=seed, duration_s=duration_s)
+    maps = compute_maps_many(trajs, ErrorModel.named("standard21"))
+    return MapSet.stack(maps), "flights.generate_set + maps"
+
+
+def all_cones(rows, h) -> list:
+    """Exact CVXPY constraints of "box |κ| ≤ h (expression (m,)) inside ||G_k κ|| ≤ 1" on
+    every given row at once (what :func:`tolsynth.solve.box` never builds): for 2-row
+    blocks ||G_k diag(s_kp) h|| ≤ 1 over the m sign patterns (one vectorised SOC), for
+    1-row blocks Σ_j |g_kj| h_j ≤ 1."""
+    cons = []
+    lin = rows.linear
+    if (~lin).any():
+        G = rows.G[~lin]
+        s = zonotope.sign_patterns(G).astype(float)                  # (K, m, m)
+        M = np.unique((G[:, None, :, :] * s[:, :, None, :]).reshape(-1, 2, rows.m), axis=0)
+        cons.append(cp.SOC(np.ones(len(M)), cp.vstack([M[:, 0, :] @ h, M[:, 1, :] @ h]),
+                           axis=0))
+    if lin.any():
+        cons.append(np.abs(rows.G[lin, 0, :]) @ h <= 1.0)
+    return cons
 
 
 def measure(fn, *args, **kw) -> tuple[object, dict]:
@@ -84,12 +90,12 @@ def one_shot_box(mapset: MapSet, req, n_rows: int, budget_s: float,
     t0 = time.perf_counter()
     if objective == "uniform":
         y = cp.Variable(nonneg=True)
-        cons = solve.box_cones(sub, np.ones(rows.m) * t_ref * y)
+        cons = all_cones(sub, np.ones(rows.m) * t_ref * y)
         prob = cp.Problem(cp.Maximize(y), cons)
     else:
         t_all = 1.0 / rows.box_ratio(np.ones(rows.m))[0].max()
         x = cp.Variable(rows.m, nonneg=True)
-        cons = solve.box_cones(sub, t_all * x) + [x <= 10.0]
+        cons = all_cones(sub, t_all * x) + [x <= 10.0]
         prob = cp.Problem(cp.Maximize(cp.geo_mean(x)), cons)
         y = cp.geo_mean(x)
     n_cones = int(sum(c.size for c in cons) // 3)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tolsynth import attitude, earth, flights
+from tolsynth import attitude, earth, flights, ins
+from tolsynth.errormodel import ErrorModel
 from tolsynth.trajectory import is_at_rest, read_trajectory
 
 U_ECEF = np.array([0.0, 0.0, earth.RATE])
@@ -161,11 +162,6 @@ def test_same_flight_at_any_dt_and_ins_reproduces_it():
     np.testing.assert_allclose(sub.lat, coarse.lat, atol=1e-11)
     np.testing.assert_allclose(sub.f_body, coarse.f_body, atol=1e-8)
     np.testing.assert_allclose(sub.omega_body, coarse.omega_body, atol=1e-11)
-    try:
-        from tolsynth import ins
-        from tolsynth.errormodel import ErrorModel
-    except ImportError as exc:  # pragma: no cover
-        pytest.skip(f"tolsynth.ins not importable yet: {exc}")
     model = ErrorModel.named("biases")
     res = ins.fly(fine, model, np.zeros(model.m), alignment="ground")
     assert res.circular_error[0].max() < 1.0          # metres after 10 min of manoeuvres

@@ -7,7 +7,9 @@ import pandas as pd
 import pytest
 
 from tolsynth import attitude, earth, flights
+from tolsynth.errormodel import ErrorModel
 from tolsynth.errors import TrajectoryError
+from tolsynth.maps import compute_maps
 from tolsynth.trajectory import (
     COLUMNS,
     IMU_COLUMNS,
@@ -108,11 +110,6 @@ def test_imu_from_kinematics_matches_exact_imu():
 
 
 def test_maps_from_kinematics_imu_agree():
-    try:
-        from tolsynth.errormodel import ErrorModel
-        from tolsynth.maps import compute_maps
-    except ImportError as exc:  # pragma: no cover
-        pytest.skip(f"tolsynth.maps not importable yet: {exc}")
     model = ErrorModel.named("standard21")
     for seed in (3, 4):
         tr = flights.generate_flight(np.random.default_rng(seed), duration_s=3600.0)

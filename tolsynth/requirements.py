@@ -165,6 +165,26 @@ class Requirement:
         return Rows(G, linear, idx.astype(np.int64), np.zeros(len(idx), np.int64),
                     tol.astype(float), [label], [unit], [self.kind])
 
+def interpolate_tolerance(table: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """R(t) from a table, linear in between and constant beyond its ends (the one R(t)).
+
+    Parameters
+    ----------
+    table : array_like, shape (n, 2)
+        Rows (time_s, value), in any order (sorted by time here).
+    t : float or array_like, shape (k,)
+        Times [s].
+
+    Returns
+    -------
+    ndarray, shape of ``t``
+        Tolerance values in the table's unit (e.g. metres).
+    """
+    tab = np.asarray(table, float)
+    order = np.argsort(tab[:, 0], kind="stable")
+    return np.interp(t, tab[order, 0], tab[order, 1])
+
+
 def _tolerance_values(name: str, value: float | None, fn, t: np.ndarray) -> np.ndarray:
     if fn is None:
         if value is None:
@@ -176,8 +196,7 @@ def _tolerance_values(name: str, value: float | None, fn, t: np.ndarray) -> np.n
         tab = np.asarray(fn, float)
         if tab.ndim != 2 or tab.shape[1] != 2 or len(tab) < 1:
             raise InputError(f"{name}: radius_fn table must be rows (time_s, value)")
-        order = np.argsort(tab[:, 0])
-        vals = np.interp(t, tab[order, 0], tab[order, 1])
+        vals = interpolate_tolerance(tab, t)
     if not np.all(np.isfinite(vals)) or np.any(vals <= 0):
         bad = int(np.flatnonzero(~(np.isfinite(vals) & (vals > 0)))[0])
         raise InputError(f"{name}: tolerance must be finite and > 0 (got {vals[bad]} at "

@@ -768,25 +768,42 @@ def worst_case(mapset: MapSet, req: Reqs, spec: Spec | float, *, kind: str | Non
                grid: int = 32, grid_tol: float = 1e-6, max_grid_rows: int = 50) -> WorstCaseResult:
     """Exact worst error over all epochs/trajectories of a spec.
 
-    ``spec``: a box — dict {name or group: SI value or 'value unit'} (missing parameters = 0)
-    or an (m,) SI array of half-widths; a ball — a float radius (κ-space, dimensionless);
-    a point — dict/array with ``kind='point'``. Box: zonotope vertex formula; ball: r σ₁;
-    point: direct. ``linear`` = (A, b): extra limits A z ≤ b (SI) on a box — no closed form:
-    per epoch the support h(u) = max uᵀG_kκ over the set is computed by LP on a direction
-    grid refined around the best; the outer polygon of the support lines bounds the true
-    maximum from above (reported as ``bound_upper``; grid max ≤ true max ≤ bound_upper).
+    Box: zonotope vertex formula; ball: r σ₁; point: direct. With ``linear`` limits on a
+    box there is no closed form: per epoch the support h(u) = max uᵀG_kκ over the set is
+    computed by LP on a direction grid refined around the best; the outer polygon of the
+    support lines bounds the true maximum from above (grid max ≤ true max ≤ bound_upper).
+
+    Parameters
+    ----------
+    mapset : MapSet
+        Maps of E epochs, m parameters.
+    req : Requirement or sequence of Requirement
+        The tolerances.
+    spec : dict, array_like of shape (m,), or float
+        A box — {parameter or group: SI value or 'value unit'} (missing parameters = 0) or
+        (m,) SI half-widths; a ball — a float radius (κ-space, dimensionless); a point —
+        dict/array of SI values with ``kind='point'``.
+    kind : {'box', 'ball', 'point'}, optional
+        Default: 'ball' for a number, else 'box'.
+    linear : (A (p, m), b (p,)), optional
+        Extra limits A z ≤ b (SI) on a box.
+    grid, grid_tol, max_grid_rows
+        Direction grid of the LP supports, its relative stopping gap, rows examined.
+
+    Returns
+    -------
+    WorstCaseResult
+        ``max_ratio`` (max error/tolerance), ``max_error_m`` [m], ``combination_kappa``
+        (m,), trajectory/time of the maximum, ``curves``; ``certificate.guaranteed`` iff
+        the spec meets the requirement at every epoch covered.
     """
     t0 = time.perf_counter()
-    model = mapset.model
-    D = model.scale
     rows = build_rows(mapset, req)
     if kind is None:
         kind = "ball" if np.isscalar(spec) and not isinstance(spec, str | dict) else "box"
     if kind not in ("box", "ball", "point"):
         raise InputError(f"worst case: unknown spec kind '{kind}' (box, ball, point)")
-    spec_kappa = None
-    radius = None
-    bound_upper = None
+    spec_kappa, radius, bound_upper = None, None, None
     if kind == "ball":
         radius = float(spec)
         if not radius >= 0:
@@ -794,60 +811,72 @@ def worst_case(mapset: MapSet, req: Reqs, spec: Spec | float, *, kind: str | Non
         s1, v1 = rows.sigma()
         ratio = s1 * radius
         k = int(np.argmax(ratio))
-        v = v1[k] if abs(v1[k]).max() == 0 or v1[k][np.argmax(abs(v1[k]))] > 0 else -v1[k]
-        kappa = radius * v
+        kappa = radius * _positive_largest(v1[k])
     elif kind == "point":
-        if isinstance(spec, dict):
-            kappa = np.zeros(model.m)
-            for key, val in spec.items():
-                i = model.index(key)
-                kappa[i] = units.parse_quantity(val, model.params[i].dimension,
-                                                where=f"worst case point '{key}'") * D[i]
-        else:
-            z = np.asarray(spec, float)
-            if z.shape != (model.m,):
-                raise InputError(f"worst case: point must have {model.m} SI values, got "
-                                 f"{z.shape}")
-            kappa = z * D
+        kappa = _point_kappa(mapset.model, spec)
         ratio = rows.point_ratio(kappa)
         k = int(np.argmax(ratio))
     else:
-        hs = _si_map(mapset, spec, "worst case spec")
-        spec_kappa = np.array([hs.get(i, 0.0) * D[i] for i in range(model.m)])
+        spec_kappa = _kappa_vector(mapset, spec, "worst case spec")
         ratio, verts = rows.box_ratio(spec_kappa)
         k = int(np.argmax(ratio))
         kappa = verts[k]
         if linear is not None:
-            ratio_lin, kappa, bound_upper, k = _worst_box_linear(
-                rows, spec_kappa, linear, D, ratio, grid, grid_tol, max_grid_rows)
-            ratio = ratio_lin
-    tr, tsec, ep = _where(rows, mapset, k)
+            ratio, kappa, bound_upper, k = _worst_box_linear(
+                rows, spec_kappa, linear, mapset.model.scale, ratio, grid, grid_tol,
+                max_grid_rows)
+    curves = _position_curves(mapset, rows, k, kappa, kind, spec_kappa, radius)
+    options = {"kind": kind, "linear": linear is not None, "radius": radius,
+               "linear_limits": linear, "grid": grid, "grid_tol": grid_tol,
+               "max_grid_rows": max_grid_rows}
+    return _worst_case_result(rows, mapset, req, ratio, k, kappa, spec_kappa, bound_upper,
+                              curves, options, t0)
+
+
+def _point_kappa(model, spec) -> np.ndarray:
+    """A point {parameter: SI value or 'value unit'} or (m,) SI values → κ (m,)."""
+    D = model.scale
+    if isinstance(spec, dict):
+        kappa = np.zeros(model.m)
+        for key, val in spec.items():
+            i = model.index(key)
+            kappa[i] = units.parse_quantity(val, model.params[i].dimension,
+                                            where=f"worst case point '{key}'") * D[i]
+        return kappa
+    z = np.asarray(spec, float)
+    if z.shape != (model.m,):
+        raise InputError(f"worst case: point must have {model.m} SI values, got {z.shape}")
+    return z * D
+
+
+def _worst_case_result(rows: Rows, mapset: MapSet, req: Reqs, ratio: np.ndarray, k: int,
+                       kappa: np.ndarray, spec_kappa: np.ndarray | None,
+                       bound_upper: float | None, curves: dict, options: dict, t0: float
+                       ) -> WorstCaseResult:
+    """The worst row k of the spec's exact ratios (K,), its errors and certificate (the
+    spec meets the requirement iff its max ratio ≤ 1 + GUARANTEE_TOL and it is exact)."""
+    traj, tsec, ep = _where(rows, mapset, k)
     blk = int(rows.block[k])
     max_ratio = float(ratio[k])
-    max_err = max_ratio * float(rows.tol[k])
     pos = np.flatnonzero(np.array([rows.units[b] == "m" for b in rows.block]))
     max_err_m = float(np.max(ratio[pos] * rows.tol[pos])) if len(pos) else float("nan")
-    curves = _position_curves(mapset, rows, k, kappa, kind, spec_kappa, radius)
-    cert = Certificate(status="exact" if bound_upper is None else "grid bound",
-                       gap=0.0 if bound_upper is None else (bound_upper - max_ratio) / bound_upper,
+    exact = bound_upper is None
+    cert = Certificate(status="exact" if exact else "grid bound",
+                       gap=0.0 if exact else (bound_upper - max_ratio) / bound_upper,
                        max_violation=max_ratio - 1.0, rounds=1, active_epochs=1,
-                       # guaranteed: the spec provably meets the requirement at every epoch
                        n_epochs=rows.K,
-                       guaranteed=bool(bound_upper is None
-                                       and checks.is_guaranteed(max_ratio - 1.0)),
+                       guaranteed=bool(exact and checks.is_guaranteed(max_ratio - 1.0)),
                        timings={"total_s": time.perf_counter() - t0},
                        **_coverage(rows, mapset, req))
-    return WorstCaseResult(spec_kind=kind, max_ratio=max_ratio, max_error=max_err,
+    return WorstCaseResult(spec_kind=options["kind"], max_ratio=max_ratio,
+                           max_error=max_ratio * float(rows.tol[k]),
                            error_unit=rows.units[blk], block=rows.labels[blk],
                            max_error_m=max_err_m, combination_kappa=np.asarray(kappa, float),
-                           trajectory=tr, time_s=tsec, epoch=ep, curves=curves,
+                           trajectory=traj, time_s=tsec, epoch=ep, curves=curves,
                            certificate=cert,
-                           bound_upper=None if bound_upper is None
-                           else bound_upper * float(rows.tol[k]),
+                           bound_upper=None if exact else bound_upper * float(rows.tol[k]),
                            spec_kappa=spec_kappa, mapset=mapset, requirement=req,
-                           options={"kind": kind, "linear": linear is not None,
-                                    "radius": radius, "linear_limits": linear, "grid": grid,
-                                    "grid_tol": grid_tol, "max_grid_rows": max_grid_rows})
+                           options=options)
 
 
 def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_box: np.ndarray,
