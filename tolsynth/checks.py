@@ -89,7 +89,7 @@ def coverage(rows: Rows, stride_s: float | None) -> tuple[int, str]:
     n = int(len(np.unique(rows.epoch)))
     if stride_s:
         return n, (f"{n} epochs on a {stride_s:g} s stride grid up to the horizon "
-                   "(not the epochs between grid points)")
+                   "(tolsynth.certify.certify extends the check to every epoch)")
     return n, f"all {n} epochs of the maps up to the horizon"
 
 

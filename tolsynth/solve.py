@@ -78,7 +78,24 @@ class SolveInfo:
 def solve_clarabel(problem: cp.Problem, what: str = "problem", **opts) -> SolveInfo:
     """Solve with Clarabel via get_problem_data/solve_via_data; raise typed errors on failure.
 
-    Returns Clarabel's primal and dual objectives of the conic (minimisation) form.
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        The (reduced) conic problem; its variables get the solution.
+    what : str
+        Name of the problem in error messages.
+    **opts
+        Clarabel settings overriding the defaults (gaps and feasibility 1e-10, 300 iterations).
+
+    Returns
+    -------
+    SolveInfo
+        Status, Clarabel's primal and dual objectives of the conic (minimisation) form,
+        iterations and solve time [s].
+
+    Raises
+    ------
+    InfeasibleError, UnboundedError, InaccurateError, SolverError
     """
     settings = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
                 "max_iter": 300}
