@@ -898,70 +898,92 @@ def _worst_case_result(rows: Rows, mapset: MapSet, req: Reqs, ratio: np.ndarray,
 
 def _worst_box_linear(rows: Rows, h: np.ndarray, linear, D: np.ndarray, ratio_box: np.ndarray,
                       grid: int, grid_tol: float, max_rows: int):
-    """Worst ratio over {|κ|≤h, A D⁻¹ κ ≤ b}: per-row LP support on a refined direction grid."""
-    A, b = (np.asarray(x, float) for x in linear)
-    A = np.atleast_2d(A)
-    if A.shape[1] != len(D) or A.shape[0] != len(b):
-        raise InputError(f"worst case linear limits: A must be (p, {len(D)}) and b (p,)")
-    # scaled LP: κ = h ∘ x, |x| ≤ 1, rows of the limits normalised (numbers O(1))
-    Ah = (A / D[None, :]) * h[None, :]
-    nrm = np.linalg.norm(Ah, axis=1)
-    nrm = np.where(nrm > 0, nrm, 1.0)
-    x = cp.Variable(len(D))
-    c = cp.Parameter(len(D))
-    prob = cp.Problem(cp.Maximize(c @ x), [cp.abs(x) <= 1.0, (Ah / nrm[:, None]) @ x <= b / nrm])
+    """Worst ratio over {|κ|≤h, A D⁻¹ κ ≤ b}: per-row LP support on a refined direction grid.
+
+    Rows are examined by decreasing box ratio (without the limits, an upper bound) until it
+    cannot beat the best found. Returns (ratio (K,) zero but at the best row, the best κ (m,),
+    the upper bound of the true maximum, the best row).
+    """
+    lp = _LinearLimitLP(linear, D, h)
     order = np.argsort(-ratio_box)
     best, best_k, best_x, best_ub = -1.0, int(order[0]), np.zeros(len(D)), 0.0
     for k in order[:max_rows]:
         if ratio_box[k] <= best:
             break                          # box bound without the limits cannot beat best
-        G = rows.G[k]
-
-        cs = max(float(np.abs(G).sum(axis=0) @ h), 1e-300)
-
-        def support(th: float, G=G, cs=cs) -> tuple[float, np.ndarray]:
-            u = np.array([np.cos(th), np.sin(th)])
-            c.value = (G.T @ u) * h / cs
-            try:
-                prob.solve(solver=cp.CLARABEL)
-            except cp.error.SolverError:
-                raise InaccurateError("worst case: LP support failed") from None
-            if prob.status not in ("optimal", "optimal_inaccurate"):
-                raise InfeasibleError("worst case: the box with the linear limits is empty")
-            kv = np.asarray(x.value, float) * h
-            return float(prob.value) * cs, kv
-
-        ths = list(np.linspace(0, 2 * np.pi, grid, endpoint=False))
-        vals = [support(t) for t in ths]
-        for _ in range(200):
-            th = np.array(ths)
-            hv = np.array([v[0] for v in vals])
-            pts = np.array([G @ v[1] for v in vals])
-            lower = float(np.max(np.linalg.norm(pts, axis=1)))
-            # outer polygon: intersection of consecutive support lines
-            o = np.argsort(th)
-            th, hv = th[o], hv[o]
-            th2, hv2 = np.roll(th, -1), np.roll(hv, -1)
-            dth = np.mod(th2 - th, 2 * np.pi)
-            det = np.sin(dth)
-            px = (hv * np.sin(th2) - hv2 * np.sin(th)) / det
-            py = (hv2 * np.cos(th) - hv * np.cos(th2)) / det
-            vn = np.hypot(px, py)
-            j = int(np.argmax(vn))
-            upper = float(vn[j])
-            if upper - lower <= grid_tol * upper or upper <= best:
-                break
-            new = th[j] + 0.5 * dth[j]
-            ths.append(new)
-            vals.append(support(new))
-        jj = int(np.argmax([np.linalg.norm(G @ v[1]) for v in vals]))
+        lower, upper, point = _row_support_bounds(rows.G[k], lp, grid, grid_tol, best)
         if lower > best:
-            best, best_k, best_x = lower, int(k), vals[jj][1]
+            best, best_k, best_x = lower, int(k), point
         best_ub = max(best_ub, upper)
     best_ub = max(best_ub, best)
     ratio = np.zeros_like(ratio_box)
     ratio[best_k] = best
     return ratio, best_x, best_ub, best_k
+
+
+class _LinearLimitLP:
+    """max cᵀx over |x| ≤ 1, (A D⁻¹ diag(h)) x ≤ b (κ = h ∘ x; limit rows normalised so the
+    numbers are O(1)), one CVXPY problem re-solved for each direction."""
+
+    def __init__(self, linear, D: np.ndarray, h: np.ndarray) -> None:
+        A, b = (np.asarray(x, float) for x in linear)
+        A = np.atleast_2d(A)
+        if A.shape[1] != len(D) or A.shape[0] != len(b):
+            raise InputError(f"worst case linear limits: A must be (p, {len(D)}) and b (p,)")
+        Ah = (A / D[None, :]) * h[None, :]
+        nrm = np.linalg.norm(Ah, axis=1)
+        nrm = np.where(nrm > 0, nrm, 1.0)
+        self.h = h
+        self.x = cp.Variable(len(D))
+        self.c = cp.Parameter(len(D))
+        self.prob = cp.Problem(cp.Maximize(self.c @ self.x),
+                               [cp.abs(self.x) <= 1.0, (Ah / nrm[:, None]) @ self.x <= b / nrm])
+
+    def support(self, G: np.ndarray, theta: float, scale: float) -> tuple[float, np.ndarray]:
+        """Support h(u) = max uᵀ G κ over the set for u = (cos θ, sin θ), and the maximiser κ."""
+        u = np.array([np.cos(theta), np.sin(theta)])
+        self.c.value = (G.T @ u) * self.h / scale
+        try:
+            self.prob.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            raise InaccurateError("worst case: LP support failed") from None
+        if self.prob.status not in ("optimal", "optimal_inaccurate"):
+            raise InfeasibleError("worst case: the box with the linear limits is empty")
+        return float(self.prob.value) * scale, np.asarray(self.x.value, float) * self.h
+
+
+def _outer_polygon(theta: np.ndarray, support: np.ndarray
+                   ) -> tuple[float, float, float]:
+    """Largest vertex norm of the polygon of the support lines at angles ``theta`` (the
+    intersections of consecutive lines): (its norm, its angle, the angular gap after it)."""
+    o = np.argsort(theta)
+    th, hv = theta[o], support[o]
+    th2, hv2 = np.roll(th, -1), np.roll(hv, -1)
+    dth = np.mod(th2 - th, 2 * np.pi)
+    det = np.sin(dth)
+    px = (hv * np.sin(th2) - hv2 * np.sin(th)) / det
+    py = (hv2 * np.cos(th) - hv * np.cos(th2)) / det
+    vn = np.hypot(px, py)
+    j = int(np.argmax(vn))
+    return float(vn[j]), float(th[j]), float(dth[j])
+
+
+def _row_support_bounds(G: np.ndarray, lp: _LinearLimitLP, grid: int, grid_tol: float,
+                        best: float) -> tuple[float, float, np.ndarray]:
+    """(lower, upper) bounds of max ||G κ|| over the set for one row G (2, m) and the best κ:
+    supports on a grid of directions, refined at the outer polygon's largest vertex until
+    the bounds meet (or the row cannot beat ``best``)."""
+    scale = max(float(np.abs(G).sum(axis=0) @ lp.h), 1e-300)
+    thetas = list(np.linspace(0, 2 * np.pi, grid, endpoint=False))
+    vals = [lp.support(G, t, scale) for t in thetas]
+    for _ in range(200):
+        lower = float(np.max(np.linalg.norm(np.array([G @ v[1] for v in vals]), axis=1)))
+        upper, theta, gap = _outer_polygon(np.array(thetas), np.array([v[0] for v in vals]))
+        if upper - lower <= grid_tol * upper or upper <= best:
+            break
+        thetas.append(theta + 0.5 * gap)
+        vals.append(lp.support(G, thetas[-1], scale))
+    jj = int(np.argmax([np.linalg.norm(G @ v[1]) for v in vals]))
+    return lower, upper, vals[jj][1]
 
 
 # ----------------------------------------------------------------------------------------
