@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .requirements import Rows
+from .requirements import Rows, as_requirements
 from .results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
 
 #: Largest relative violation (error/tolerance − 1, exact check) a guaranteed result may
@@ -97,8 +97,6 @@ def grid_stride(mapset, req) -> float | None:
     """The epoch stride [s] a solve on (mapset, req) used: the MapSet's own stride (from
     :meth:`tolsynth.maps.MapSet.stack`) or the requirements' ``stride_s``, whichever is
     coarser; None when every epoch up to the horizon is kept."""
-    from .requirements import as_requirements
-
     strides = [getattr(mapset, "stride_s", None)] + [r.stride_s for r in as_requirements(req)]
     strides = [float(s) for s in strides if s]
     return max(strides) if strides else None
