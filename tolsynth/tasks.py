@@ -133,21 +133,9 @@ def certify_all_epochs(result: Any, resolve: Solver, mapset_all: MapSet, reqs_al
                        ) -> tuple[Any, dict]:
     """Check a result solved on the stride grid against every epoch of every trajectory;
     if any epoch between the grid points violates the tolerance, solve again on all epochs
-    (constraint generation keeps that cheap). Returns the (possibly new) result and a record
-    (``epochs``, ``max_violation``, ``resolved``, ``guaranteed``, ``max_violation_before``).
-    """
-    from . import solve
+    with ``resolve``. The public :func:`tolsynth.certify.certify`; returns the (possibly
+    new) result and a record (``epochs``, ``max_violation``, ``resolved``, ``guaranteed``,
+    ``max_violation_before``); the certificate records the epochs it covers."""
+    from .certify import certify
 
-    viol = all_epoch_violation(result, mapset_all, reqs_all)
-    record = {"epochs": len(mapset_all), "max_violation": viol, "resolved": False}
-    if viol > solve.TOL:
-        result = resolve(mapset_all, reqs_all)
-        record["max_violation_before"] = viol
-        record["max_violation"] = viol = all_epoch_violation(result, mapset_all, reqs_all)
-        record["resolved"] = True
-    cert = result.certificate
-    cert.max_violation = max(cert.max_violation, viol)
-    cert.n_epochs = max(cert.n_epochs, len(mapset_all))
-    cert.guaranteed = bool(cert.guaranteed and viol <= solve.TOL)
-    record["guaranteed"] = cert.guaranteed
-    return result, record
+    return certify(result, mapset_all, reqs_all, resolve)
