@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tolsynth import ins
-from tolsynth.errormodel import ErrorModel
-from tolsynth.flights import generate_member
-from tolsynth.trajectory import read_trajectory
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.trajectory import read_trajectory
+from tolsynth.sim import ins
+from tolsynth.sim.flights import generate_member
 
 ROOT = Path(__file__).resolve().parents[1]
 

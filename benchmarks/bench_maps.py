@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def naive_maps(traj, model) -> np.ndarray:
     """Reference implementation: Euler step with a Python loop over epochs (paper 2.2)."""
-    from tolsynth import earth
-    from tolsynth.maps import initial_state
+    from tolsynth.core import earth
+    from tolsynth.core.maps import initial_state
 
     c_all = traj.c_body_to_model()
     v_all, u_all, w_all = traj.v_model(), traj.earth_rate_model(), traj.omega_model()
@@ -63,9 +63,9 @@ def naive_maps(traj, model) -> np.ndarray:
 
 def child(flights: int, duration: float, dt: float, equations: str, step: str, outputs: str
           ) -> dict:
-    from tolsynth.errormodel import ErrorModel
-    from tolsynth.flights import generate_set
-    from tolsynth.maps import compute_maps_many
+    from tolsynth.core.errormodel import ErrorModel
+    from tolsynth.core.maps import compute_maps_many
+    from tolsynth.sim.flights import generate_set
 
     trajs = generate_set(flights, seed=7, duration_s=duration, dt=dt)
     model = ErrorModel.named("standard21")

@@ -23,11 +23,11 @@ from pathlib import Path
 import cvxpy as cp
 import numpy as np
 
-from tolsynth import solve, zonotope
-from tolsynth.errormodel import ErrorModel
-from tolsynth.flights import generate_set
-from tolsynth.maps import MapSet, compute_maps_many
-from tolsynth.requirements import CircularTolerance, SquareTolerance, build_rows
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import MapSet, compute_maps_many
+from tolsynth.sim.flights import generate_set
+from tolsynth.synth import solve, zonotope
+from tolsynth.synth.requirements import CircularTolerance, SquareTolerance, build_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,8 +19,9 @@ import numpy as np
 import scipy.linalg as sla
 from _results import write_json
 
-from tolsynth import flights, ins, maps
-from tolsynth.errormodel import ErrorModel
+from tolsynth.core import maps
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.sim import flights, ins
 
 FLIGHTS = [(2, 50.0), (1, 20.0), (3, 65.0)]
 REGS = (1e-4, 1e-6, 1e-8)

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tolsynth.errormodel import ErrorModel
-from tolsynth.flights import generate_set
-from tolsynth.maps import compute_maps_many
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import compute_maps_many
+from tolsynth.sim.flights import generate_set
 
 ROOT = Path(__file__).resolve().parents[1]
 

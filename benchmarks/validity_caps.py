@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from _results import write_json
 
-from tolsynth import flights, ins
-from tolsynth.errormodel import ErrorModel, validity_kind
+from tolsynth.core.errormodel import ErrorModel, validity_kind
+from tolsynth.sim import flights, ins
 
 
 def main() -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tolsynth import attitude, earth
-from tolsynth.trajectory import Trajectory
+from tolsynth.core import attitude, earth
+from tolsynth.core.trajectory import Trajectory
 
 
 def static_trajectory(duration_s: float = 3600.0, dt: float = 1.0, lat_deg: float = 45.0,

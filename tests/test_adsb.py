@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolsynth import adsb, earth
-from tolsynth.errormodel import ErrorModel
+from tolsynth.core import earth
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.trajectory import read_trajectory
 from tolsynth.errors import TrajectoryError
-from tolsynth.trajectory import read_trajectory
+from tolsynth.io import adsb
 
 ROOT = Path(__file__).resolve().parents[1]
 VENDORED = sorted((ROOT / "problems" / "data" / "adsb").glob("*.csv"))
@@ -22,7 +23,7 @@ RHO = 2000.0 / earth.A
 
 
 def _ball_radius(traj, model, horizon_s=3600.0, stride_s=10.0) -> float:
-    from tolsynth.maps import compute_maps
+    from tolsynth.core.maps import compute_maps
     mp = compute_maps(traj, model, alignment="none")
     keep = (mp.t > 0) & (mp.t <= horizon_s + 1e-9) & (np.mod(mp.t + 1e-6, stride_s) < 1e-3)
     s1 = np.linalg.svd(mp.N[keep], compute_uv=False)[:, 0]
@@ -84,8 +85,8 @@ def test_vendored_flight(path: Path) -> None:
     # specific force: gravity on average, no absurd accelerations
     fn = np.linalg.norm(traj.f_body, axis=1)
     assert 9.0 < np.median(fn) < 10.6 and fn.max() < 4.0 * 9.81
-    pytest.importorskip("tolsynth.maps")
-    from tolsynth.maps import compute_maps
+    pytest.importorskip("tolsynth.core.maps")
+    from tolsynth.core.maps import compute_maps
     mp = compute_maps(traj, ErrorModel.named("standard21"), alignment="none")
     assert np.all(np.isfinite(mp.F)) and np.abs(mp.F[0]).max() == 0.0
     assert np.abs(mp.F[-1]).max() > 0
@@ -260,8 +261,8 @@ def _adsb_sample(traj, dt: float = 5.0) -> list[dict]:
 
 
 def test_round_trip_synthetic_flight(tmp_path: Path) -> None:
-    flights = pytest.importorskip("tolsynth.flights")
-    pytest.importorskip("tolsynth.maps")
+    flights = pytest.importorskip("tolsynth.sim.flights")
+    pytest.importorskip("tolsynth.core.maps")
     rng = np.random.default_rng(7)
     orig = flights.generate_flight(rng, duration_s=4200.0, lat_deg=50.0, bank_limit_deg=45.0)
     recs = _adsb_sample(orig)

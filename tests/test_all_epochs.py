@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from tolsynth import pipeline
-from tolsynth.flights import generate_set
-from tolsynth.maps import MapSet, compute_maps_many
-from tolsynth.problem import Problem
-from tolsynth.requirements import CircularTolerance, build_rows
+from tolsynth.app import pipeline
+from tolsynth.app.problem import Problem
+from tolsynth.core.maps import MapSet, compute_maps_many
+from tolsynth.sim.flights import generate_set
+from tolsynth.synth.requirements import CircularTolerance, build_rows
 
 COARSE = {
     "title": "coarse stride",

@@ -9,9 +9,10 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from tolsynth import ErrorModel, MapSet, compute_maps_many, solve  # noqa: E402
-from tolsynth.flights import generate_set  # noqa: E402
-from tolsynth.requirements import CircularTolerance  # noqa: E402
+from tolsynth import ErrorModel, MapSet, compute_maps_many
+from tolsynth.sim.flights import generate_set
+from tolsynth.synth import solve
+from tolsynth.synth.requirements import CircularTolerance
 
 
 def test_ten_line_script(tmp_path) -> None:

@@ -71,16 +71,52 @@ def test_no_import_cycles() -> None:
 
 def test_reference_ins_does_not_import_the_linear_model() -> None:
     graph = import_graph()
-    seen, todo = set(), ["tolsynth.ins"]
+    seen, todo = set(), ["tolsynth.sim.ins"]
     while todo:
         n = todo.pop()
         for m in graph.get(n, ()):
             if m not in seen:
                 seen.add(m)
                 todo.append(m)
-    assert "tolsynth.maps" not in seen and "tolsynth.linearity" not in seen
+    assert "tolsynth.core.maps" not in seen and "tolsynth.synth.linearity" not in seen
 
 
 def test_graph_sees_lazy_imports() -> None:
     """The checker itself: a function-level import counts (pipeline imports solve lazily)."""
-    assert "tolsynth.solve" in import_graph()["tolsynth.pipeline"]
+    assert "tolsynth.synth.solve" in import_graph()["tolsynth.app.pipeline"]
+
+
+#: Layers, lowest first: a module imports only from its own layer or below.
+LAYER_ORDER = ("base", "core", "io", "sim", "synth", "viz", "app")
+#: The one sanctioned upward edge: results' ``.plot()`` dispatches lazily to the plotting
+#: module (python-control style: computation and plotting apart, results carry ``.plot()``).
+UPWARD_ALLOWED = {("tolsynth.synth.results", "tolsynth.viz.plots"),
+                  ("tolsynth.synth.results", "tolsynth.viz")}
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 else "base"
+
+
+def test_layers_import_only_downwards() -> None:
+    bad = []
+    for mod, deps in import_graph().items():
+        if mod in ("tolsynth", "tolsynth.__main__"):
+            continue                      # the package re-exports its public API
+        for dep in deps:
+            if dep == "tolsynth" or (mod, dep) in UPWARD_ALLOWED:
+                continue
+            if LAYER_ORDER.index(_layer(dep)) > LAYER_ORDER.index(_layer(mod)):
+                bad.append(f"{mod} → {dep}")
+    assert not bad, "upward imports: " + "; ".join(sorted(bad))
+
+
+def test_old_module_names_still_import() -> None:
+    """`tolsynth.maps` and the other names of the flat layout are the moved modules."""
+    import importlib
+
+    import tolsynth
+
+    for old, new in tolsynth._MOVED.items():
+        assert importlib.import_module(f"tolsynth.{old}") is importlib.import_module(new)

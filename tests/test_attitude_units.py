@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tolsynth import attitude, units
+from tolsynth.core import attitude, units
 
 angles = st.tuples(st.floats(0.0, 2 * math.pi - 1e-9),
                    st.floats(-math.pi / 2 + 1e-3, math.pi / 2 - 1e-3),

@@ -9,12 +9,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tolsynth import checks, solve
-from tolsynth.certify import GUARANTEE_TOL, certify
-from tolsynth.errormodel import ErrorModel
-from tolsynth.flights import generate_set
-from tolsynth.maps import MapSet, compute_maps_many, select_epochs
-from tolsynth.requirements import CircularTolerance, build_rows
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import MapSet, compute_maps_many, select_epochs
+from tolsynth.sim.flights import generate_set
+from tolsynth.synth import checks, solve
+from tolsynth.synth.certify import GUARANTEE_TOL, certify
+from tolsynth.synth.requirements import CircularTolerance, build_rows
 
 HORIZON, RADIUS, STRIDE = 900.0, 500.0, 400.0
 

@@ -13,7 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolsynth import cli, earth
+from tolsynth.app import cli
+from tolsynth.core import earth
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -140,9 +141,9 @@ def test_solve_contract(solved: tuple[Path, dict]) -> None:
     assert list(s["ball"]["worst_point_si"]) == list(s["problem"]["model"])
     assert s["box"]["max_violation"] <= 1e-6 and s["box"]["guaranteed"]
     # ball radius against an independent SVD of the maps: r = rho*/max sigma1(N_i)
-    from tolsynth import maps as mp
-    from tolsynth.errormodel import ErrorModel
-    from tolsynth.flights import generate_set
+    from tolsynth.core import maps as mp
+    from tolsynth.core.errormodel import ErrorModel
+    from tolsynth.sim.flights import generate_set
 
     model = ErrorModel.named("standard21")
     ms = mp.MapSet.stack(mp.compute_maps_many(generate_set(2, 1, duration_s=600.0), model),
@@ -155,7 +156,7 @@ def test_solve_contract(solved: tuple[Path, dict]) -> None:
     err = np.linalg.norm(np.einsum("nim,m->ni", ms.F, z), axis=1)
     assert err.max() == pytest.approx(300.0, rel=1e-6)
     # the box: its worst vertex error (exact, all epochs) is <= R
-    from tolsynth import zonotope
+    from tolsynth.synth import zonotope
 
     h = np.array(list(s["box"]["halfwidth_si"].values()))
     worst = zonotope.max_norm_box(ms.F, h, with_vertex=False)

@@ -10,11 +10,11 @@ import copy
 import numpy as np
 import pytest
 
-from tolsynth import pipeline
-from tolsynth.flights import generate_set
-from tolsynth.maps import MapSet, compute_maps_many
-from tolsynth.problem import DEMO, NAVGRADE_SPEC, Problem
-from tolsynth.requirements import CircularTolerance, build_rows
+from tolsynth.app import pipeline
+from tolsynth.app.problem import DEMO, NAVGRADE_SPEC, Problem
+from tolsynth.core.maps import MapSet, compute_maps_many
+from tolsynth.sim.flights import generate_set
+from tolsynth.synth.requirements import CircularTolerance, build_rows
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +37,8 @@ def rows(demo):
 
 def _spec_kappa(prob: Problem) -> np.ndarray:
     """The navigation-grade spec (κ, dimensionless), built from NAVGRADE_SPEC by groups."""
-    from tolsynth import units
-    from tolsynth.errormodel import GROUPS
+    from tolsynth.core import units
+    from tolsynth.core.errormodel import GROUPS
 
     model = prob.error_model()
     z = np.zeros(model.m)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tolsynth import attitude, earth, flights, ins
-from tolsynth.errormodel import ErrorModel
-from tolsynth.trajectory import is_at_rest, read_trajectory
+from tolsynth.core import attitude, earth
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.trajectory import is_at_rest, read_trajectory
+from tolsynth.sim import flights, ins
 
 U_ECEF = np.array([0.0, 0.0, earth.RATE])
 

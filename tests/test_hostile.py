@@ -22,10 +22,11 @@ import pandas as pd
 import pytest
 
 from tests.test_adsb import _records
-from tolsynth import cli, earth
-from tolsynth.flights import generate_set
+from tolsynth.app import cli
+from tolsynth.core import earth
+from tolsynth.core.trajectory import read_trajectory, trajectory_from_frame, write_trajectory
 from tolsynth.outputs import MANIFEST
-from tolsynth.trajectory import read_trajectory, trajectory_from_frame, write_trajectory
+from tolsynth.sim.flights import generate_set
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -328,8 +329,8 @@ def test_trajectory_nonsense_refused(frame: pd.DataFrame) -> None:
 
 
 def test_adsb_nonsense(tmp_path: Path) -> None:
-    from tolsynth import adsb
     from tolsynth.errors import TrajectoryError
+    from tolsynth.io import adsb
 
     recs = _records()
     # Infinity longitudes: dropped, the others unaffected
@@ -361,7 +362,7 @@ def test_adsb_nonsense(tmp_path: Path) -> None:
 
 
 def test_literal_file_name_before_glob(proj: Path, flight_csv: bytes) -> None:
-    from tolsynth.problem import load_problem
+    from tolsynth.app.problem import load_problem
 
     other = generate_set(1, 9, duration_s=300.0)[0]
     write_trajectory(other, proj / "f" / "flight1.csv")

@@ -31,12 +31,12 @@ from hypothesis import strategies as st
 
 from tests.test_adsb import _records
 from tests.test_hostile import problem_text, run
-from tolsynth import adsb
-from tolsynth import trajectory as trj
+from tolsynth.app.problem import load_problem
+from tolsynth.core import trajectory as trj
 from tolsynth.errors import TolsynthError
-from tolsynth.flights import generate_set
+from tolsynth.io import adsb
 from tolsynth.outputs import MANIFEST
-from tolsynth.problem import load_problem
+from tolsynth.sim.flights import generate_set
 
 COMMON = dict(deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -108,7 +108,7 @@ def problem_texts(draw: st.DrawFn, template: str) -> str:
 
 # ============================================================================ problems
 def _problem_mutations_load_or_refuse(base: Path, data: st.DataObject) -> None:
-    from tolsynth.pipeline import check_epochs, load_flights
+    from tolsynth.app.pipeline import check_epochs, load_flights
 
     template = (base / "p.toml").read_text()
     text = data.draw(problem_texts(template))

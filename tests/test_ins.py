@@ -16,10 +16,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from tolsynth import attitude, earth, increments, ins
-from tolsynth.errormodel import ErrorModel
+from tolsynth.core import attitude, earth, increments
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.trajectory import Trajectory, read_trajectory
 from tolsynth.errors import AlignmentError, InputError
-from tolsynth.trajectory import Trajectory, read_trajectory
+from tolsynth.sim import ins
 
 DEG = np.pi / 180.0
 DEG_H = DEG / 3600.0
@@ -162,8 +163,8 @@ def manoeuvring_trajectory(lat_deg: float = 50.0, heading_deg: float = 20.0,
 def flight(seed: int, lat_deg: float, dt: float = 1.0) -> Trajectory:
     """A manoeuvring 1-h flight: tolsynth.flights.generate_flight when available (seeded,
     exact IMU, same flight at any dt <= 1), else the local generator above."""
-    if importlib.util.find_spec("tolsynth.flights") is not None:
-        flights = importlib.import_module("tolsynth.flights")
+    if importlib.util.find_spec("tolsynth.sim.flights") is not None:
+        flights = importlib.import_module("tolsynth.sim.flights")
         if hasattr(flights, "generate_flight"):
             return flights.generate_flight(np.random.default_rng(seed), 3600.0, dt,
                                            lat_deg=lat_deg, name=f"seed{seed}")
@@ -211,7 +212,7 @@ def test_error_free_increments_exact_on_coarse_samples():
     ≤ 4e-8 m on ADS-B flights, attitude ≤ 1e-14 rad). Bound 1 mm: round-off of ~1e-16 per
     step in C and V cannot reach it in 3600 steps; any quadrature error in the true
     increments would (the cubic RK4 on the same samples drifts ~10 km)."""
-    flights = importlib.import_module("tolsynth.flights")
+    flights = importlib.import_module("tolsynth.sim.flights")
     tr = flights.generate_member(1, 0, 3600.0, 1.0)
     r = ins.fly(tr, MODEL, np.zeros(MODEL.m), "ground")
     assert r.options["interp"] == "increments"
@@ -236,7 +237,7 @@ def test_fd_maps_increments_on_1s_match_fine_ins():
     second-order quadrature of the sensor-error terms over the 1-s roll-ins (O(Δt² ω̇²)
     relative locally); bound 1e-3 (7× measured, 20× below FTF_BOUND, so the linear-map
     comparisons keep their margin, and the 1-s cubic INS fails it)."""
-    flights = importlib.import_module("tolsynth.flights")
+    flights = importlib.import_module("tolsynth.sim.flights")
     tr1 = flights.generate_member(2, 0, 1200.0, 1.0)
     tr10 = flights.generate_member(2, 0, 1200.0, 0.1)
     ref = ins.fd_maps(tr10, MODEL, "ground", interp="cubic")
@@ -529,7 +530,7 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
              ) -> dict[str, tuple[float, float, float, float]]:
     """FD maps (on ``fd_traj`` sampled ``stride`` times finer, default ``tr``) vs the lead's
     linear maps on ``tr`` (corrected and printed), epochs t > 300 s."""
-    maps = importlib.import_module("tolsynth.maps")
+    maps = importlib.import_module("tolsynth.core.maps")
     fd = ins.fd_maps(tr if fd_traj is None else fd_traj, MODEL, "ground")
     n_fd, t_fd = fd.N[::stride], fd.t[::stride]
     out = {}
@@ -551,8 +552,8 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
 
 
 needs_maps = pytest.mark.skipif(
-    importlib.util.find_spec("tolsynth.maps") is None
-    or not hasattr(importlib.import_module("tolsynth.maps"), "compute_maps"),
+    importlib.util.find_spec("tolsynth.core.maps") is None
+    or not hasattr(importlib.import_module("tolsynth.core.maps"), "compute_maps"),
     reason="tolsynth.maps.compute_maps not available yet")
 
 
@@ -612,8 +613,8 @@ def test_extension_models_match_nonlinear_ins(model_name):
     """The model extensions (g-sensitive gyro drift; initial attitude errors as parameters)
     agree with the INS like the standard model. Measured on this 30-min flight: FᵀF max
     1.4 %, σ₁ max 0.2–0.4 %, the extension columns within 0.07–0.4 %."""
-    flights = importlib.import_module("tolsynth.flights")
-    maps = importlib.import_module("tolsynth.maps")
+    flights = importlib.import_module("tolsynth.sim.flights")
+    maps = importlib.import_module("tolsynth.core.maps")
     model = ErrorModel.named(model_name)
     coarse = flights.generate_member(3, 0, 1800.0, 1.0)
     fine = flights.generate_member(3, 0, 1800.0, 0.1)

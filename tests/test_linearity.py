@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from tolsynth import flights, ins, linearity, maps, solve
-from tolsynth.errormodel import ErrorModel
-from tolsynth.requirements import CircularTolerance
-from tolsynth.trajectory import Trajectory, trajectory_from_frame
+from tolsynth.core import maps
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.trajectory import Trajectory, trajectory_from_frame
+from tolsynth.sim import flights, ins
+from tolsynth.synth import linearity, solve
+from tolsynth.synth.requirements import CircularTolerance
 
 MODEL = ErrorModel.named("standard21")
 BOUND = (0.98, 1.02)
@@ -174,8 +176,8 @@ def test_solve_flies_every_result_and_reports_it(tmp_path):
     symmetric, its diagonal within the validity limits)."""
     import json
 
-    from tolsynth import pipeline
-    from tolsynth.problem import Problem
+    from tolsynth.app import pipeline
+    from tolsynth.app.problem import Problem
 
     spec = {"nu0": "0.05 deg/h", "df0": "100 ug"}
     prob = Problem.from_dict({

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tests.conftest import static_trajectory
-from tolsynth import earth
-from tolsynth.errormodel import ErrorModel
+from tolsynth.core import earth
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import MapSet, compute_maps, compute_maps_many
 from tolsynth.errors import AlignmentError, InputError
-from tolsynth.maps import MapSet, compute_maps, compute_maps_many
 
 
 def _body(traj, v_enu):
@@ -118,7 +118,7 @@ def test_bad_options(static45):
 def test_initial_attitude_parameters_superpose(static45):
     """Linearity: maps with ground alignment = maps without alignment + the response to the
     initial attitude errors (α₁, α₂, β₃)(0) = B z that alignment produces (paper 2.4)."""
-    from tolsynth.maps import initial_state
+    from tolsynth.core.maps import initial_state
     names = list(ErrorModel.named("biases").names) + ["alpha0_1", "alpha0_2", "beta0_3"]
     model = ErrorModel(names)
     ground = compute_maps(static45, model, alignment="ground")

@@ -7,9 +7,9 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tolsynth import objectives, solve
 from tolsynth.errors import InputError
-from tolsynth.requirements import CircularTolerance
+from tolsynth.synth import objectives, solve
+from tolsynth.synth.requirements import CircularTolerance
 
 from .test_solve import FIVE, RHO, R, brute_box_ratio, make_mapset
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tolsynth import units
+from tolsynth.app.problem import DEMO, Problem, default_problem, load_problem
+from tolsynth.core import units
 from tolsynth.errors import ProblemError
-from tolsynth.problem import DEMO, Problem, default_problem, load_problem
 
 REPO = Path(__file__).resolve().parents[1]
 

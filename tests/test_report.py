@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tolsynth import pipeline, plots, report
-from tolsynth.problem import Problem
+from tolsynth.app import pipeline
+from tolsynth.app.problem import Problem
+from tolsynth.viz import plots, report
 
 GYRO = {
     "title": "tiny gyro-drift problem",
@@ -60,7 +61,7 @@ def test_files_exist_and_report_references_pngs(run_out) -> None:
 def test_worst_case_brute_force(run_out) -> None:
     """3 parameters: 2^3 vertices of the spec box, max over all epochs of ||F_i z||."""
     _, s, prob = run_out
-    from tolsynth import maps as mp
+    from tolsynth.core import maps as mp
 
     trajs = pipeline.load_flights(prob)
     maps = mp.compute_maps_many(trajs, prob.error_model())
@@ -149,7 +150,7 @@ def test_radius_table_and_extra_tolerances(tmp_path: Path) -> None:
     s = pipeline.run(tab, tmp_path / "b", quiet=True)
     # independent: radius = 1 / max_i sigma1(F_i D^-1) / R(t_i) over EVERY epoch (the
     # guarantee covers the epochs between the 30-s grid points too)
-    from tolsynth import maps as mp
+    from tolsynth.core import maps as mp
 
     ms = mp.MapSet.stack(mp.compute_maps_many(pipeline.load_flights(tab), tab.error_model()),
                          600.0)

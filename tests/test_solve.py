@@ -11,18 +11,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolsynth import earth, solve
-from tolsynth.errormodel import ErrorModel
+from tolsynth.core import earth
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import MapSet
 from tolsynth.errors import InfeasibleError, InputError, UnboundedError
-from tolsynth.maps import MapSet
-from tolsynth.requirements import (
+from tolsynth.synth import solve
+from tolsynth.synth.requirements import (
     AttitudeTolerance,
     CircularTolerance,
     SquareTolerance,
     VelocityTolerance,
     build_rows,
 )
-from tolsynth.results import write_tables
+from tolsynth.synth.results import write_tables
 
 R = 2000.0
 RHO = R / earth.R_STAR
@@ -393,10 +394,11 @@ def test_tables_and_summary(ms6: MapSet, tmp_path) -> None:
     assert b["guaranteed"] is True and b["max_violation"] <= 1e-6
 
 
-@pytest.mark.skipif(importlib.util.find_spec("tolsynth.flights") is None,
+@pytest.mark.skipif(importlib.util.find_spec("tolsynth.sim.flights") is None,
                     reason="flights not available")
 def test_real_maps_box_certified() -> None:
-    from tolsynth import flights, maps
+    from tolsynth.core import maps
+    from tolsynth.sim import flights
 
     model = ErrorModel.named("standard21")
     trajs = flights.generate_set(2, seed=3, duration_s=1200.0)

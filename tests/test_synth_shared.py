@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tolsynth import errormodel, ins, maps
-from tolsynth.requirements import CircularTolerance, build_rows, interpolate_tolerance
+from tolsynth.core import errormodel, maps
+from tolsynth.sim import ins
+from tolsynth.synth.requirements import CircularTolerance, build_rows, interpolate_tolerance
 
 from .test_solve import SIX, make_mapset
 

@@ -6,11 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolsynth import attitude, earth, flights
-from tolsynth.errormodel import ErrorModel
-from tolsynth.errors import TrajectoryError
-from tolsynth.maps import compute_maps
-from tolsynth.trajectory import (
+from tolsynth.core import attitude, earth
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import compute_maps
+from tolsynth.core.trajectory import (
     COLUMNS,
     IMU_COLUMNS,
     Trajectory,
@@ -20,6 +19,8 @@ from tolsynth.trajectory import (
     read_trajectory,
     write_trajectory,
 )
+from tolsynth.errors import TrajectoryError
+from tolsynth.sim import flights
 
 ARRAYS = ("time", "lat", "lon", "alt", "v_enu", "heading", "pitch", "roll", "f_body",
           "omega_body")

@@ -8,9 +8,9 @@ import copy
 
 import pytest
 
-from tolsynth import pipeline
-from tolsynth.problem import Problem
-from tolsynth.verdicts import verdicts
+from tolsynth.app import pipeline
+from tolsynth.app.problem import Problem
+from tolsynth.synth.verdicts import verdicts
 
 BASE = {
     "title": "verdicts",

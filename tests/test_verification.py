@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from tolsynth import ins, solve
-from tolsynth.errormodel import ErrorModel
-from tolsynth.flights import generate_flight
-from tolsynth.maps import MapSet, compute_maps
-from tolsynth.requirements import CircularTolerance, build_rows
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import MapSet, compute_maps
+from tolsynth.sim import ins
+from tolsynth.sim.flights import generate_flight
+from tolsynth.synth import solve
+from tolsynth.synth.requirements import CircularTolerance, build_rows
 
 #: The linear maps agree with finite differences of the INS to ≤ 2 % in FᵀF and ≤ 1 % in
 #: σ₁ (tests/test_ins.py); an error magnitude ||F z|| is then right to about 1 %. Allow 2 %.

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tolsynth import zonotope
+from tolsynth.synth import zonotope
 
 
 def _brute_all(N: np.ndarray, h: np.ndarray) -> np.ndarray:

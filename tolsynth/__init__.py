@@ -96,10 +96,65 @@ Modules
 
 __version__ = "0.1.0"
 
-from .errormodel import ErrorModel  # noqa: E402
-from .errors import TolsynthError  # noqa: E402
-from .maps import Maps, MapSet, compute_maps, compute_maps_many  # noqa: E402
-from .trajectory import Trajectory  # noqa: E402
+import importlib as _importlib
+import importlib.abc as _abc
+import importlib.util as _util
+import sys as _sys
+
+#: Where the modules of the flat 0.1 layout live now: ``tolsynth.maps`` and the like keep
+#: working (the same module object) without being imported until used.
+_MOVED = {
+    "adsb": "tolsynth.io.adsb",
+    "attitude": "tolsynth.core.attitude",
+    "certify": "tolsynth.synth.certify",
+    "cli": "tolsynth.app.cli",
+    "commands": "tolsynth.app.commands",
+    "earth": "tolsynth.core.earth",
+    "errormodel": "tolsynth.core.errormodel",
+    "flights": "tolsynth.sim.flights",
+    "geometry": "tolsynth.synth.geometry",
+    "increments": "tolsynth.core.increments",
+    "inputs": "tolsynth.app.inputs",
+    "ins": "tolsynth.sim.ins",
+    "linearity": "tolsynth.synth.linearity",
+    "maps": "tolsynth.core.maps",
+    "objectives": "tolsynth.synth.objectives",
+    "pipeline": "tolsynth.app.pipeline",
+    "plots": "tolsynth.viz.plots",
+    "problem": "tolsynth.app.problem",
+    "report": "tolsynth.viz.report",
+    "requirements": "tolsynth.synth.requirements",
+    "results": "tolsynth.synth.results",
+    "solve": "tolsynth.synth.solve",
+    "tasks": "tolsynth.app.tasks",
+    "trajectory": "tolsynth.core.trajectory",
+    "units": "tolsynth.core.units",
+    "verdicts": "tolsynth.synth.verdicts",
+    "zonotope": "tolsynth.synth.zonotope",
+}
+
+
+class _MovedModules(_abc.MetaPathFinder, _abc.Loader):
+    """Alias ``tolsynth.<old name>`` → its module in the layered layout, lazily."""
+
+    def find_spec(self, fullname, path=None, target=None):  # noqa: ANN001, ANN201
+        if fullname.startswith("tolsynth.") and fullname[9:] in _MOVED:
+            return _util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):  # noqa: ANN001, ANN201
+        return _importlib.import_module(_MOVED[spec.name[9:]])
+
+    def exec_module(self, module):  # noqa: ANN001, ANN201
+        _sys.modules[module.__name__] = module
+
+
+_sys.meta_path.append(_MovedModules())
+
+from tolsynth.core.errormodel import ErrorModel  # noqa: E402
+from tolsynth.core.maps import Maps, MapSet, compute_maps, compute_maps_many  # noqa: E402
+from tolsynth.core.trajectory import Trajectory  # noqa: E402
+from tolsynth.errors import TolsynthError  # noqa: E402
 
 __all__ = ["ErrorModel", "MapSet", "Maps", "Trajectory", "TolsynthError", "compute_maps",
            "compute_maps_many", "__version__"]

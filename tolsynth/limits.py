@@ -13,7 +13,7 @@ a one-line :class:`~tolsynth.errors.SizeError` that gives the estimate and the l
 
 from __future__ import annotations
 
-from .errors import SizeError
+from tolsynth.errors import SizeError
 
 __all__ = ["MAX_TOTAL_EPOCHS", "MAX_FLIGHT_EPOCHS", "MIN_SAMPLES", "MIN_DT_S",
            "BYTES_PER_EPOCH", "check_synthetic_size"]

@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import OutputError
+from tolsynth.errors import OutputError
 
 __all__ = ["MANIFEST", "OutputDir", "check_target", "write_file", "is_inside",
            "read_manifest", "NAME_MAX"]

@@ -24,12 +24,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import zonotope
-from .errors import InputError
-from .maps import select_epochs
+from tolsynth.core.maps import select_epochs
+from tolsynth.errors import InputError
+from tolsynth.synth import zonotope
 
 if TYPE_CHECKING:
-    from .maps import MapSet
+    from tolsynth.core.maps import MapSet
 
 
 RadiusFn = Callable[[np.ndarray], np.ndarray]

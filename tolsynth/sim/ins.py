@@ -101,13 +101,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import attitude, earth
-from .errormodel import ALIGNMENTS, ErrorModel, dimensionless
-from .errors import InputError
-from .increments import frame_increment as _frame_increment
-from .increments import nav_rates as _nav_rates
-from .increments import true_increments as _true_increments
-from .trajectory import Trajectory, require_rest
+from tolsynth.core import attitude, earth
+from tolsynth.core.errormodel import ALIGNMENTS, ErrorModel, dimensionless
+from tolsynth.core.increments import frame_increment as _frame_increment
+from tolsynth.core.increments import nav_rates as _nav_rates
+from tolsynth.core.increments import true_increments as _true_increments
+from tolsynth.core.trajectory import Trajectory, require_rest
+from tolsynth.errors import InputError
 
 #: Default finite-difference step in the paper's dimensionless units κ = D z (eq. 3.1).
 #: The inscribed ball of the paper has radius 1.1e-5 for a 2 km tolerance, i.e. the

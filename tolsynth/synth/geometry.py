@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from .maps import Maps
-    from .requirements import Rows
+    from tolsynth.core.maps import Maps
+    from tolsynth.synth.requirements import Rows
 
 __all__ = ["sample_guaranteed_set", "ellipsoid_ratio", "linear_curve", "contributions"]
 
@@ -51,7 +51,7 @@ def sample_guaranteed_set(rows_G: np.ndarray, m: int, count: int, rng: np.random
 def ellipsoid_ratio(rows: Rows, X: np.ndarray) -> np.ndarray:
     """λ_max(G_k X G_kᵀ) per row, shape (K,): the squared error/tolerance of the ellipsoid
     {B u : ||u|| ≤ 1}, X = B Bᵀ (m, m), on row k (the solvers' own exact check)."""
-    from .solve import _ell_ratio
+    from tolsynth.synth.solve import _ell_ratio
 
     return _ell_ratio(rows, np.asarray(X, float))
 

@@ -35,11 +35,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import earth, units
-from .commands import generate, parse_point, verify, write_maps
-from .errormodel import ErrorModel
-from .geometry import contributions, linear_curve, sample_guaranteed_set
-from .inputs import (
+from tolsynth.app.commands import generate, parse_point, verify, write_maps
+from tolsynth.app.inputs import (
     build_requirements,
     check_epochs,
     fly_combination,
@@ -47,13 +44,16 @@ from .inputs import (
     progress_bar,
     si_vector,
 )
-from .problem import Problem
-from .tasks import Task, all_epoch_violation, certify_all_epochs, plan_tasks
-from .verdicts import verdicts
+from tolsynth.app.problem import Problem
+from tolsynth.app.tasks import Task, all_epoch_violation, certify_all_epochs, plan_tasks
+from tolsynth.core import earth, units
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.synth.geometry import contributions, linear_curve, sample_guaranteed_set
+from tolsynth.synth.verdicts import verdicts
 
 if TYPE_CHECKING:
-    from .maps import MapSet
-    from .requirements import Reqs
+    from tolsynth.core.maps import MapSet
+    from tolsynth.synth.requirements import Reqs
 
 
 __all__ = ["run", "load_flights", "build_requirements", "format_summary", "write_maps",
@@ -140,8 +140,8 @@ def run(problem: Problem, out_dir: str | Path, quiet: bool = False, *, plots: bo
     failure (exit 3) removes the earlier result tolsynth wrote there, so nothing looks like
     the current success; an input error leaves the directory untouched.
     """
-    from .errors import SolverError
-    from .outputs import OutputDir
+    from tolsynth.errors import SolverError
+    from tolsynth.outputs import OutputDir
 
     target = OutputDir(out_dir, command="solve", inputs=problem_inputs(problem),
                        expected=SOLVE_OUTPUTS, marker="summary.json")
@@ -231,7 +231,7 @@ def _prepare_output(problem: Problem, out_dir: str | Path, quiet: bool, plots: b
 
 def _load(ctx: _Context) -> _Data:
     """Stage 2: flights (checked against horizon and stride), maps, map sets, requirements."""
-    from . import maps as mp
+    from tolsynth.core import maps as mp
 
     problem, ms = ctx.problem, ctx.problem.model
     with ctx.clock.step("flights"):
@@ -301,7 +301,7 @@ def _check_linearisation(ctx: _Context, data: _Data, results: dict[str, Any]
     """Extreme points of every result (:func:`tolsynth.linearity.extreme_points`), flown in
     one INS batch per flight when ``verify``; :func:`tolsynth.linearity.check` records the
     verdict in each certificate. {task name: summary ``verify`` of that result}."""
-    from . import linearity
+    from tolsynth.synth import linearity
 
     ms, horizon = ctx.problem.model, ctx.problem.tolerance.horizon_s
     extreme: dict[str, dict] = {}
@@ -418,7 +418,7 @@ def _summarise(ctx: _Context, data: _Data, results: dict[str, Any],
 def _write(ctx: _Context, data: _Data, results: dict[str, Any], curves: list[dict],
            summary: dict[str, Any]) -> dict:
     """Stage 8: tolerances.csv/.xlsx, plots, problem.toml, summary.json, report.html."""
-    from . import results as rs
+    from tolsynth.synth import results as rs
 
     out, clock = ctx.out, ctx.clock
     with clock.step("tables"):
@@ -438,7 +438,7 @@ def _write(ctx: _Context, data: _Data, results: dict[str, Any], curves: list[dic
     summary = _jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if ctx.report:
-        from . import report as rp
+        from tolsynth.viz import report as rp
 
         t0 = time.perf_counter()
         tables = {n: r.to_pandas() for n, r in results.items()}
@@ -474,7 +474,7 @@ class _PlotInputs:
 def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet, reqs: Reqs,
                 results: dict, curves: list[dict], out: Path) -> dict[str, str]:
     """The PNG figures of a solve; returns {figure name: file name}."""
-    from .requirements import build_rows
+    from tolsynth.synth.requirements import build_rows
 
     # display value per κ unit: z_disp = κ / D · (SI → display)
     fac = np.array([units.from_si(1.0 / p.scale, p.display_unit, p.dimension)
@@ -490,7 +490,7 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet,
 
 
 def _plot_error_vs_time(pi: _PlotInputs, curves: list[dict]) -> dict[str, str]:
-    from . import plots
+    from tolsynth.viz import plots
 
     tol = pi.problem.tolerance
     if not curves:
@@ -508,7 +508,7 @@ def _plot_error_vs_time(pi: _PlotInputs, curves: list[dict]) -> dict[str, str]:
 
 
 def _plot_cylinders(pi: _PlotInputs) -> dict[str, str]:
-    from . import plots
+    from tolsynth.viz import plots
 
     tol, mapset = pi.problem.tolerance, pi.mapset
     if pi.model.m != 3 or tol.kind != "circular":
@@ -523,7 +523,8 @@ def _plot_cylinders(pi: _PlotInputs) -> dict[str, str]:
 
 def _plot_projection(pi: _PlotInputs) -> dict[str, str]:
     """Monte-Carlo projection of Z with the box(es) and the ball (paper Fig. 2)."""
-    from . import plots, solve
+    from tolsynth.synth import solve
+    from tolsynth.viz import plots
 
     m = pi.model.m
     rng = np.random.default_rng(12345)
@@ -539,7 +540,7 @@ def _plot_projection(pi: _PlotInputs) -> dict[str, str]:
 
 
 def _plot_radii(pi: _PlotInputs) -> dict[str, str]:
-    from . import plots
+    from tolsynth.viz import plots
 
     if "ball" not in pi.results or len(pi.mapset.names) < 2:
         return {}
@@ -555,7 +556,7 @@ def _plot_radii(pi: _PlotInputs) -> dict[str, str]:
 def _plot_sources(pi: _PlotInputs) -> dict[str, str]:
     """Each parameter's share in the worst error (spec's worst vertex, else the ball's
     tangent point)."""
-    from . import plots
+    from tolsynth.viz import plots
 
     combos = _worst_combinations(pi.results)
     if not combos:
@@ -573,7 +574,7 @@ def _plot_sources(pi: _PlotInputs) -> dict[str, str]:
 
 
 def _plot_tolerances(pi: _PlotInputs) -> dict[str, str]:
-    from . import plots
+    from tolsynth.viz import plots
 
     boxes = {r.objective: r for r in pi.results.values() if r.kind == "box"}
     box_spec = pi.problem.box

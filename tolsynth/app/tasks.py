@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .inputs import si_vector
-from .problem import Problem
+from tolsynth.app.inputs import si_vector
+from tolsynth.app.problem import Problem
 
 if TYPE_CHECKING:
-    from .maps import MapSet
-    from .requirements import Reqs
+    from tolsynth.core.maps import MapSet
+    from tolsynth.synth.requirements import Reqs
 
 __all__ = ["Task", "plan_tasks", "solve_box", "all_epoch_violation", "certify_all_epochs"]
 
@@ -57,7 +57,7 @@ class Task:
 
 def solve_box(mapset: MapSet, reqs: Reqs, problem: Problem, objective: str):
     """:func:`tolsynth.solve.box` with the problem's [box] options (SI, by parameter name)."""
-    from . import solve
+    from tolsynth.synth import solve
 
     b = problem.box
     assert b is not None
@@ -73,7 +73,7 @@ def solve_box(mapset: MapSet, reqs: Reqs, problem: Problem, objective: str):
 
 
 def _ball_task(problem: Problem) -> Task:
-    from . import solve
+    from tolsynth.synth import solve
 
     return Task("ball", lambda ms, rq: solve.ball(ms, rq, cross_check=problem.ball_cross_check))
 
@@ -83,7 +83,7 @@ def _box_task(problem: Problem, objective: str) -> Task:
 
 
 def _worst_case_task(problem: Problem) -> Task:
-    from . import solve
+    from tolsynth.synth import solve
 
     assert problem.worst_case is not None
     spec = si_vector(problem.error_model(), problem.worst_case.spec)
@@ -91,7 +91,7 @@ def _worst_case_task(problem: Problem) -> Task:
 
 
 def _ellipsoid_task() -> Task:
-    from . import solve
+    from tolsynth.synth import solve
 
     return Task("ellipsoid", lambda ms, rq: solve.ellipsoid(ms, rq))
 
@@ -114,8 +114,8 @@ def plan_tasks(problem: Problem) -> list[Task]:
 def all_epoch_violation(result: Any, mapset_all: MapSet, reqs_all: list) -> float:
     """Exact max over EVERY epoch (no stride) of error/tolerance − 1 for a solved result
     (ball, box or ellipsoid; 0 for other kinds)."""
-    from .geometry import ellipsoid_ratio
-    from .requirements import build_rows
+    from tolsynth.synth.geometry import ellipsoid_ratio
+    from tolsynth.synth.requirements import build_rows
 
     rows = build_rows(mapset_all, reqs_all)
     kind = getattr(result, "kind", "")
@@ -136,6 +136,6 @@ def certify_all_epochs(result: Any, resolve: Solver, mapset_all: MapSet, reqs_al
     with ``resolve``. The public :func:`tolsynth.certify.certify`; returns the (possibly
     new) result and a record (``epochs``, ``max_violation``, ``resolved``, ``guaranteed``,
     ``max_violation_before``); the certificate records the epochs it covers."""
-    from .certify import certify
+    from tolsynth.synth.certify import certify
 
     return certify(result, mapset_all, reqs_all, resolve)

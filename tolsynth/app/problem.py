@@ -70,9 +70,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import units
-from .errormodel import CATALOGUE, GROUPS, MODELS, ErrorModel
-from .errors import InputError, ProblemError, UnitError
+from tolsynth.core import units
+from tolsynth.core.errormodel import CATALOGUE, GROUPS, MODELS, ErrorModel
+from tolsynth.errors import InputError, ProblemError, UnitError
 
 __all__ = [
     "Problem", "TrajectorySpec", "ModelSpec", "ToleranceSpec", "BoxSpec", "WorstCaseSpec",
@@ -510,7 +510,7 @@ def _parse_model(c: _Checker, t: Mapping[str, Any]) -> ModelSpec:
     else:
         raise c.fail("model", "parameters", f"must be a model name or a list of "
                                                f"names, got {_tname(params)}")
-    from .maps import default_step, resolve_equations
+    from tolsynth.core.maps import default_step, resolve_equations
 
     equations = resolve_equations(c.choice(t, "model", "equations", EQUATIONS, "complete"))
     step = c.choice(t, "model", "step", STEPS, default_step(equations))
@@ -580,8 +580,8 @@ def _parse_trajectories(c: _Checker, t: Mapping[str, Any]) -> TrajectorySpec:
     if dt > dur:
         raise c.fail(key, "synthetic.dt_s", f"must be <= duration_s ({_fmt(dur)}), "
                                                f"got {_fmt(dt)}")
-    from .errors import SizeError
-    from .limits import check_synthetic_size
+    from tolsynth.errors import SizeError
+    from tolsynth.limits import check_synthetic_size
 
     try:
         check_synthetic_size(count, dur, dt, "synthetic")

@@ -14,7 +14,7 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import InputError, TolsynthError
+from tolsynth.errors import InputError, TolsynthError
 
 PROG = "tolsynth"
 
@@ -212,8 +212,8 @@ def _version() -> str:
 # ----------------------------------------------------------------------------- commands
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from . import pipeline
-    from .problem import default_problem, load_problem
+    from tolsynth.app import pipeline
+    from tolsynth.app.problem import default_problem, load_problem
 
     if args.command == "demo":
         problem = default_problem()
@@ -238,7 +238,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _cmd_maps(args: argparse.Namespace) -> int:
-    from . import pipeline
+    from tolsynth.app import pipeline
 
     info = pipeline.write_maps(args.trajectory, args.out, model=args.model,
                                alignment=args.alignment, step=args.step,
@@ -249,7 +249,7 @@ def _cmd_maps(args: argparse.Namespace) -> int:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from . import pipeline
+    from tolsynth.app import pipeline
 
     paths = pipeline.generate(args.count, args.seed, args.duration_s, args.dt_s, args.out)
     if not args.quiet:
@@ -258,7 +258,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from . import pipeline
+    from tolsynth.app import pipeline
 
     if bool(args.problem) == bool(args.traj):
         raise UsageError(f"{PROG} verify: give either PROBLEM.toml or --traj TRAJ.csv")
@@ -275,7 +275,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_import_adsb(args: argparse.Namespace) -> int:
-    from . import adsb
+    from tolsynth.io import adsb
 
     report = adsb.import_adsb_to_csv(args.recording, args.out, overwrite=args.overwrite)
     summary = getattr(report, "summary", None)

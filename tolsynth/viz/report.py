@@ -20,7 +20,7 @@ from typing import Any
 
 import pandas as pd
 
-from .verdicts import Verdict, certificate_of, verdicts
+from tolsynth.synth.verdicts import Verdict, certificate_of, verdicts
 
 CSS = """
 body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:0;color:#1d2733;

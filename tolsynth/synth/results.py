@@ -104,7 +104,7 @@ class _Result:
     kind = "result"
 
     def _plot(self, fn: str, ax: Axes | None = None):
-        from . import plots  # lazy: plotting is optional
+        from tolsynth.viz import plots
 
         return getattr(plots, fn)(self, ax=ax)
 

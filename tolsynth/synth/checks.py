@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .requirements import Rows, as_requirements
-from .results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
+from tolsynth.synth.requirements import Rows, as_requirements
+from tolsynth.synth.results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
 
 #: Largest relative violation (error/tolerance − 1, exact check) a guaranteed result may
 #: have: float rounding of the exact check, nothing more. The one threshold of the package.

@@ -12,7 +12,7 @@ ALL epochs (zonotope vertex formula, :mod:`tolsynth.zonotope`), the most violate
 added, repeat until the max relative violation ≤ ``tol`` (1e-7, :func:`generate`, one loop
 for the ball's cross-check, the box and the ellipsoid). The reported solution is then
 scaled down to be exactly feasible (a lower bound) and is certified by the full check of
-:mod:`tolsynth.checks` (one threshold, ``GUARANTEE_TOL``). Box objectives are classes
+:mod:`tolsynth.synth.checks` (one threshold, ``GUARANTEE_TOL``). Box objectives are classes
 registered in :mod:`tolsynth.objectives`. A result solved on a stride grid is extended to
 every epoch by :func:`tolsynth.certify.certify`.
 One CVXPY problem with all 10⁵ … 10⁷ cones is never built (Clarabel fails on 7.5e4 here).
@@ -33,22 +33,35 @@ import cvxpy as cp
 import numpy as np
 import pandas as pd
 
-from . import checks, units, zonotope
-from .checks import GUARANTEE_TOL
-from .errors import InaccurateError, InfeasibleError, InputError, SolverError, UnboundedError
-from .objectives import BoxObjective, BoxSetup, BoxVariables, get_objective
-from .requirements import Rows, build_rows
-from .results import BallResult, BoxResult, Certificate, EllipsoidResult, WorstCaseResult
+from tolsynth.core import units
+from tolsynth.errors import (
+    InaccurateError,
+    InfeasibleError,
+    InputError,
+    SolverError,
+    UnboundedError,
+)
+from tolsynth.synth import checks, zonotope
+from tolsynth.synth.checks import GUARANTEE_TOL
+from tolsynth.synth.objectives import BoxObjective, BoxSetup, BoxVariables, get_objective
+from tolsynth.synth.requirements import Rows, build_rows
+from tolsynth.synth.results import (
+    BallResult,
+    BoxResult,
+    Certificate,
+    EllipsoidResult,
+    WorstCaseResult,
+)
 
 if TYPE_CHECKING:
-    from .maps import MapSet
-    from .requirements import Reqs
+    from tolsynth.core.maps import MapSet
+    from tolsynth.synth.requirements import Reqs
 
 
 #: Relative violation at which constraint generation stops (the reduced problem's solution
-#: is then scaled down to be exactly feasible and certified by :mod:`tolsynth.checks`).
+#: is then scaled down to be exactly feasible and certified by :mod:`tolsynth.synth.checks`).
 GENERATION_TOL = 1e-7
-#: The certification threshold (alias of :data:`tolsynth.checks.GUARANTEE_TOL`).
+#: The certification threshold (alias of :data:`tolsynth.synth.checks.GUARANTEE_TOL`).
 TOL = GUARANTEE_TOL
 
 

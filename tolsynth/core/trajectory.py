@@ -57,8 +57,8 @@ import numpy as np
 import pandas as pd
 from scipy.interpolate import CubicSpline
 
-from . import attitude, earth
-from .errors import AlignmentError, TrajectoryError
+from tolsynth.core import attitude, earth
+from tolsynth.errors import AlignmentError, TrajectoryError
 
 #: Required columns (contract, NOTES §6).
 COLUMNS: tuple[str, ...] = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps",
@@ -339,7 +339,7 @@ def write_trajectory(traj: Trajectory, path: str | Path, *, command: str = "writ
                      inputs: tuple[str | Path, ...] = (), overwrite: bool = True) -> Path:
     """Write the contract columns + IMU columns to ``.csv`` (``%.12g``) or ``.parquet``,
     atomically (temporary sibling, then rename; see :mod:`tolsynth.outputs`)."""
-    from .outputs import write_file
+    from tolsynth.outputs import write_file
 
     p = Path(path)
     df = traj.to_frame()

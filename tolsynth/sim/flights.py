@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import earth
-from .trajectory import Trajectory, imu_from_rates, write_trajectory
+from tolsynth.core import earth
+from tolsynth.core.trajectory import Trajectory, imu_from_rates, write_trajectory
 
 _KEYS = ("speed", "fpa", "bank", "aoa")
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import attitude, earth
-from .trajectory import Trajectory
+from tolsynth.core import attitude, earth
+from tolsynth.core.trajectory import Trajectory
 
 
 def rotvec_from_matrix(r: np.ndarray) -> np.ndarray:

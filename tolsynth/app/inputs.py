@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 
-from .errormodel import ErrorModel
-from .errors import ProblemError
-from .problem import Problem
+from tolsynth.app.problem import Problem
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.errors import ProblemError
 
 __all__ = ["load_flights", "check_epochs", "build_requirements", "si_vector",
            "fly_combination", "progress_bar"]
@@ -29,12 +29,12 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
     """The problem's trajectories (synthetic set or files), validated against the horizon."""
     ts = problem.trajectories
     if ts.synthetic:
-        from .flights import generate_set
+        from tolsynth.sim.flights import generate_set
 
         trajs = generate_set(int(ts.count or 1), int(ts.seed or 0),
                              duration_s=float(ts.duration_s or 0.0), dt=float(ts.dt_s))
     else:
-        from .trajectory import read_trajectory
+        from tolsynth.core.trajectory import read_trajectory
 
         trajs = []
         bar = progress_bar(len(ts.files), "reading flights", quiet)
@@ -91,7 +91,7 @@ def build_requirements(problem: Problem, *, stride: bool = True) -> list:
     for the all-epoch certification of :func:`certify_all_epochs`)."""
     from dataclasses import replace
 
-    from . import requirements as rq
+    from tolsynth.synth import requirements as rq
 
     tol = problem.tolerance if stride else replace(problem.tolerance, stride_s=None)
     table = np.array(tol.radius_table, float) if tol.radius_table else None
@@ -121,7 +121,7 @@ def fly_combination(traj, model: ErrorModel, z_si: np.ndarray, alignment: str) -
     Runs z and 0 in one batch; the error caused by z is ||δr(z) − δr(0)|| (removes the
     INS's own discretisation/IMU-sampling drift, reported as the second value = max ||δr(0)||).
     """
-    from . import ins
+    from tolsynth.sim import ins
 
     res = ins.fly(traj, model, np.stack([np.asarray(z_si, float), np.zeros(model.m)]),
                   alignment=alignment)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth, units
-from .errors import InputError
+from tolsynth.core import earth, units
+from tolsynth.errors import InputError
 
 #: Initial alignment of the INS: "ground" (self-aligned at rest from its own corrupted
 #: sensors, NOTES §3 E4) or "none" (initial errors zero). Used by the maps and the INS.

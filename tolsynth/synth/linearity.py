@@ -36,10 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from .errormodel import ErrorModel
-from .maps import Maps, MapSet
-from .requirements import Reqs, build_rows
-from .trajectory import Trajectory
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import Maps, MapSet
+from tolsynth.core.trajectory import Trajectory
+from tolsynth.synth.requirements import Reqs, build_rows
 
 #: Relative accuracy of the linear maps against the nonlinear INS (see module docstring).
 LINEARISATION_TOLERANCE = 0.01
@@ -100,7 +100,7 @@ def nonlinear_ratios(traj: Trajectory, model: ErrorModel, kappas: np.ndarray, re
     into :class:`~tolsynth.maps.Maps` of a one-parameter model so that the requirements
     measure them exactly as they measure the linear maps.
     """
-    from . import ins
+    from tolsynth.sim import ins
 
     cut = traj.until(horizon_s) if horizon_s is not None else traj
     kappas = np.atleast_2d(np.asarray(kappas, float))

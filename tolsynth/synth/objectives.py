@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 import cvxpy as cp
 import numpy as np
 
-from .errors import InfeasibleError, InputError, UnboundedError
+from tolsynth.errors import InfeasibleError, InputError, UnboundedError
 
 if TYPE_CHECKING:
-    from .errormodel import ErrorModel
+    from tolsynth.core.errormodel import ErrorModel
 
 
 @dataclass

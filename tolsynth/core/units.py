@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 import re
 
-from . import earth
-from .errors import UnitError
+from tolsynth.core import earth
+from tolsynth.errors import UnitError
 
 #: Standard gravity used for µg / mg / g [m/s^2].
 G0 = 9.80665

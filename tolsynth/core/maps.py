@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import attitude, earth, increments
-from .errormodel import ALIGNMENTS, ErrorModel, dimensionless
-from .errors import InputError
-from .trajectory import Trajectory, require_rest
+from tolsynth.core import attitude, earth, increments
+from tolsynth.core.errormodel import ALIGNMENTS, ErrorModel, dimensionless
+from tolsynth.core.trajectory import Trajectory, require_rest
+from tolsynth.errors import InputError
 
 
 @dataclass(eq=False)

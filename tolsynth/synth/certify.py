@@ -12,7 +12,7 @@ cheap), so that the returned result is guaranteed over all of them::
     res, record = certify(res, MapSet.stack(maps, 3600.0), CircularTolerance(2000.0, 3600.0))
     assert res.certificate.guaranteed and res.certificate.stride_s is None
 
-"Guaranteed" has one meaning everywhere (:data:`GUARANTEE_TOL`, :mod:`tolsynth.checks`).
+"Guaranteed" has one meaning everywhere (:data:`GUARANTEE_TOL`, :mod:`tolsynth.synth.checks`).
 """
 
 from __future__ import annotations
@@ -22,14 +22,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import solve
-from .checks import GUARANTEE_TOL, coverage, is_guaranteed, max_violation
-from .requirements import build_rows
-from .results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
+from tolsynth.synth import solve
+from tolsynth.synth.checks import GUARANTEE_TOL, coverage, is_guaranteed, max_violation
+from tolsynth.synth.requirements import build_rows
+from tolsynth.synth.results import BallResult, BoxResult, EllipsoidResult, WorstCaseResult
 
 if TYPE_CHECKING:
-    from .maps import MapSet
-    from .requirements import Reqs
+    from tolsynth.core.maps import MapSet
+    from tolsynth.synth.requirements import Reqs
 
 __all__ = ["GUARANTEE_TOL", "certify", "default_resolver"]
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import units
-from .errormodel import CATALOGUE, GROUPS, ErrorModel
-from .errors import InputError, ProblemError, UnitError
-from .geometry import linear_curve
-from .inputs import build_requirements, fly_combination, load_flights, si_vector
-from .problem import Problem, load_problem
+from tolsynth.app.inputs import build_requirements, fly_combination, load_flights, si_vector
+from tolsynth.app.problem import Problem, load_problem
+from tolsynth.core import units
+from tolsynth.core.errormodel import CATALOGUE, GROUPS, ErrorModel
+from tolsynth.errors import InputError, ProblemError, UnitError
+from tolsynth.synth.geometry import linear_curve
 
 __all__ = ["write_maps", "generate", "verify", "parse_point"]
 
@@ -39,9 +39,9 @@ def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21"
 
     ``out`` is written exactly as named (no ``.npz`` is appended), atomically, and never over
     the input or over a file tolsynth did not write unless ``overwrite``."""
-    from . import maps as mp
-    from .outputs import check_target, owned, write_file
-    from .trajectory import read_trajectory
+    from tolsynth.core import maps as mp
+    from tolsynth.core.trajectory import read_trajectory
+    from tolsynth.outputs import check_target, owned, write_file
 
     outp = check_target(out, kind="file", inputs=[traj_path])
     if outp.exists() and not overwrite and not owned(outp.parent, outp.name, check_hash=True):
@@ -68,9 +68,9 @@ def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | P
              ) -> list[Path]:
     """``tolsynth generate``: synthetic flights → ``out/<name>.csv`` (the set replaces an
     earlier set this command wrote there as a whole; other files are never overwritten)."""
-    from .flights import generate_set, write_set
-    from .limits import check_synthetic_size
-    from .outputs import OutputDir
+    from tolsynth.limits import check_synthetic_size
+    from tolsynth.outputs import OutputDir
+    from tolsynth.sim.flights import generate_set, write_set
 
     if dt_s > duration_s:
         raise InputError(f"--dt-s {dt_s:g} must not exceed --duration-s {duration_s:g}")
@@ -145,7 +145,7 @@ def _verify_setup(problem, trajectories, model, alignment, step, equations, radi
                             step or prob.model.step, equations or prob.model.equations,
                             horizon, radius_m if radius_m is not None else
                             prob.tolerance.radius_m)
-    from .trajectory import read_trajectory
+    from tolsynth.core.trajectory import read_trajectory
 
     trajs = [read_trajectory(t) for t in trajectories or []]
     return _VerifySetup(None, _model_from_arg(model), trajs, alignment or "ground", step,
@@ -156,13 +156,13 @@ def _verify_combination(vs: _VerifySetup, maps: list, point: str | None, spec_ve
                         ) -> tuple[str, str | None, np.ndarray]:
     """(label, trajectory or None for every flight, z SI) of the combination to fly: the
     ``--point``, the spec's worst vertex or the ball's tangent point."""
-    from . import maps as mp
+    from tolsynth.core import maps as mp
 
     if point is not None:
         return "point", None, parse_point(point, vs.em)
     prob = vs.prob
     assert prob is not None
-    from . import solve
+    from tolsynth.synth import solve
 
     mapset = mp.MapSet.stack(maps, vs.horizon, prob.tolerance.stride_s)
     reqs = build_requirements(prob)
@@ -201,7 +201,7 @@ def _fly_on(vs: _VerifySetup, k: int, mk, label: str, z: np.ndarray, rows: list[
 def _write_verify(od: Path, rows: list[dict], curves: list[dict], vs: _VerifySetup) -> str:
     import pandas as pd
 
-    from . import plots
+    from tolsynth.viz import plots
 
     od.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(od / "verify.csv", index=False)
@@ -221,7 +221,7 @@ def verify(problem: str | Path | Problem | None = None,
     verify.csv/.png to out_dir. Without ``point`` or ``spec_vertex`` (= ``ball_point``)
     the ball's tangent point is flown.
     """
-    from . import maps as mp
+    from tolsynth.core import maps as mp
 
     vs = _verify_setup(problem, trajectories, model, alignment, step, equations, radius_m,
                        quiet)

@@ -57,9 +57,9 @@ import pandas as pd
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from . import attitude, earth
-from .errors import TrajectoryError
-from .trajectory import Trajectory
+from tolsynth.core import attitude, earth
+from tolsynth.core.trajectory import Trajectory
+from tolsynth.errors import TrajectoryError
 
 FT = 0.3048
 KT = 1852.0 / 3600.0
@@ -426,7 +426,7 @@ def _imu_fallback(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.nd
 
 
 def _imu(*args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mod = importlib.import_module("tolsynth.trajectory")
+    mod = importlib.import_module("tolsynth.core.trajectory")
     fn = getattr(mod, "imu_from_kinematics", None)
     return fn(*args) if fn is not None else _imu_fallback(*args)
 
@@ -786,7 +786,7 @@ def _write_csv_fallback(traj: Trajectory, path: str | Path) -> None:
 
 def write_trajectory_csv(traj: Trajectory, path: str | Path) -> None:
     """Write with :func:`tolsynth.trajectory.write_trajectory` (fallback: contract columns)."""
-    mod = importlib.import_module("tolsynth.trajectory")
+    mod = importlib.import_module("tolsynth.core.trajectory")
     fn = getattr(mod, "write_trajectory", None)
     if fn is not None:
         fn(traj, path)
@@ -800,9 +800,9 @@ def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
 
     The output is checked before the recording is read (never the recording itself, never a
     file tolsynth did not write unless ``overwrite=True``) and written atomically."""
-    from .errors import OutputError
-    from .outputs import check_target, owned
-    from .trajectory import write_trajectory
+    from tolsynth.core.trajectory import write_trajectory
+    from tolsynth.errors import OutputError
+    from tolsynth.outputs import check_target, owned
 
     overwrite = bool(options.pop("overwrite", False))
     outp = check_target(out_csv, kind="file", inputs=[path])

@@ -1,0 +1,1 @@
+"""Application layer: problem files, the pipeline of `tolsynth solve`, the CLI."""

@@ -1,0 +1,1 @@
+"""Visualisation layer: plots (draw on an Axes) and the HTML report."""
