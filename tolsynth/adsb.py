@@ -64,6 +64,9 @@ from .trajectory import Trajectory
 FT = 0.3048
 KT = 1852.0 / 3600.0
 FPM = FT / 60.0
+#: largest vertical rate ADS-B can encode (±32 608 ft/min); parabolic (zero-g) flights reach
+#: 15 000-20 000 ft/min, so a tighter limit would drop exactly their ballistic arcs
+VRATE_MAX_FPM = 32700.0
 
 #: Column aliases (same units) → canonical names.
 ALIASES = {
@@ -341,6 +344,46 @@ def _interpolated_fill(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.
     return out
 
 
+def _ground_rows(alt_ft: np.ndarray, gs_kt: np.ndarray, onground: np.ndarray,
+                 keep: np.ndarray, ground_speed_kt: float, ground_alt_ft: float | None,
+                 margin_ft: float, rep: ImportReport) -> np.ndarray:
+    """Rows on the ground: the ``onground`` flag, altitude at/below ``ground_alt_ft``, and
+    rows slower than ``ground_speed_kt`` *at ground level*.
+
+    Ground level is known from the ends of the recording: a recording that starts (ends) slow
+    is on the ground there — take-off roll, taxi, landing roll — and its ground level is the
+    altitude of the first (last) slow fixes. Slow fixes at the ends within ``margin_ft`` of that
+    level, and slow fixes elsewhere within ``margin_ft`` of a known ground level (touch and
+    go), are ground; slow fixes well above the ground are flight (gliders thermal at
+    30-50 kt groundspeed, any aircraft can be slow into a strong wind) and are kept."""
+    ground = onground.copy()
+    if ground_alt_ft is not None:
+        ground |= alt_ft <= ground_alt_ft
+    slow = (gs_kt < ground_speed_kt) | ground
+    idx = np.flatnonzero(keep)
+    levels: list[float] = []
+    for order in (idx, idx[::-1]):
+        if order.size == 0 or not slow[order[0]]:
+            continue
+        run = order[:int(np.argmin(slow[order]))] if not slow[order].all() else order
+        flagged = ground[run]            # onground / altitude 0: their altitude is no level
+        if flagged.all():
+            continue
+        level = float(np.median(alt_ft[run[~flagged][:5]]))
+        at = flagged | (np.abs(alt_ft[run] - level) <= margin_ft)
+        n_at = run.size if at.all() else int(np.argmin(at))
+        ground[run[:n_at]] = True
+        levels.append(level)
+    for level in levels:
+        ground |= slow & (np.abs(alt_ft - level) <= margin_ft)
+    n_air_slow = int((keep & slow & ~ground).sum())
+    if n_air_slow:
+        rep.notes.append(f"{n_air_slow} fixes slower than {ground_speed_kt:g} kt groundspeed "
+                         f"kept as airborne (more than {margin_ft:g} ft above the ground level "
+                         "of the recording's ends, or no ground level known)")
+    return ground
+
+
 def _running_median(x: np.ndarray, w: int) -> np.ndarray:
     return pd.Series(x).rolling(w, center=True, min_periods=1).median().to_numpy()
 
@@ -449,11 +492,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
                 edge_s: float = 20.0,
                 ground_speed_kt: float = 50.0, ground_alt_ft: float | None = 0.0,
+                ground_margin_ft: float = 150.0,
                 altitude: str = "auto", sigma_pos_m: float = 30.0, sigma_vel_mps: float = 1.0,
                 sigma_alt_m: float = 8.0, sigma_vrate_mps: float = 0.5,
                 sigma_jerk_mps3: float = 0.5, sigma_vjerk_mps3: float = 0.2,
                 teleport_m: float = 1500.0, outlier_m: float = 400.0,
-                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 30.0,
+                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 75.0,
                 prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
                 return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
     """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
@@ -528,10 +572,10 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     rep.add("missing", missing.sum())
     rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
                         | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
-                        | (np.abs(np.nan_to_num(vr)) > 10000))
+                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
     rep.add("out_of_range", rng.sum())
     keep = ~(missing | rng)
-    vr[np.abs(np.nan_to_num(vr)) > 10000] = np.nan
+    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
 
     # ---- interpolated fills: long runs where position, altitude, groundspeed and vertical
     # rate are all exactly linear in time (resampling across a gap of the original data)
@@ -540,9 +584,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     keep &= ~fill
 
     # ---- ground rows
-    ground = onground | (gs_kt < ground_speed_kt)
-    if ground_alt_ft is not None:
-        ground |= alt_ft <= ground_alt_ft
+    ground = _ground_rows(alt_ft, gs_kt, onground, keep, ground_speed_kt, ground_alt_ft,
+                          ground_margin_ft, rep)
     starts_at_rest = bool(keep[0] and gs_kt[0] <= rest_speed_kt and ground[0])
     if prepend_rest_s > 0:
         if not starts_at_rest:
