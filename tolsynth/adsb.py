@@ -67,6 +67,16 @@ FPM = FT / 60.0
 #: largest vertical rate ADS-B can encode (±32 608 ft/min); parabolic (zero-g) flights reach
 #: 15 000-20 000 ft/min, so a tighter limit would drop exactly their ballistic arcs
 VRATE_MAX_FPM = 32700.0
+#: steepest steady turn considered between fixes (rad/s): 20 deg/s, a thermalling glider
+TURN_RATE_MAX = np.radians(20.0)
+#: mismatch accepted across a bridged interval: GAP_TOL_M + GAP_TOL_FRAC × distance flown
+GAP_TOL_M, GAP_TOL_FRAC = 300.0, 0.1
+#: longest gap ever bridged (s); longer gaps always split the recording
+MAX_BRIDGE_S = 300.0
+#: σ of the steady-turn velocity pseudo-observations between sparse fixes (m/s)
+PSEUDO_SIGMA_MPS = 3.0
+#: slowest horizontal speed of a reconstruction (m/s); below it the heading is undefined
+MIN_SPEED_MPS = 5.0
 
 #: Column aliases (same units) → canonical names.
 ALIASES = {
@@ -107,6 +117,9 @@ class ImportReport:
     roll_limited: int = 0
     pitch_limited: int = 0
     altitude_source: str = "altitude"
+    #: intervals longer than max_gap_s that were checked for bridging:
+    #: (start_s, length_s, turn-model mismatch_m)
+    bridge_checks: list[tuple[float, float, float]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -384,6 +397,82 @@ def _ground_rows(alt_ft: np.ndarray, gs_kt: np.ndarray, onground: np.ndarray,
     return ground
 
 
+_TURN_WINDOWS = np.array([(f0, w) for w in np.arange(1, 9) / 8 for f0 in np.arange(9) / 8
+                          if f0 + w <= 1.0 + 1e-9])
+
+
+def _turn_profile(f: np.ndarray, track_a: np.ndarray, dpsi: np.ndarray, f0: np.ndarray,
+                  w: np.ndarray) -> np.ndarray:
+    """Track at fractions ``f`` of an interval: a constant-rate turn by ``dpsi`` from
+    fraction ``f0`` to ``f0 + w``, straight before and after (broadcasting)."""
+    return track_a + dpsi * np.clip((f - f0) / w, 0.0, 1.0)
+
+
+def _turn_intervals(t: np.ndarray, pe: np.ndarray, pn: np.ndarray, speed: np.ndarray,
+                    track: np.ndarray, max_rate: float = TURN_RATE_MAX
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Motion between consecutive fixes as aircraft fly it: straight, one constant-rate turn
+    (rolled into at fraction ``f0`` of the interval, for a fraction ``w``), straight, with the
+    speed changing linearly. Per interval the track change ``ψ_b − ψ_a + 2πk`` (every whole
+    number of turns ``k`` with turn rate ≤ ``max_rate``) and the turn window whose integrated
+    displacement is closest to the fixes' displacement. Returns (track change [rad], f0, w,
+    mismatch [m]) per interval; the mismatch is the distance between the observed and the
+    best modelled displacement — much more than the position noise means the motion across
+    the interval was not one steady manoeuvre."""
+    dt = np.diff(t)
+    base = np.angle(np.exp(1j * np.diff(track)))
+    kmax = int(min(np.ceil(np.max(max_rate * dt, initial=0.0) / (2 * np.pi)), 12))
+    ks = np.arange(-kmax, kmax + 1)
+    f0, w = _TURN_WINDOWS[:, 0], _TURN_WINDOWS[:, 1]
+    dpsi = base[:, None, None] + 2 * np.pi * ks[None, :, None]             # (n, K, 1)
+    f = (np.arange(32) + 0.5) / 32
+    spd = speed[:-1, None] + f[None, :] * np.diff(speed)[:, None]           # (n, 32)
+    ang = _turn_profile(f[None, None, None, :], track[:-1, None, None, None],
+                        dpsi[..., None], f0[None, None, :, None], w[None, None, :, None])
+    de = np.mean(spd[:, None, None, :] * np.sin(ang), axis=3) * dt[:, None, None]
+    dn = np.mean(spd[:, None, None, :] * np.cos(ang), axis=3) * dt[:, None, None]
+    mis = np.hypot(de - np.diff(pe)[:, None, None], dn - np.diff(pn)[:, None, None])
+    rate = np.abs(dpsi) / (w[None, None, :] * dt[:, None, None])
+    mis[rate > max_rate] = np.inf
+    flat = mis.reshape(dt.size, -1)
+    best = np.argmin(flat, axis=1)
+    kb, wb = np.unravel_index(best, mis.shape[1:])
+    rows = np.arange(dt.size)
+    return dpsi[rows, kb, 0], f0[wb], w[wb], flat[rows, best]
+
+
+def _gap_tolerance_m(dt: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """Largest turn-model mismatch (m) accepted across an interval of ``dt`` seconds flown at
+    ``speed`` m/s: the position noise (300 m) plus 10 % of the distance flown."""
+    return GAP_TOL_M + GAP_TOL_FRAC * speed * dt
+
+
+def _split_inconsistent(sub: np.ndarray, t: np.ndarray, lat: np.ndarray, lon: np.ndarray,
+                        gs: np.ndarray, trk_d: np.ndarray, check_s: float, rep: ImportReport
+                        ) -> list[np.ndarray]:
+    """Split ``sub`` (row indices) at intervals of ≥ ``check_s`` seconds across which the
+    motion is not one steady turn (:func:`_turn_intervals` mismatch above
+    :func:`_gap_tolerance_m`): bridging them would invent a path the aircraft did not fly."""
+    if sub.size < 2:
+        return [sub]
+    dt = np.diff(t[sub])
+    long_ = np.flatnonzero(dt >= check_s)
+    if long_.size == 0:
+        return [sub]
+    yn, ye, _, _ = _local_en(lat[sub], lon[sub], lat[sub[0]], lon[sub[0]])
+    sel = np.unique(np.concatenate([long_, long_ + 1]))
+    pos = {int(k): j for j, k in enumerate(sel)}
+    *_, mis = _turn_intervals(t[sub][sel], ye[sel], yn[sel], gs[sub][sel],
+                              np.radians(trk_d[sub][sel]))
+    mis = np.array([mis[pos[int(k)]] for k in long_])
+    tol = _gap_tolerance_m(dt[long_], 0.5 * (gs[sub][long_] + gs[sub][long_ + 1]))
+    bad = long_[mis > tol]
+    rep.add("gaps_inconsistent", bad.size)
+    for k, m in zip(long_, mis, strict=True):
+        rep.bridge_checks.append((float(t[sub[k]]), float(dt[k]), float(m)))
+    return np.split(sub, bad + 1) if bad.size else [sub]
+
+
 def _running_median(x: np.ndarray, w: int) -> np.ndarray:
     return pd.Series(x).rolling(w, center=True, min_periods=1).median().to_numpy()
 
@@ -420,13 +509,20 @@ def _smoothing_system(tk: np.ndarray, grid: np.ndarray) -> tuple[sp.csr_matrix, 
 
 
 def _fit_axis(s: sp.csr_matrix, d1: sp.csr_matrix, d3: sp.csr_matrix, pos: np.ndarray,
-              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray, sigma_jerk: float
+              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray, sigma_jerk: float,
+              pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
               ) -> np.ndarray:
-    """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²)."""
+    """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²);
+    ``pseudo`` = (grid rows, velocities, weights) adds Σ w (D1 x − v)² at those rows."""
     sv = s @ d1
     lhs = (s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv
            + d3.T @ d3 / sigma_jerk**2)
     rhs = s.T @ (w_pos * pos) + sv.T @ (w_vel * vel)
+    if pseudo is not None:
+        rows, v_p, w_p = pseudo
+        dp = d1[rows]
+        lhs = lhs + dp.T @ sp.diags(w_p) @ dp
+        rhs = rhs + dp.T @ (w_p * v_p)
     return spsolve(sp.csc_matrix(lhs), rhs)
 
 
@@ -499,6 +595,7 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 teleport_m: float = 1500.0, outlier_m: float = 400.0,
                 roll_limit_deg: float = 65.0, pitch_limit_deg: float = 75.0,
                 prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
+                turn_model: str = "auto",
                 return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
     """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
 
@@ -611,7 +708,24 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     idx = np.flatnonzero(air)
     if idx.size < 10:
         raise TrajectoryError(f"too short: only {idx.size} usable airborne fixes", source=src)
-    cuts = np.flatnonzero(np.diff(t[idx]) > max_gap_s) + 1
+    # the sampling sets the gap and edge limits: a feed sampled once a minute has 60-s steps
+    # that are no gaps (bridged when the motion across them is consistent, below), and its
+    # ends are real fixes, not the resampling artefacts ``edge_s`` trims off 5-s recordings
+    dt_typ = float(np.median(np.diff(t[idx])))
+    gap_s = min(max(max_gap_s, 2.5 * dt_typ), max(max_gap_s, MAX_BRIDGE_S))
+    edge_s = edge_s if dt_typ <= 0.5 * edge_s else 0.0
+    if dt_typ > MAX_BRIDGE_S / 2.5:
+        raise TrajectoryError(f"fixes too sparse: median interval {dt_typ:.0f} s (> "
+                              f"{MAX_BRIDGE_S / 2.5:g} s: turns between fixes are unknown)",
+                              source=src)
+    if gap_s > max_gap_s or edge_s == 0.0:
+        rep.notes.append(f"sparse sampling (median interval {dt_typ:.0f} s): gaps longer than "
+                         f"{gap_s:.0f} s split the recording; no edge trimming")
+    sparse = gap_s > max_gap_s or edge_s == 0.0
+    if turn_model not in ("auto", "always", "never"):
+        raise TrajectoryError(f"turn_model must be 'auto', 'always' or 'never', not "
+                              f"{_short(turn_model)}", source=src)
+    cuts = np.flatnonzero(np.diff(t[idx]) > gap_s) + 1
     rep.add("gaps", cuts.size)
     pieces = np.split(idx, cuts)
 
@@ -619,6 +733,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     int8_track = bool(np.nanmin(trk_d[keep]) < 0 and np.nanmax(trk_d[keep]) <= 127.5)
     _check_track_radians(t, lat, lon, trk_d, gs, air, src)
     segments: list[np.ndarray] = []
+    # intervals up to max_gap_s are bridged as before; longer ones (only sparse feeds keep
+    # them: gap_s > max_gap_s) are bridged only when the motion across them is one steady turn
+    check_s = max_gap_s + 1e-9 if gap_s > max_gap_s else np.inf
+    # the velocity-spike test compares with a running median over 5 fixes: between sparse
+    # fixes an aircraft legitimately changes speed by ~1 kt/s and track by ~3 deg/s
+    spike_slack_s = max(0.0, dt_typ - 10.0)
     n_steps_total = 0
     n_teleport = 0
     for piece in pieces:
@@ -634,7 +754,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         gmed = _running_median(gs[piece], 5)
         ang = np.unwrap(np.radians(trk_d[piece]))
         tmed = _running_median(ang, 5)
-        vspike = (np.abs(gs[piece] - gmed) > 30 * KT) | (np.abs(ang - tmed) > np.radians(30))
+        vspike = ((np.abs(gs[piece] - gmed) > (30 + spike_slack_s) * KT)
+                  | (np.abs(ang - tmed) > np.radians(30 + 3 * spike_slack_s)))
         rep.add("velocity_outliers", vspike.sum())
         piece = piece[~vspike]
         if piece.size < 3:
@@ -665,13 +786,14 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         n_teleport += int(big.sum())
         bounds = [0, *[s + 1 for s in split_after], piece.size]
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            sub = piece[a:b][~drop[a:b]]
-            if edge_s > 0 and sub.size:
-                inner = (t[sub] >= t[sub[0]] + edge_s) & (t[sub] <= t[sub[-1]] - edge_s)
-                rep.add("segment_edges", sub.size - inner.sum())
-                sub = sub[inner]
-            if sub.size >= 3:
-                segments.append(sub)
+            for sub in _split_inconsistent(piece[a:b][~drop[a:b]], t, lat, lon, gs, trk_d,
+                                           check_s, rep):
+                if edge_s > 0 and sub.size:
+                    inner = (t[sub] >= t[sub[0]] + edge_s) & (t[sub] <= t[sub[-1]] - edge_s)
+                    rep.add("segment_edges", sub.size - inner.sum())
+                    sub = sub[inner]
+                if sub.size >= 3:
+                    segments.append(sub)
     if n_steps_total and n_teleport / n_steps_total > 0.05:
         raise TrajectoryError(
             f"positions teleport: {n_teleport} of {n_steps_total} steps disagree with the "
@@ -706,23 +828,77 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     wvu = np.where(np.isfinite(vu_fix), 1.0 / sigma_vrate_mps**2, 0.0)
     vu_fix = np.nan_to_num(vu_fix)
     wv = np.full(seg.size, 1.0 / sigma_vel_mps**2)
-    ok = np.ones(seg.size, bool)
-    n_out = 0
-    for _ in range(4):
-        yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
-        vyn = vn_fix * kn / r_n
-        vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
-        xn = _fit_axis(s_mat, d1, d3, yn, vyn, wp * ok, wv * ok, sigma_jerk_mps3)
-        xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3)
-        xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok, sigma_vjerk_mps3)
-        res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
-        rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
-        mad = 1.4826 * np.median(np.abs(res[ok]))
-        madv = 1.4826 * np.median(np.abs(rv[ok]))
-        new_ok = (res < max(6.0 * mad, outlier_m)) & (rv < max(6.0 * madv, 10.0))
-        if np.array_equal(new_ok, ok):
-            break
-        ok = new_ok
+    yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
+    vyn = vn_fix * kn / r_n
+    vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
+    spd_fix, trk_fix = np.hypot(vye, vyn), np.arctan2(vye, vyn)
+
+    def fit(use: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The smoothing fit over the fixes ``use`` (outliers rejected, iterated). Where it
+        slows below half the fixes' speed between two fixes (a linear smoother bridging a
+        sparse interval or a gap in a turn cuts the corner through zero speed), the motion
+        between those fixes is added as a steady-turn model (:func:`_turn_intervals`) of
+        velocity pseudo-observations (σ 3 m/s) and the fit repeated."""
+        flagged = np.zeros(0, int)
+        pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        mis_flag = np.zeros(0)
+        for _attempt in range(3):
+            ok = use.copy()
+            for _ in range(4):
+                xn = _fit_axis(s_mat, d1, d3, yn, vyn, wp * ok, wv * ok, sigma_jerk_mps3,
+                               None if pseudo is None else (pseudo[0], pseudo[1], pseudo[3]))
+                xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3,
+                               None if pseudo is None else (pseudo[0], pseudo[2], pseudo[3]))
+                xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok,
+                               sigma_vjerk_mps3)
+                res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
+                rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
+                mad = 1.4826 * np.median(np.abs(res[ok]))
+                madv = 1.4826 * np.median(np.abs(rv[ok]))
+                new_ok = use & (res < max(6.0 * mad, outlier_m)) & (rv < max(6.0 * madv, 10.0))
+                if np.array_equal(new_ok, ok):
+                    break
+                ok = new_ok
+            # intervals between used fixes where the fit is slower than half the fixes' speed
+            k_ok = np.flatnonzero(ok)
+            tk = ts[k_ok]
+            j = np.clip(np.searchsorted(tk, grid, side="right") - 1, 0, tk.size - 2)
+            inner = (grid > tk[j] + 1e-9) & (grid < tk[j + 1] - 1e-9)
+            vfit = np.hypot(d1 @ xn, d1 @ xe)
+            slow = inner & (vfit < 0.5 * np.minimum(spd_fix[k_ok][j], spd_fix[k_ok][j + 1]))
+            new = np.setdiff1d(np.unique(j[slow]), flagged)
+            if turn_model == "never" or (turn_model == "auto" and not sparse
+                                         and vfit.min() >= MIN_SPEED_MPS):
+                break
+            if new.size == 0:
+                break
+            flagged = np.union1d(flagged, new)
+            a_, b_ = k_ok[flagged], k_ok[flagged + 1]
+            dpsi, f0, wdw, mis = _turn_intervals(
+                np.stack([ts[a_], ts[b_]], 1).ravel(), np.stack([ye[a_], ye[b_]], 1).ravel(),
+                np.stack([yn[a_], yn[b_]], 1).ravel(),
+                np.stack([spd_fix[a_], spd_fix[b_]], 1).ravel(),
+                np.unwrap(np.stack([trk_fix[a_], trk_fix[b_]], 1).ravel()))
+            dpsi, f0, wdw, mis_flag = dpsi[::2], f0[::2], wdw[::2], mis[::2]
+            pos = {int(q): i for i, q in enumerate(flagged)}
+            gi = np.flatnonzero(inner & np.isin(j, flagged))
+            q = np.array([pos[int(x)] for x in j[gi]], int)
+            fr = (grid[gi] - ts[a_][q]) / (ts[b_][q] - ts[a_][q])
+            ang = _turn_profile(fr, trk_fix[a_][q], dpsi[q], f0[q], wdw[q])
+            sp_ = spd_fix[a_][q] + fr * (spd_fix[b_][q] - spd_fix[a_][q])
+            pseudo = (gi, sp_ * np.cos(ang), sp_ * np.sin(ang),
+                      np.full(gi.size, 1.0 / PSEUDO_SIGMA_MPS**2))
+        return xn, xe, xh, ok, flagged, mis_flag, k_ok
+
+    xn, xe, xh, ok, flagged, mis_flag, k_ok = fit(np.ones(seg.size, bool))
+    if flagged.size:
+        lens = ts[k_ok[flagged + 1]] - ts[k_ok[flagged]]
+        rep.add("turn_model_intervals", flagged.size)
+        rep.notes.append(
+            f"{flagged.size} interval(s) between fixes (longest {lens.max():.0f} s) "
+            "reconstructed as a steady turn: the smoothing fit alone slowed below half the "
+            f"fixes' speed there; the turn model matches the fixes to {mis_flag.max():.0f} m "
+            "(max)")
     n_out = int((~ok).sum())
     rep.add("fit_outliers", n_out)
     if n_out > 0.1 * seg.size:
@@ -739,7 +915,7 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     vu = d1 @ xh
     v_enu = np.stack([ve, vn, vu], -1)
     vh = np.hypot(ve, vn)
-    if np.min(vh) < 5.0:
+    if np.min(vh) < MIN_SPEED_MPS:
         raise TrajectoryError(f"horizontal speed drops to {np.min(vh):.1f} m/s in the kept "
                               "segment (heading undefined)", source=src, column="groundspeed")
     heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
