@@ -117,6 +117,11 @@ class ImportReport:
     roll_limited: int = 0
     pitch_limited: int = 0
     altitude_source: str = "altitude"
+    #: median interval between the kept airborne fixes (s)
+    sampling_s: float = float("nan")
+    #: sparse feeds: refit without every second fix, error at the fixes left out (m)
+    interp_check_rms_m: float = float("nan")
+    interp_check_max_m: float = float("nan")
     #: intervals longer than max_gap_s that were checked for bridging:
     #: (start_s, length_s, turn-model mismatch_m)
     bridge_checks: list[tuple[float, float, float]] = field(default_factory=list)
@@ -839,8 +844,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         sparse interval or a gap in a turn cuts the corner through zero speed), the motion
         between those fixes is added as a steady-turn model (:func:`_turn_intervals`) of
         velocity pseudo-observations (σ 3 m/s) and the fit repeated."""
-        flagged = np.zeros(0, int)
-        pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        flagged = np.zeros((0, 2), int)          # (first, second) fix of each interval
+        pseudo: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         mis_flag = np.zeros(0)
         for _attempt in range(3):
             ok = use.copy()
@@ -866,36 +871,67 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             inner = (grid > tk[j] + 1e-9) & (grid < tk[j + 1] - 1e-9)
             vfit = np.hypot(d1 @ xn, d1 @ xe)
             slow = inner & (vfit < 0.5 * np.minimum(spd_fix[k_ok][j], spd_fix[k_ok][j + 1]))
-            new = np.setdiff1d(np.unique(j[slow]), flagged)
             if turn_model == "never" or (turn_model == "auto" and not sparse
                                          and vfit.min() >= MIN_SPEED_MPS):
                 break
-            if new.size == 0:
+            q_slow = np.unique(j[slow])
+            pairs = np.stack([k_ok[q_slow], k_ok[q_slow + 1]], 1)
+            known = {(int(x), int(y)) for x, y in flagged}
+            pairs = np.array([p_ for p_ in pairs.tolist() if tuple(p_) not in known],
+                             int).reshape(-1, 2)
+            if pairs.size == 0:
                 break
-            flagged = np.union1d(flagged, new)
-            a_, b_ = k_ok[flagged], k_ok[flagged + 1]
+            flagged = np.concatenate([flagged, pairs])
+            a_, b_ = flagged[:, 0], flagged[:, 1]
             dpsi, f0, wdw, mis = _turn_intervals(
                 np.stack([ts[a_], ts[b_]], 1).ravel(), np.stack([ye[a_], ye[b_]], 1).ravel(),
                 np.stack([yn[a_], yn[b_]], 1).ravel(),
                 np.stack([spd_fix[a_], spd_fix[b_]], 1).ravel(),
                 np.unwrap(np.stack([trk_fix[a_], trk_fix[b_]], 1).ravel()))
             dpsi, f0, wdw, mis_flag = dpsi[::2], f0[::2], wdw[::2], mis[::2]
-            pos = {int(q): i for i, q in enumerate(flagged)}
-            gi = np.flatnonzero(inner & np.isin(j, flagged))
-            q = np.array([pos[int(x)] for x in j[gi]], int)
+            gi_l, q_l = [], []
+            for q, (ia, ib) in enumerate(flagged):
+                g_in = np.flatnonzero((grid > ts[ia] + 1e-9) & (grid < ts[ib] - 1e-9))
+                gi_l.append(g_in)
+                q_l.append(np.full(g_in.size, q))
+            gi, q = np.concatenate(gi_l), np.concatenate(q_l)
             fr = (grid[gi] - ts[a_][q]) / (ts[b_][q] - ts[a_][q])
             ang = _turn_profile(fr, trk_fix[a_][q], dpsi[q], f0[q], wdw[q])
             sp_ = spd_fix[a_][q] + fr * (spd_fix[b_][q] - spd_fix[a_][q])
             pseudo = (gi, sp_ * np.cos(ang), sp_ * np.sin(ang),
                       np.full(gi.size, 1.0 / PSEUDO_SIGMA_MPS**2))
-        return xn, xe, xh, ok, flagged, mis_flag, k_ok
+        return xn, xe, xh, ok, flagged, mis_flag
 
-    xn, xe, xh, ok, flagged, mis_flag, k_ok = fit(np.ones(seg.size, bool))
-    if flagged.size:
-        lens = ts[k_ok[flagged + 1]] - ts[k_ok[flagged]]
-        rep.add("turn_model_intervals", flagged.size)
+    xn, xe, xh, ok, flagged, mis_flag = fit(np.ones(seg.size, bool))
+    rep.sampling_s = dt_typ
+    if sparse and seg.size >= 7:
+        # uncertainty between sparse fixes, measured: refit without every second fix and
+        # compare with the fixes left out (the error at twice the sampling interval, so an
+        # upper estimate of the error between the fixes actually used)
+        half = ok.copy()
+        half[1:-1:2] = False
+        xn2, xe2, *_ = fit(half)
+        out_ = ok & ~half
+        d_out = np.hypot((s_mat @ xn2 - yn)[out_], (s_mat @ xe2 - ye)[out_])
+        rep.interp_check_rms_m = float(np.sqrt(np.mean(d_out**2)))
+        rep.interp_check_max_m = float(d_out.max())
         rep.notes.append(
-            f"{flagged.size} interval(s) between fixes (longest {lens.max():.0f} s) "
+            f"uncertainty between fixes (median interval {dt_typ:.0f} s): a refit without every "
+            f"second fix misses those fixes by {rep.interp_check_rms_m:.0f} m RMS, "
+            f"{rep.interp_check_max_m:.0f} m max (at twice the interval: an upper estimate)")
+    long_checks = [c for c in rep.bridge_checks if ts[0] <= c[0] < ts[-1]]
+    if long_checks:
+        worst = max(long_checks, key=lambda c: c[2])
+        rep.notes.append(
+            f"{len(long_checks)} interval(s) longer than {max_gap_s:g} s bridged in the kept "
+            f"segment (longest {max(c[1] for c in long_checks):.0f} s); worst steady-turn "
+            f"mismatch {worst[2]:.0f} m over {worst[1]:.0f} s at t = {worst[0]:.0f} s — the "
+            "path inside them is interpolated, not observed")
+    if flagged.size:
+        lens = ts[flagged[:, 1]] - ts[flagged[:, 0]]
+        rep.add("turn_model_intervals", len(flagged))
+        rep.notes.append(
+            f"{len(flagged)} interval(s) between fixes (longest {lens.max():.0f} s) "
             "reconstructed as a steady turn: the smoothing fit alone slowed below half the "
             f"fixes' speed there; the turn model matches the fixes to {mis_flag.max():.0f} m "
             "(max)")
