@@ -77,6 +77,8 @@ MAX_BRIDGE_S = 300.0
 PSEUDO_SIGMA_MPS = 3.0
 #: slowest horizontal speed of a reconstruction (m/s); below it the heading is undefined
 MIN_SPEED_MPS = 5.0
+#: taxi speed (kt): a slow run at a recording's end that reaches it is on the ground
+TAXI_KT = 20.0
 
 #: Column aliases (same units) → canonical names.
 ALIASES = {
@@ -369,7 +371,7 @@ def _ground_rows(alt_ft: np.ndarray, gs_kt: np.ndarray, onground: np.ndarray,
     rows slower than ``ground_speed_kt`` *at ground level*.
 
     Ground level is known from the ends of the recording: a recording that starts (ends) slow
-    is on the ground there — take-off roll, taxi, landing roll — and its ground level is the
+    and reaches taxi speed (≤ ``TAXI_KT``) or a ground flag there is on the ground there — take-off roll, taxi, landing roll — and its ground level is the
     altitude of the first (last) slow fixes. Slow fixes at the ends within ``margin_ft`` of that
     level, and slow fixes elsewhere within ``margin_ft`` of a known ground level (touch and
     go), are ground; slow fixes well above the ground are flight (gliders thermal at
@@ -385,8 +387,8 @@ def _ground_rows(alt_ft: np.ndarray, gs_kt: np.ndarray, onground: np.ndarray,
             continue
         run = order[:int(np.argmin(slow[order]))] if not slow[order].all() else order
         flagged = ground[run]            # onground / altitude 0: their altitude is no level
-        if flagged.all():
-            continue
+        if flagged.all() or not (flagged.any() or np.min(gs_kt[run]) <= TAXI_KT):
+            continue                     # no standstill or taxi: slow flight, not ground
         level = float(np.median(alt_ft[run[~flagged][:5]]))
         at = flagged | (np.abs(alt_ft[run] - level) <= margin_ft)
         n_at = run.size if at.all() else int(np.argmin(at))
@@ -814,6 +816,17 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         raise TrajectoryError(
             f"too short: longest usable airborne segment is {durations[best]:.0f} s "
             f"(< {min_duration_s:g} s)", source=src)
+    if len(segments) > 1:
+        gaps_txt = ""
+        if cuts.size:
+            glen = np.diff(t[idx])[cuts - 1]
+            gaps_txt = (f"{cuts.size} gap(s) longer than {gap_s:.0f} s (longest "
+                        f"{glen.max():.0f} s, motion across them not observed), ")
+        rep.notes.append(
+            f"recording split at {gaps_txt}{rep.counts.get('teleports', 0)} position jump(s) "
+            f"and {rep.counts.get('gaps_inconsistent', 0)} inconsistent interval(s) into "
+            f"{len(segments)} segments; kept the longest, #{best} ({t[seg[0]]:.0f}-"
+            f"{t[seg[-1]]:.0f} s)")
     if max_duration_s is not None:
         seg = seg[t[seg] - t[seg[0]] <= max_duration_s + 1e-9]
 
