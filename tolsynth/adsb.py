@@ -71,6 +71,9 @@ VRATE_MAX_FPM = 32700.0
 TURN_RATE_MAX = np.radians(20.0)
 #: mismatch accepted across a bridged interval: GAP_TOL_M + GAP_TOL_FRAC × distance flown
 GAP_TOL_M, GAP_TOL_FRAC = 300.0, 0.1
+#: an interval is unreachable when the fixes are farther apart than (1 + REACH_FRAC) × the
+#: distance flown at their mean speed (+ GAP_TOL_M)
+REACH_FRAC = 0.15
 #: longest gap ever bridged (s); longer gaps always split the recording
 MAX_BRIDGE_S = 300.0
 #: σ of the steady-turn velocity pseudo-observations between sparse fixes (m/s)
@@ -124,9 +127,8 @@ class ImportReport:
     #: sparse feeds: refit without every second fix, error at the fixes left out (m)
     interp_check_rms_m: float = float("nan")
     interp_check_max_m: float = float("nan")
-    #: intervals longer than max_gap_s that were checked for bridging:
-    #: (start_s, length_s, turn-model mismatch_m)
-    bridge_checks: list[tuple[float, float, float]] = field(default_factory=list)
+    #: sparse feeds: intervals checked for bridging (start_s, length_s, mismatch_m, tol_m)
+    bridge_checks: list[tuple[float, float, float, float]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -421,14 +423,16 @@ def _turn_intervals(t: np.ndarray, pe: np.ndarray, pn: np.ndarray, speed: np.nda
     """Motion between consecutive fixes as aircraft fly it: straight, one constant-rate turn
     (rolled into at fraction ``f0`` of the interval, for a fraction ``w``), straight, with the
     speed changing linearly. Per interval the track change ``ψ_b − ψ_a + 2πk`` (every whole
-    number of turns ``k`` with turn rate ≤ ``max_rate``) and the turn window whose integrated
+    number of turns ``k`` with a turn rate up to 60° bank, ≤ ``max_rate``) and the turn window whose integrated
     displacement is closest to the fixes' displacement. Returns (track change [rad], f0, w,
     mismatch [m]) per interval; the mismatch is the distance between the observed and the
     best modelled displacement — much more than the position noise means the motion across
     the interval was not one steady manoeuvre."""
     dt = np.diff(t)
     base = np.angle(np.exp(1j * np.diff(track)))
-    kmax = int(min(np.ceil(np.max(max_rate * dt, initial=0.0) / (2 * np.pi)), 12))
+    # steady turns up to 60° bank (ω = g tan 60° / V), at most max_rate
+    rate_max = np.minimum(max_rate, 17.0 / np.maximum(0.5 * (speed[1:] + speed[:-1]), 1.0))
+    kmax = int(min(np.ceil(np.max(rate_max * dt, initial=0.0) / (2 * np.pi)), 12))
     ks = np.arange(-kmax, kmax + 1)
     f0, w = _TURN_WINDOWS[:, 0], _TURN_WINDOWS[:, 1]
     dpsi = base[:, None, None] + 2 * np.pi * ks[None, :, None]             # (n, K, 1)
@@ -440,7 +444,7 @@ def _turn_intervals(t: np.ndarray, pe: np.ndarray, pn: np.ndarray, speed: np.nda
     dn = np.mean(spd[:, None, None, :] * np.cos(ang), axis=3) * dt[:, None, None]
     mis = np.hypot(de - np.diff(pe)[:, None, None], dn - np.diff(pn)[:, None, None])
     rate = np.abs(dpsi) / (w[None, None, :] * dt[:, None, None])
-    mis[rate > max_rate] = np.inf
+    mis[rate > rate_max[:, None, None] * (1 + 1e-9)] = np.inf
     flat = mis.reshape(dt.size, -1)
     best = np.argmin(flat, axis=1)
     kb, wb = np.unravel_index(best, mis.shape[1:])
@@ -449,17 +453,20 @@ def _turn_intervals(t: np.ndarray, pe: np.ndarray, pn: np.ndarray, speed: np.nda
 
 
 def _gap_tolerance_m(dt: np.ndarray, speed: np.ndarray) -> np.ndarray:
-    """Largest turn-model mismatch (m) accepted across an interval of ``dt`` seconds flown at
-    ``speed`` m/s: the position noise (300 m) plus 10 % of the distance flown."""
+    """Turn-model mismatch (m) up to which an interval of ``dt`` seconds flown at ``speed``
+    m/s counts as one steady manoeuvre: the position noise (300 m) plus 10 % of the distance
+    flown. Larger mismatches are bridged too (when reachable) but reported as uncertain."""
     return GAP_TOL_M + GAP_TOL_FRAC * speed * dt
 
 
 def _split_inconsistent(sub: np.ndarray, t: np.ndarray, lat: np.ndarray, lon: np.ndarray,
                         gs: np.ndarray, trk_d: np.ndarray, check_s: float, rep: ImportReport
                         ) -> list[np.ndarray]:
-    """Split ``sub`` (row indices) at intervals of ≥ ``check_s`` seconds across which the
-    motion is not one steady turn (:func:`_turn_intervals` mismatch above
-    :func:`_gap_tolerance_m`): bridging them would invent a path the aircraft did not fly."""
+    """Split ``sub`` (row indices) at intervals of ≥ ``check_s`` seconds that no flight at
+    the fixes' speeds can bridge: the straight-line distance between the fixes exceeds the
+    distance flown (mean speed × time, + ``REACH_FRAC`` and the position noise). Every checked
+    interval's steady-manoeuvre mismatch (:func:`_turn_intervals`) is recorded in
+    ``rep.bridge_checks``; it measures how much the reconstruction inside is a guess."""
     if sub.size < 2:
         return [sub]
     dt = np.diff(t[sub])
@@ -472,11 +479,14 @@ def _split_inconsistent(sub: np.ndarray, t: np.ndarray, lat: np.ndarray, lon: np
     *_, mis = _turn_intervals(t[sub][sel], ye[sel], yn[sel], gs[sub][sel],
                               np.radians(trk_d[sub][sel]))
     mis = np.array([mis[pos[int(k)]] for k in long_])
-    tol = _gap_tolerance_m(dt[long_], 0.5 * (gs[sub][long_] + gs[sub][long_ + 1]))
-    bad = long_[mis > tol]
+    chord = np.hypot(np.diff(ye)[long_], np.diff(yn)[long_])
+    flown = 0.5 * (gs[sub][long_] + gs[sub][long_ + 1]) * dt[long_]
+    bad = long_[chord > (1.0 + REACH_FRAC) * flown + GAP_TOL_M]
     rep.add("gaps_inconsistent", bad.size)
     for k, m in zip(long_, mis, strict=True):
-        rep.bridge_checks.append((float(t[sub[k]]), float(dt[k]), float(m)))
+        rep.bridge_checks.append((float(t[sub[k]]), float(dt[k]), float(m),
+                                  float(_gap_tolerance_m(dt[k], 0.5 * (gs[sub][k]
+                                                                       + gs[sub][k + 1])))))
     return np.split(sub, bad + 1) if bad.size else [sub]
 
 
@@ -740,9 +750,9 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     int8_track = bool(np.nanmin(trk_d[keep]) < 0 and np.nanmax(trk_d[keep]) <= 127.5)
     _check_track_radians(t, lat, lon, trk_d, gs, air, src)
     segments: list[np.ndarray] = []
-    # intervals up to max_gap_s are bridged as before; longer ones (only sparse feeds keep
-    # them: gap_s > max_gap_s) are bridged only when the motion across them is one steady turn
-    check_s = max_gap_s + 1e-9 if gap_s > max_gap_s else np.inf
+    # in a sparse feed every interval is bridged only when the motion across it is one steady
+    # manoeuvre (dense recordings bridge their gaps up to max_gap_s as before)
+    check_s = 10.0 if sparse else np.inf
     # the velocity-spike test compares with a running median over 5 fixes: between sparse
     # fixes an aircraft legitimately changes speed by ~1 kt/s and track by ~3 deg/s
     spike_slack_s = max(0.0, dt_typ - 10.0)
@@ -935,11 +945,13 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     long_checks = [c for c in rep.bridge_checks if ts[0] <= c[0] < ts[-1]]
     if long_checks:
         worst = max(long_checks, key=lambda c: c[2])
+        n_unsteady = sum(c[2] > c[3] for c in long_checks)
         rep.notes.append(
-            f"{len(long_checks)} interval(s) longer than {max_gap_s:g} s bridged in the kept "
-            f"segment (longest {max(c[1] for c in long_checks):.0f} s); worst steady-turn "
-            f"mismatch {worst[2]:.0f} m over {worst[1]:.0f} s at t = {worst[0]:.0f} s — the "
-            "path inside them is interpolated, not observed")
+            f"{len(long_checks)} interval(s) of {check_s:g} s or more bridged in the kept "
+            f"segment (longest {max(c[1] for c in long_checks):.0f} s); {n_unsteady} of them "
+            f"are not one steady manoeuvre (worst: {worst[2]:.0f} m from it over "
+            f"{worst[1]:.0f} s at t = {worst[0]:.0f} s) — the path inside is interpolated, "
+            "not observed")
     if flagged.size:
         lens = ts[flagged[:, 1]] - ts[flagged[:, 0]]
         rep.add("turn_model_intervals", len(flagged))
