@@ -305,3 +305,102 @@ def test_sparse_feed_inconsistent_interval_split() -> None:
     t = _t(fixes)
     assert traj.time[-1] <= t[19] or traj.time[0] >= t[20]
     assert any("inconsistent interval" in n for n in rep.notes)
+
+
+# ------------------------------------------------------------------ parabolic (zero-g) flight
+def test_parabolic_flight() -> None:
+    """1-Hz parabolic flight: the ballistic arcs climb and sink at up to 14 600 ft/min. The
+    importer used to drop every fix above 10 000 ft/min as out of range (the arcs and the
+    steep parts of pull-up and pull-out: 63 fixes, 20-25 s holes in each parabola) and softly
+    limited the pitch (= flight-path angle) to 30°, flattening the 47° pull-ups."""
+    df, truth = parabolic_flight(truth=True)
+    traj, rep = adsb.import_adsb(df, return_report=True)
+    t = _t(df)
+    assert rep.counts["out_of_range"] == 0 and rep.counts["fit_outliers"] == 0
+    assert rep.n_fixes_used == len(df) - 40                # all but the 20-s edges
+    # positions vs every fix: measured RMS 14 m, max 40 m (10 m noise + 1e-5° rounding)
+    r = _offsets_m(traj, df, t)
+    assert np.sqrt(np.nanmean(r**2)) < 25.0 and np.nanmax(r) < 60.0
+    # altitude vs every fix: measured RMS 2.3 m, max 9.7 m (was 7.9 m / 37.5 m)
+    m = (t >= traj.time[0]) & (t <= traj.time[-1])
+    dh = np.interp(t[m], traj.time, traj.alt) - df["altitude"].to_numpy()[m] * adsb.FT
+    assert np.sqrt(np.mean(dh**2)) < 5.0 and np.abs(dh).max() < 20.0
+    # the speed never drops below what the data say (≥ 134 kt): measured min 132 kt
+    assert _speed_kt(traj).min() >= 120.0
+    assert _speed_kt(traj).min() >= df["groundspeed"].min() - 5.0
+    # pitch follows the flight-path angle up to ±47° (measured error ≤ 5.4°, was 17°)
+    gam = np.interp(traj.time, truth["t"], truth["gamma"])
+    assert np.degrees(traj.pitch.max()) > 38.0 and np.degrees(traj.pitch.min()) < -38.0
+    assert np.degrees(np.abs(traj.pitch - gam)).max() < 8.0
+    # zero g on the ballistic arcs: median specific force 0.7 m/s² (was 1.4), 1.8 g pull-ups
+    phase = np.round(np.interp(traj.time, truth["t"], truth["phase"]))
+    fn = np.linalg.norm(traj.f_body, axis=1)
+    assert np.median(fn[phase == 3]) < 1.2
+    assert 16.0 < np.median(fn[phase == 2]) < 19.0
+
+
+# ------------------------------------------------------------------ glider
+def test_glider_gaps_and_landing() -> None:
+    """1-Hz glider recording: thermalling at 28-52 kt groundspeed, three 3-5 min reception
+    gaps, landing roll and standing at the end. The importer used to treat every fix slower
+    than 50 kt as ground (1831 of the 4169 fixes, most of the thermalling) and bridged the
+    holes between the fast downwind parts of the circles."""
+    df = glider_flight(gaps=((500.0, 240.0), (1300.0, 300.0)))
+    t = _t(df)
+    traj, rep = adsb.import_adsb(df, return_report=True)
+    # only the landing roll (30 s) and the standing (120 s) are ground
+    assert rep.counts["ground"] == 150
+    touchdown = t[np.flatnonzero(df["altitude"].to_numpy() <= 1500.0)[0]]
+    assert traj.time[-1] < touchdown and traj.alt[-1] / adsb.FT > 1500.0 + 50.0
+    # the longest segment (after the last gap, down to the final glide) is kept, and the
+    # gaps are stated
+    assert len(rep.segments) == 3 and rep.t_start_s == 1620.0 and rep.t_end_s == 4738.0
+    assert any("split at 2 gap(s) longer than 60 s (longest 301 s" in n for n in rep.notes)
+    # slow fixes (down to 28 kt) are kept as flight ...
+    m = (t >= traj.time[0]) & (t <= traj.time[-1])
+    assert df["groundspeed"][m].min() <= 30 and rep.n_fixes_used == m.sum()
+    assert any("kept as airborne" in n for n in rep.notes)
+    # ... and followed: positions vs every fix, measured RMS 9.9 m, max 27 m; speed
+    # never below the fixes' (measured 25.8 kt vs 28 kt)
+    r = _offsets_m(traj, df, t)
+    assert np.sqrt(np.nanmean(r**2)) < 20.0 and np.nanmax(r) < 50.0
+    assert _speed_kt(traj).min() > 0.85 * df["groundspeed"][m].min()
+    # thermalling circles: the coordinated bank of a 15°/s turn at 20-27 m/s is 30-35°
+    assert -40.0 < np.degrees(traj.roll.min()) < -28.0
+
+
+def test_glider_longest_segment_before_gap() -> None:
+    """The same glider with the gaps later: the first segment is the longest and is kept."""
+    df = glider_flight()
+    traj, rep = adsb.import_adsb(df, return_report=True)
+    assert rep.counts["ground"] == 150 and len(rep.segments) == 4
+    assert rep.t_start_s == 20.0 and rep.t_end_s == 1479.0
+    r = _offsets_m(traj, df, _t(df))
+    assert np.sqrt(np.nanmean(r**2)) < 20.0
+
+
+# ------------------------------------------------------------------ garbage still refused
+def test_on_the_ground_all_the_time_refused() -> None:
+    """Taxiing for an hour (0-25 kt at field level): no flight in it."""
+    n = 3600
+    rng = np.random.default_rng(0)
+    df = pd.DataFrame({
+        "timestamp": T0_MS + 1000 * np.arange(n),
+        "latitude": 47.5 + np.cumsum(rng.normal(0, 2e-5, n)),
+        "longitude": 8.0 + np.cumsum(rng.normal(0, 2e-5, n)),
+        "altitude": np.full(n, 1500.0), "groundspeed": np.abs(rng.normal(8, 6, n)).round(),
+        "track": rng.uniform(0, 360, n).round(), "vertical_rate": np.zeros(n)})
+    with pytest.raises(TrajectoryError, match="too short: only 0 usable airborne fixes") as e:
+        adsb.import_adsb(df)
+    assert "\n" not in str(e.value)
+
+
+def test_slow_at_altitude_but_positions_run_away_refused() -> None:
+    """Groundspeed 30 kt at altitude while the positions move at 100 kt: slow flight is
+    kept, but positions and velocities that disagree are still refused."""
+    df = glider_flight(gaps=())
+    df["groundspeed"] = 30.0
+    df["latitude"] = 47.5 + np.arange(len(df)) * 100 * adsb.KT / earth.A * 180 / np.pi
+    with pytest.raises(TrajectoryError, match="teleport|inconsistent|speed drops") as e:
+        adsb.import_adsb(df)
+    assert "\n" not in str(e.value)

@@ -979,6 +979,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     if np.min(vh) < MIN_SPEED_MPS:
         raise TrajectoryError(f"horizontal speed drops to {np.min(vh):.1f} m/s in the kept "
                               "segment (heading undefined)", source=src, column="groundspeed")
+    ratio = float(np.min(vh) / np.min(gs[seg][ok]))
+    if ratio < 0.5:
+        rep.notes.append(
+            f"the reconstruction slows to {np.min(vh) / KT:.0f} kt where the fixes never go "
+            f"below {np.min(gs[seg][ok]) / KT:.0f} kt: the motion between some fixes is not "
+            "resolved (see the uncertainty between fixes)")
     heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
     psi_dot = np.gradient(np.unwrap(heading), grid)
     pitch_raw = np.arctan2(vu, vh)
