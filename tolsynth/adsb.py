@@ -11,9 +11,12 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
    unparsable times, unsorted rows, duplicate timestamps, missing values, out-of-range values,
    ``track`` stored as a wrapped signed byte (the ``traffic`` sample files hold the track as
    int8: −47 means 209°; the ambiguous values are resolved with the course over ground from
-   the positions), ground rows (``onground`` flag, ``groundspeed`` below ``ground_speed_kt`` or
-   altitude at/below ``ground_alt_ft``), gaps (longer than ``max_gap_s``: the recording is split
-   into segments), velocity spikes (groundspeed/track against a running median), position
+   the positions), ground rows (``onground`` flag, altitude at/below ``ground_alt_ft``, and
+   ``groundspeed`` below ``ground_speed_kt`` *at ground level* — see :func:`_ground_rows`;
+   slow flight above the ground, e.g. a thermalling glider, is kept), gaps (longer than
+   ``max_gap_s``, for sparse feeds 2.5 × the median sampling interval: the recording is split
+   into segments; in sparse feeds every interval is checked with :func:`_split_inconsistent`),
+   velocity spikes (groundspeed/track against a running median), position
    spikes and teleports (the step between fixes against the step the ADS-B velocity implies:
    a spike that goes out and comes back is dropped, a jump that stays splits the segment),
    the fixes within ``edge_s`` (20 s) of each segment's ends (next to a gap the resampled
@@ -28,7 +31,12 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
    5 s position jitter is not followed. Heading = course over ground (no wind data), pitch =
    flight-path angle atan2(V_U, V_h) (no angle of attack), roll from the coordinated-turn
    relation tg γ = V_h ψ̇ / g. Roll and pitch are softly limited to ``roll_limit_deg`` (65°)
-   and ``pitch_limit_deg`` (30°). The IMU (specific force, absolute angular rate, body axes)
+   and ``pitch_limit_deg`` (75°: parabolic flights climb at 45-50°). Where the fit slows
+   below half the fixes' speed between two fixes (a sparse feed, or a gap in a turn), the
+   motion there is modelled as one steady turn (:func:`_turn_intervals`) and added as
+   velocity pseudo-observations (``turn_model='auto'``: for sparse feeds, and for dense ones
+   only where the plain fit would go below 5 m/s; 'always' / 'never'). For sparse feeds the
+   uncertainty between fixes is measured by a refit without every second fix. The IMU (specific force, absolute angular rate, body axes)
    is derived with :func:`tolsynth.trajectory.imu_from_kinematics`.
 4. **Time**: ``time`` counts seconds from the recording's **first fix** (not from the segment
    start), so ``time[0]`` may be > 0. :mod:`tolsynth.maps` treats the first row as epoch 0:
