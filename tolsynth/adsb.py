@@ -897,6 +897,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 ok = new_ok
             # intervals between used fixes where the fit is slower than half the fixes' speed
             k_ok = np.flatnonzero(ok)
+            if k_ok.size < 2:
+                break
             tk = ts[k_ok]
             j = np.clip(np.searchsorted(tk, grid, side="right") - 1, 0, tk.size - 2)
             inner = (grid > tk[j] + 1e-9) & (grid < tk[j + 1] - 1e-9)
@@ -944,12 +946,13 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         xn2, xe2, *_ = fit(half)
         out_ = ok & ~half
         d_out = np.hypot((s_mat @ xn2 - yn)[out_], (s_mat @ xe2 - ye)[out_])
+    if sparse and seg.size >= 7 and d_out.size:
         rep.interp_check_rms_m = float(np.sqrt(np.mean(d_out**2)))
         rep.interp_check_max_m = float(d_out.max())
         rep.notes.append(
             f"uncertainty between fixes (median interval {dt_typ:.0f} s): a refit without every "
             f"second fix misses those fixes by {rep.interp_check_rms_m:.0f} m RMS, "
-            f"{rep.interp_check_max_m:.0f} m max (at twice the interval: an upper estimate)")
+            f"{rep.interp_check_max_m:.0f} m max (at twice the interval: typically an upper estimate)")
     long_checks = [c for c in rep.bridge_checks if ts[0] <= c[0] < ts[-1]]
     if long_checks:
         worst = max(long_checks, key=lambda c: c[2])
