@@ -404,3 +404,21 @@ def test_slow_at_altitude_but_positions_run_away_refused() -> None:
     with pytest.raises(TrajectoryError, match="teleport|inconsistent|speed drops") as e:
         adsb.import_adsb(df)
     assert "\n" not in str(e.value)
+
+
+@needs_raw
+def test_cli_sparse_feed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``tolsynth import-adsb`` on a once-a-minute JSON feed: exit 0, the notes (sampling,
+    uncertainty between fixes) on the console, a trajectory covering every fix."""
+    from tolsynth import cli
+    from tolsynth.trajectory import read_trajectory
+    fixes = sparse_feed("sydney").iloc[100:118].reset_index(drop=True)
+    rec = tmp_path / "feed.json"
+    rec.write_text(fixes.to_json(orient="records"))
+    out = tmp_path / "traj.csv"
+    assert cli.main(["import-adsb", str(rec), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "note: sparse sampling (median interval 60 s)" in text
+    assert "note: uncertainty between fixes" in text
+    back = read_trajectory(out)
+    assert back.time[0] == 0.0 and back.time[-1] == 1020.0 and back.n == 1021
