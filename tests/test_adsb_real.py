@@ -311,8 +311,9 @@ def test_sparse_feed_inconsistent_interval_split() -> None:
 def test_parabolic_flight() -> None:
     """1-Hz parabolic flight: the ballistic arcs climb and sink at up to 14 600 ft/min. The
     importer used to drop every fix above 10 000 ft/min as out of range (the arcs and the
-    steep parts of pull-up and pull-out: 63 fixes, 20-25 s holes in each parabola) and softly
-    limited the pitch (= flight-path angle) to 30°, flattening the 47° pull-ups."""
+    steep parts of pull-up and pull-out: 63 fixes, 20-25 s holes in each parabola), softly
+    limited the pitch (= flight-path angle) to 30°, flattening the 47° pull-ups, and rounded
+    the pull-ups into the arcs with the vertical jerk prior of ordinary flight."""
     df, truth = parabolic_flight(truth=True)
     traj, rep = adsb.import_adsb(df, return_report=True)
     t = _t(df)
@@ -321,22 +322,24 @@ def test_parabolic_flight() -> None:
     # positions vs every fix: measured RMS 14 m, max 40 m (10 m noise + 1e-5° rounding)
     r = _offsets_m(traj, df, t)
     assert np.sqrt(np.nanmean(r**2)) < 25.0 and np.nanmax(r) < 60.0
-    # altitude vs every fix: measured RMS 2.3 m, max 9.7 m (was 7.9 m / 37.5 m)
+    # altitude vs every fix: measured RMS 2.0 m, max 7.5 m (was 7.9 m / 37.5 m)
     m = (t >= traj.time[0]) & (t <= traj.time[-1])
     dh = np.interp(t[m], traj.time, traj.alt) - df["altitude"].to_numpy()[m] * adsb.FT
     assert np.sqrt(np.mean(dh**2)) < 5.0 and np.abs(dh).max() < 20.0
     # the speed never drops below what the data say (≥ 134 kt): measured min 132 kt
     assert _speed_kt(traj).min() >= 120.0
     assert _speed_kt(traj).min() >= df["groundspeed"].min() - 5.0
-    # pitch follows the flight-path angle up to ±47° (measured error ≤ 5.4°, was 17°)
+    # pitch follows the flight-path angle up to ±47° (measured error ≤ 2.3°, was 17°)
     gam = np.interp(traj.time, truth["t"], truth["gamma"])
-    assert np.degrees(traj.pitch.max()) > 38.0 and np.degrees(traj.pitch.min()) < -38.0
-    assert np.degrees(np.abs(traj.pitch - gam)).max() < 8.0
-    # zero g on the ballistic arcs: median specific force 0.7 m/s² (was 1.4), 1.8 g pull-ups
+    assert np.degrees(traj.pitch.max()) > 44.0 and np.degrees(traj.pitch.min()) < -44.0
+    assert np.degrees(np.abs(traj.pitch - gam)).max() < 4.0
+    # zero g on the ballistic arcs: median specific force 0.28 m/s² (was 1.4); pull-ups at
+    # 1.8 g = 17.7 m/s²: median 17.85 (was 16.3)
     phase = np.round(np.interp(traj.time, truth["t"], truth["phase"]))
     fn = np.linalg.norm(traj.f_body, axis=1)
-    assert np.median(fn[phase == 3]) < 1.2
-    assert 16.0 < np.median(fn[phase == 2]) < 19.0
+    assert np.median(fn[phase == 3]) < 0.6
+    assert 17.0 < np.median(fn[phase == 2]) < 18.5
+    assert any(n.startswith("vertical manoeuvres") for n in rep.notes)
 
 
 # ------------------------------------------------------------------ glider

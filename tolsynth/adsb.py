@@ -90,6 +90,9 @@ PSEUDO_SIGMA_MPS = 3.0
 MIN_SPEED_MPS = 5.0
 #: taxi speed (kt): a slow run at a recording's end that reaches it is on the ground
 TAXI_KT = 20.0
+#: sustained vertical acceleration (m/s²) that marks a vertical manoeuvre, and the vertical
+#: jerk prior (m/s³) used around it (ordinary flight: sigma_vjerk_mps3 = 0.2)
+VMAN_ACC_MPS2, VMAN_JERK_MPS3 = 4.0, 5.0
 
 #: Column aliases (same units) → canonical names.
 ALIASES = {
@@ -534,14 +537,19 @@ def _smoothing_system(tk: np.ndarray, grid: np.ndarray) -> tuple[sp.csr_matrix, 
 
 
 def _fit_axis(s: sp.csr_matrix, d1: sp.csr_matrix, d3: sp.csr_matrix, pos: np.ndarray,
-              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray, sigma_jerk: float,
+              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray,
+              sigma_jerk: float | np.ndarray,
               pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
               ) -> np.ndarray:
     """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²);
-    ``pseudo`` = (grid rows, velocities, weights) adds Σ w (D1 x − v)² at those rows."""
+    ``sigma_jerk`` may vary along the grid (one per row of D3); ``pseudo`` = (grid rows,
+    velocities, weights) adds Σ w (D1 x − v)² at those rows."""
     sv = s @ d1
-    lhs = (s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv
-           + d3.T @ d3 / sigma_jerk**2)
+    if np.ndim(sigma_jerk):
+        pen = d3.T @ sp.diags(1.0 / np.asarray(sigma_jerk) ** 2) @ d3
+    else:
+        pen = d3.T @ d3 / sigma_jerk**2
+    lhs = s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv + pen
     rhs = s.T @ (w_pos * pos) + sv.T @ (w_vel * vel)
     if pseudo is not None:
         rows, v_p, w_p = pseudo
@@ -864,6 +872,23 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     wvu = np.where(np.isfinite(vu_fix), 1.0 / sigma_vrate_mps**2, 0.0)
     vu_fix = np.nan_to_num(vu_fix)
     wv = np.full(seg.size, 1.0 / sigma_vel_mps**2)
+    # vertical manoeuvres (parabolas, aerobatics: vertical acceleration ≥ VMAN_ACC sustained
+    # over 5 fixes of dense vertical-rate data) get a loose vertical jerk prior there: the
+    # random-jerk prior of ordinary flight would round off the pull-ups into the zero-g arcs
+    sig_vj: float | np.ndarray = sigma_vjerk_mps3
+    if dt_typ <= 2.0 and np.isfinite(vr[seg]).sum() > 5:
+        fin = wvu > 0
+        acc = np.zeros(seg.size)
+        acc[fin] = np.gradient(vu_fix[fin], ts[fin])
+        hot = fin & (_running_median(np.abs(acc), 5) >= VMAN_ACC_MPS2)
+        if hot.any():
+            near = np.zeros(grid.size, bool)
+            for tk_ in ts[hot]:
+                near |= np.abs(grid - tk_) <= 10.0
+            sig_vj = np.where(near[1:-2], VMAN_JERK_MPS3, sigma_vjerk_mps3)
+            rep.notes.append(
+                f"vertical manoeuvres (vertical acceleration ≥ {VMAN_ACC_MPS2:g} m/s² over "
+                f"{int(hot.sum())} fixes): vertical jerk prior {VMAN_JERK_MPS3:g} m/s³ there")
     yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
     vyn = vn_fix * kn / r_n
     vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
@@ -885,8 +910,7 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                                None if pseudo is None else (pseudo[0], pseudo[1], pseudo[3]))
                 xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3,
                                None if pseudo is None else (pseudo[0], pseudo[2], pseudo[3]))
-                xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok,
-                               sigma_vjerk_mps3)
+                xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok, sig_vj)
                 res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
                 rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
                 mad = 1.4826 * np.median(np.abs(res[ok]))
