@@ -36,7 +36,9 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
    motion there is modelled as one steady turn (:func:`_turn_intervals`) and added as
    velocity pseudo-observations (``turn_model='auto'``: for sparse feeds, and for dense ones
    only where the plain fit would go below 5 m/s; 'always' / 'never'). For sparse feeds the
-   uncertainty between fixes is measured by a refit without every second fix. The IMU (specific force, absolute angular rate, body axes)
+   uncertainty between fixes is measured by a refit without every second fix. Around
+   sustained vertical manoeuvres (≥ 4 m/s² in dense data: parabolas) the vertical jerk prior
+   is loosened to 5 m/s³. The IMU (specific force, absolute angular rate, body axes)
    is derived with :func:`tolsynth.trajectory.imu_from_kinematics`.
 4. **Time**: ``time`` counts seconds from the recording's **first fix** (not from the segment
    start), so ``time[0]`` may be > 0. :mod:`tolsynth.maps` treats the first row as epoch 0:
