@@ -11,9 +11,12 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
    unparsable times, unsorted rows, duplicate timestamps, missing values, out-of-range values,
    ``track`` stored as a wrapped signed byte (the ``traffic`` sample files hold the track as
    int8: −47 means 209°; the ambiguous values are resolved with the course over ground from
-   the positions), ground rows (``onground`` flag, ``groundspeed`` below ``ground_speed_kt`` or
-   altitude at/below ``ground_alt_ft``), gaps (longer than ``max_gap_s``: the recording is split
-   into segments), velocity spikes (groundspeed/track against a running median), position
+   the positions), ground rows (``onground`` flag, altitude at/below ``ground_alt_ft``, and
+   ``groundspeed`` below ``ground_speed_kt`` *at ground level* — see :func:`_ground_rows`;
+   slow flight above the ground, e.g. a thermalling glider, is kept), gaps (longer than
+   ``max_gap_s``, for sparse feeds 2.5 × the median sampling interval: the recording is split
+   into segments; in sparse feeds every interval is checked with :func:`_split_inconsistent`),
+   velocity spikes (groundspeed/track against a running median), position
    spikes and teleports (the step between fixes against the step the ADS-B velocity implies:
    a spike that goes out and comes back is dropped, a jump that stays splits the segment),
    the fixes within ``edge_s`` (20 s) of each segment's ends (next to a gap the resampled
@@ -28,7 +31,14 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
    5 s position jitter is not followed. Heading = course over ground (no wind data), pitch =
    flight-path angle atan2(V_U, V_h) (no angle of attack), roll from the coordinated-turn
    relation tg γ = V_h ψ̇ / g. Roll and pitch are softly limited to ``roll_limit_deg`` (65°)
-   and ``pitch_limit_deg`` (30°). The IMU (specific force, absolute angular rate, body axes)
+   and ``pitch_limit_deg`` (75°: parabolic flights climb at 45-50°). Where the fit slows
+   below half the fixes' speed between two fixes (a sparse feed, or a gap in a turn), the
+   motion there is modelled as one steady turn (:func:`_turn_intervals`) and added as
+   velocity pseudo-observations (``turn_model='auto'``: for sparse feeds, and for dense ones
+   only where the plain fit would go below 5 m/s; 'always' / 'never'). For sparse feeds the
+   uncertainty between fixes is measured by a refit without every second fix. Around
+   sustained vertical manoeuvres (≥ 4 m/s² in dense data: parabolas) the vertical jerk prior
+   is loosened to 5 m/s³. The IMU (specific force, absolute angular rate, body axes)
    is derived with :func:`tolsynth.trajectory.imu_from_kinematics`.
 4. **Time**: ``time`` counts seconds from the recording's **first fix** (not from the segment
    start), so ``time[0]`` may be > 0. :mod:`tolsynth.maps` treats the first row as epoch 0:
@@ -64,6 +74,27 @@ from tolsynth.errors import TrajectoryError
 FT = 0.3048
 KT = 1852.0 / 3600.0
 FPM = FT / 60.0
+#: largest vertical rate ADS-B can encode (±32 608 ft/min); parabolic (zero-g) flights reach
+#: 15 000-20 000 ft/min, so a tighter limit would drop exactly their ballistic arcs
+VRATE_MAX_FPM = 32700.0
+#: steepest steady turn considered between fixes (rad/s): 20 deg/s, a thermalling glider
+TURN_RATE_MAX = np.radians(20.0)
+#: mismatch accepted across a bridged interval: GAP_TOL_M + GAP_TOL_FRAC × distance flown
+GAP_TOL_M, GAP_TOL_FRAC = 300.0, 0.1
+#: an interval is unreachable when the fixes are farther apart than (1 + REACH_FRAC) × the
+#: distance flown at their mean speed (+ GAP_TOL_M)
+REACH_FRAC = 0.15
+#: longest gap ever bridged (s); longer gaps always split the recording
+MAX_BRIDGE_S = 300.0
+#: σ of the steady-turn velocity pseudo-observations between sparse fixes (m/s)
+PSEUDO_SIGMA_MPS = 3.0
+#: slowest horizontal speed of a reconstruction (m/s); below it the heading is undefined
+MIN_SPEED_MPS = 5.0
+#: taxi speed (kt): a slow run at a recording's end that reaches it is on the ground
+TAXI_KT = 20.0
+#: sustained vertical acceleration (m/s²) that marks a vertical manoeuvre, and the vertical
+#: jerk prior (m/s³) used around it (ordinary flight: sigma_vjerk_mps3 = 0.2)
+VMAN_ACC_MPS2, VMAN_JERK_MPS3 = 4.0, 5.0
 
 #: Column aliases (same units) → canonical names.
 ALIASES = {
@@ -104,6 +135,13 @@ class ImportReport:
     roll_limited: int = 0
     pitch_limited: int = 0
     altitude_source: str = "altitude"
+    #: median interval between the kept airborne fixes (s)
+    sampling_s: float = float("nan")
+    #: sparse feeds: refit without every second fix, error at the fixes left out (m)
+    interp_check_rms_m: float = float("nan")
+    interp_check_max_m: float = float("nan")
+    #: sparse feeds: intervals checked for bridging (start_s, length_s, mismatch_m, tol_m)
+    bridge_checks: list[tuple[float, float, float, float]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -341,6 +379,130 @@ def _interpolated_fill(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.
     return out
 
 
+def _ground_rows(alt_ft: np.ndarray, gs_kt: np.ndarray, onground: np.ndarray,
+                 keep: np.ndarray, ground_speed_kt: float, ground_alt_ft: float | None,
+                 margin_ft: float, rep: ImportReport) -> np.ndarray:
+    """Rows on the ground: the ``onground`` flag, altitude at/below ``ground_alt_ft``, and
+    rows slower than ``ground_speed_kt`` *at ground level*.
+
+    Ground level is known from the ends of the recording: a recording that starts (ends) slow
+    and reaches taxi speed (≤ ``TAXI_KT``) or a ground flag there is on the ground there — take-off roll, taxi, landing roll — and its ground level is the
+    altitude of the first (last) slow fixes. Slow fixes at the ends within ``margin_ft`` of that
+    level, and slow fixes elsewhere within ``margin_ft`` of a known ground level (touch and
+    go), are ground; slow fixes well above the ground are flight (gliders thermal at
+    30-50 kt groundspeed, any aircraft can be slow into a strong wind) and are kept."""
+    ground = onground.copy()
+    if ground_alt_ft is not None:
+        ground |= alt_ft <= ground_alt_ft
+    slow = (gs_kt < ground_speed_kt) | ground
+    idx = np.flatnonzero(keep)
+    levels: list[float] = []
+    for order in (idx, idx[::-1]):
+        if order.size == 0 or not slow[order[0]]:
+            continue
+        run = order[:int(np.argmin(slow[order]))] if not slow[order].all() else order
+        flagged = ground[run]            # onground / altitude 0: their altitude is no level
+        if flagged.all() or not (flagged.any() or np.min(gs_kt[run]) <= TAXI_KT):
+            continue                     # no standstill or taxi: slow flight, not ground
+        level = float(np.median(alt_ft[run[~flagged][:5]]))
+        at = flagged | (np.abs(alt_ft[run] - level) <= margin_ft)
+        n_at = run.size if at.all() else int(np.argmin(at))
+        ground[run[:n_at]] = True
+        levels.append(level)
+    for level in levels:
+        ground |= slow & (np.abs(alt_ft - level) <= margin_ft)
+    n_air_slow = int((keep & slow & ~ground).sum())
+    if n_air_slow:
+        rep.notes.append(f"{n_air_slow} fixes slower than {ground_speed_kt:g} kt groundspeed "
+                         f"kept as airborne (more than {margin_ft:g} ft above the ground level "
+                         "of the recording's ends, or no ground level known)")
+    return ground
+
+
+_TURN_WINDOWS = np.array([(f0, w) for w in np.arange(1, 9) / 8 for f0 in np.arange(9) / 8
+                          if f0 + w <= 1.0 + 1e-9])
+
+
+def _turn_profile(f: np.ndarray, track_a: np.ndarray, dpsi: np.ndarray, f0: np.ndarray,
+                  w: np.ndarray) -> np.ndarray:
+    """Track at fractions ``f`` of an interval: a constant-rate turn by ``dpsi`` from
+    fraction ``f0`` to ``f0 + w``, straight before and after (broadcasting)."""
+    return track_a + dpsi * np.clip((f - f0) / w, 0.0, 1.0)
+
+
+def _turn_intervals(t: np.ndarray, pe: np.ndarray, pn: np.ndarray, speed: np.ndarray,
+                    track: np.ndarray, max_rate: float = TURN_RATE_MAX
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Motion between consecutive fixes as aircraft fly it: straight, one constant-rate turn
+    (rolled into at fraction ``f0`` of the interval, for a fraction ``w``), straight, with the
+    speed changing linearly. Per interval the track change ``ψ_b − ψ_a + 2πk`` (every whole
+    number of turns ``k`` with a turn rate up to 60° bank, ≤ ``max_rate``) and the turn window whose integrated
+    displacement is closest to the fixes' displacement. Returns (track change [rad], f0, w,
+    mismatch [m]) per interval; the mismatch is the distance between the observed and the
+    best modelled displacement — much more than the position noise means the motion across
+    the interval was not one steady manoeuvre."""
+    dt = np.diff(t)
+    base = np.angle(np.exp(1j * np.diff(track)))
+    # steady turns up to 60° bank (ω = g tan 60° / V), at most max_rate
+    rate_max = np.minimum(max_rate, 17.0 / np.maximum(0.5 * (speed[1:] + speed[:-1]), 1.0))
+    kmax = int(min(np.ceil(np.max(rate_max * dt, initial=0.0) / (2 * np.pi)), 12))
+    ks = np.arange(-kmax, kmax + 1)
+    f0, w = _TURN_WINDOWS[:, 0], _TURN_WINDOWS[:, 1]
+    dpsi = base[:, None, None] + 2 * np.pi * ks[None, :, None]             # (n, K, 1)
+    f = (np.arange(32) + 0.5) / 32
+    spd = speed[:-1, None] + f[None, :] * np.diff(speed)[:, None]           # (n, 32)
+    ang = _turn_profile(f[None, None, None, :], track[:-1, None, None, None],
+                        dpsi[..., None], f0[None, None, :, None], w[None, None, :, None])
+    de = np.mean(spd[:, None, None, :] * np.sin(ang), axis=3) * dt[:, None, None]
+    dn = np.mean(spd[:, None, None, :] * np.cos(ang), axis=3) * dt[:, None, None]
+    mis = np.hypot(de - np.diff(pe)[:, None, None], dn - np.diff(pn)[:, None, None])
+    rate = np.abs(dpsi) / (w[None, None, :] * dt[:, None, None])
+    mis[rate > rate_max[:, None, None] * (1 + 1e-9)] = np.inf
+    flat = mis.reshape(dt.size, -1)
+    best = np.argmin(flat, axis=1)
+    kb, wb = np.unravel_index(best, mis.shape[1:])
+    rows = np.arange(dt.size)
+    return dpsi[rows, kb, 0], f0[wb], w[wb], flat[rows, best]
+
+
+def _gap_tolerance_m(dt: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """Turn-model mismatch (m) up to which an interval of ``dt`` seconds flown at ``speed``
+    m/s counts as one steady manoeuvre: the position noise (300 m) plus 10 % of the distance
+    flown. Larger mismatches are bridged too (when reachable) but reported as uncertain."""
+    return GAP_TOL_M + GAP_TOL_FRAC * speed * dt
+
+
+def _split_inconsistent(sub: np.ndarray, t: np.ndarray, lat: np.ndarray, lon: np.ndarray,
+                        gs: np.ndarray, trk_d: np.ndarray, check_s: float, rep: ImportReport
+                        ) -> list[np.ndarray]:
+    """Split ``sub`` (row indices) at intervals of ≥ ``check_s`` seconds that no flight at
+    the fixes' speeds can bridge: the straight-line distance between the fixes exceeds the
+    distance flown (mean speed × time, + ``REACH_FRAC`` and the position noise). Every checked
+    interval's steady-manoeuvre mismatch (:func:`_turn_intervals`) is recorded in
+    ``rep.bridge_checks``; it measures how much the reconstruction inside is a guess."""
+    if sub.size < 2:
+        return [sub]
+    dt = np.diff(t[sub])
+    long_ = np.flatnonzero(dt >= check_s)
+    if long_.size == 0:
+        return [sub]
+    yn, ye, _, _ = _local_en(lat[sub], lon[sub], lat[sub[0]], lon[sub[0]])
+    sel = np.unique(np.concatenate([long_, long_ + 1]))
+    pos = {int(k): j for j, k in enumerate(sel)}
+    *_, mis = _turn_intervals(t[sub][sel], ye[sel], yn[sel], gs[sub][sel],
+                              np.radians(trk_d[sub][sel]))
+    mis = np.array([mis[pos[int(k)]] for k in long_])
+    chord = np.hypot(np.diff(ye)[long_], np.diff(yn)[long_])
+    flown = 0.5 * (gs[sub][long_] + gs[sub][long_ + 1]) * dt[long_]
+    bad = long_[chord > (1.0 + REACH_FRAC) * flown + GAP_TOL_M]
+    rep.add("gaps_inconsistent", bad.size)
+    for k, m in zip(long_, mis, strict=True):
+        rep.bridge_checks.append((float(t[sub[k]]), float(dt[k]), float(m),
+                                  float(_gap_tolerance_m(dt[k], 0.5 * (gs[sub][k]
+                                                                       + gs[sub][k + 1])))))
+    return np.split(sub, bad + 1) if bad.size else [sub]
+
+
 def _running_median(x: np.ndarray, w: int) -> np.ndarray:
     return pd.Series(x).rolling(w, center=True, min_periods=1).median().to_numpy()
 
@@ -377,13 +539,25 @@ def _smoothing_system(tk: np.ndarray, grid: np.ndarray) -> tuple[sp.csr_matrix, 
 
 
 def _fit_axis(s: sp.csr_matrix, d1: sp.csr_matrix, d3: sp.csr_matrix, pos: np.ndarray,
-              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray, sigma_jerk: float
+              vel: np.ndarray, w_pos: np.ndarray, w_vel: np.ndarray,
+              sigma_jerk: float | np.ndarray,
+              pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
               ) -> np.ndarray:
-    """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²)."""
+    """argmin Σ w_p (Sx − p)² + Σ w_v (S D1 x − v)² + Σ (D3 x / σ_j)² (weights = 1/σ²);
+    ``sigma_jerk`` may vary along the grid (one per row of D3); ``pseudo`` = (grid rows,
+    velocities, weights) adds Σ w (D1 x − v)² at those rows."""
     sv = s @ d1
-    lhs = (s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv
-           + d3.T @ d3 / sigma_jerk**2)
+    if np.ndim(sigma_jerk):
+        pen = d3.T @ sp.diags(1.0 / np.asarray(sigma_jerk) ** 2) @ d3
+    else:
+        pen = d3.T @ d3 / sigma_jerk**2
+    lhs = s.T @ sp.diags(w_pos) @ s + sv.T @ sp.diags(w_vel) @ sv + pen
     rhs = s.T @ (w_pos * pos) + sv.T @ (w_vel * vel)
+    if pseudo is not None:
+        rows, v_p, w_p = pseudo
+        dp = d1[rows]
+        lhs = lhs + dp.T @ sp.diags(w_p) @ dp
+        rhs = rhs + dp.T @ (w_p * v_p)
     return spsolve(sp.csc_matrix(lhs), rhs)
 
 
@@ -449,12 +623,14 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
                 edge_s: float = 20.0,
                 ground_speed_kt: float = 50.0, ground_alt_ft: float | None = 0.0,
+                ground_margin_ft: float = 150.0,
                 altitude: str = "auto", sigma_pos_m: float = 30.0, sigma_vel_mps: float = 1.0,
                 sigma_alt_m: float = 8.0, sigma_vrate_mps: float = 0.5,
                 sigma_jerk_mps3: float = 0.5, sigma_vjerk_mps3: float = 0.2,
                 teleport_m: float = 1500.0, outlier_m: float = 400.0,
-                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 30.0,
+                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 75.0,
                 prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
+                turn_model: str = "auto",
                 return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
     """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
 
@@ -528,10 +704,10 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     rep.add("missing", missing.sum())
     rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
                         | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
-                        | (np.abs(np.nan_to_num(vr)) > 10000))
+                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
     rep.add("out_of_range", rng.sum())
     keep = ~(missing | rng)
-    vr[np.abs(np.nan_to_num(vr)) > 10000] = np.nan
+    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
 
     # ---- interpolated fills: long runs where position, altitude, groundspeed and vertical
     # rate are all exactly linear in time (resampling across a gap of the original data)
@@ -540,9 +716,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     keep &= ~fill
 
     # ---- ground rows
-    ground = onground | (gs_kt < ground_speed_kt)
-    if ground_alt_ft is not None:
-        ground |= alt_ft <= ground_alt_ft
+    ground = _ground_rows(alt_ft, gs_kt, onground, keep, ground_speed_kt, ground_alt_ft,
+                          ground_margin_ft, rep)
     starts_at_rest = bool(keep[0] and gs_kt[0] <= rest_speed_kt and ground[0])
     if prepend_rest_s > 0:
         if not starts_at_rest:
@@ -568,7 +743,24 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     idx = np.flatnonzero(air)
     if idx.size < 10:
         raise TrajectoryError(f"too short: only {idx.size} usable airborne fixes", source=src)
-    cuts = np.flatnonzero(np.diff(t[idx]) > max_gap_s) + 1
+    # the sampling sets the gap and edge limits: a feed sampled once a minute has 60-s steps
+    # that are no gaps (bridged when the motion across them is consistent, below), and its
+    # ends are real fixes, not the resampling artefacts ``edge_s`` trims off 5-s recordings
+    dt_typ = float(np.median(np.diff(t[idx])))
+    gap_s = min(max(max_gap_s, 2.5 * dt_typ), max(max_gap_s, MAX_BRIDGE_S))
+    edge_s = edge_s if dt_typ <= 0.5 * edge_s else 0.0
+    if dt_typ > MAX_BRIDGE_S / 2.5:
+        raise TrajectoryError(f"fixes too sparse: median interval {dt_typ:.0f} s (> "
+                              f"{MAX_BRIDGE_S / 2.5:g} s: turns between fixes are unknown)",
+                              source=src)
+    if gap_s > max_gap_s or edge_s == 0.0:
+        rep.notes.append(f"sparse sampling (median interval {dt_typ:.0f} s): gaps longer than "
+                         f"{gap_s:.0f} s split the recording; no edge trimming")
+    sparse = gap_s > max_gap_s or edge_s == 0.0
+    if turn_model not in ("auto", "always", "never"):
+        raise TrajectoryError(f"turn_model must be 'auto', 'always' or 'never', not "
+                              f"{_short(turn_model)}", source=src)
+    cuts = np.flatnonzero(np.diff(t[idx]) > gap_s) + 1
     rep.add("gaps", cuts.size)
     pieces = np.split(idx, cuts)
 
@@ -576,6 +768,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     int8_track = bool(np.nanmin(trk_d[keep]) < 0 and np.nanmax(trk_d[keep]) <= 127.5)
     _check_track_radians(t, lat, lon, trk_d, gs, air, src)
     segments: list[np.ndarray] = []
+    # in a sparse feed every interval is bridged only when the motion across it is one steady
+    # manoeuvre (dense recordings bridge their gaps up to max_gap_s as before)
+    check_s = 10.0 if sparse else np.inf
+    # the velocity-spike test compares with a running median over 5 fixes: between sparse
+    # fixes an aircraft legitimately changes speed by ~1 kt/s and track by ~3 deg/s
+    spike_slack_s = max(0.0, dt_typ - 10.0)
     n_steps_total = 0
     n_teleport = 0
     for piece in pieces:
@@ -591,7 +789,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         gmed = _running_median(gs[piece], 5)
         ang = np.unwrap(np.radians(trk_d[piece]))
         tmed = _running_median(ang, 5)
-        vspike = (np.abs(gs[piece] - gmed) > 30 * KT) | (np.abs(ang - tmed) > np.radians(30))
+        vspike = ((np.abs(gs[piece] - gmed) > (30 + spike_slack_s) * KT)
+                  | (np.abs(ang - tmed) > np.radians(30 + 3 * spike_slack_s)))
         rep.add("velocity_outliers", vspike.sum())
         piece = piece[~vspike]
         if piece.size < 3:
@@ -622,13 +821,14 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         n_teleport += int(big.sum())
         bounds = [0, *[s + 1 for s in split_after], piece.size]
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            sub = piece[a:b][~drop[a:b]]
-            if edge_s > 0 and sub.size:
-                inner = (t[sub] >= t[sub[0]] + edge_s) & (t[sub] <= t[sub[-1]] - edge_s)
-                rep.add("segment_edges", sub.size - inner.sum())
-                sub = sub[inner]
-            if sub.size >= 3:
-                segments.append(sub)
+            for sub in _split_inconsistent(piece[a:b][~drop[a:b]], t, lat, lon, gs, trk_d,
+                                           check_s, rep):
+                if edge_s > 0 and sub.size:
+                    inner = (t[sub] >= t[sub[0]] + edge_s) & (t[sub] <= t[sub[-1]] - edge_s)
+                    rep.add("segment_edges", sub.size - inner.sum())
+                    sub = sub[inner]
+                if sub.size >= 3:
+                    segments.append(sub)
     if n_steps_total and n_teleport / n_steps_total > 0.05:
         raise TrajectoryError(
             f"positions teleport: {n_teleport} of {n_steps_total} steps disagree with the "
@@ -644,6 +844,17 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         raise TrajectoryError(
             f"too short: longest usable airborne segment is {durations[best]:.0f} s "
             f"(< {min_duration_s:g} s)", source=src)
+    if len(segments) > 1:
+        gaps_txt = ""
+        if cuts.size:
+            glen = np.diff(t[idx])[cuts - 1]
+            gaps_txt = (f"{cuts.size} gap(s) longer than {gap_s:.0f} s (longest "
+                        f"{glen.max():.0f} s, motion across them not observed), ")
+        rep.notes.append(
+            f"recording split at {gaps_txt}{rep.counts.get('teleports', 0)} position jump(s) "
+            f"and {rep.counts.get('gaps_inconsistent', 0)} inconsistent interval(s) into "
+            f"{len(segments)} segments; kept the longest, #{best} ({t[seg[0]]:.0f}-"
+            f"{t[seg[-1]]:.0f} s)")
     if max_duration_s is not None:
         seg = seg[t[seg] - t[seg[0]] <= max_duration_s + 1e-9]
 
@@ -663,23 +874,129 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     wvu = np.where(np.isfinite(vu_fix), 1.0 / sigma_vrate_mps**2, 0.0)
     vu_fix = np.nan_to_num(vu_fix)
     wv = np.full(seg.size, 1.0 / sigma_vel_mps**2)
-    ok = np.ones(seg.size, bool)
-    n_out = 0
-    for _ in range(4):
-        yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
-        vyn = vn_fix * kn / r_n
-        vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
-        xn = _fit_axis(s_mat, d1, d3, yn, vyn, wp * ok, wv * ok, sigma_jerk_mps3)
-        xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3)
-        xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok, sigma_vjerk_mps3)
-        res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
-        rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
-        mad = 1.4826 * np.median(np.abs(res[ok]))
-        madv = 1.4826 * np.median(np.abs(rv[ok]))
-        new_ok = (res < max(6.0 * mad, outlier_m)) & (rv < max(6.0 * madv, 10.0))
-        if np.array_equal(new_ok, ok):
-            break
-        ok = new_ok
+    # vertical manoeuvres (parabolas, aerobatics: vertical acceleration ≥ VMAN_ACC sustained
+    # over 5 fixes of dense vertical-rate data) get a loose vertical jerk prior there: the
+    # random-jerk prior of ordinary flight would round off the pull-ups into the zero-g arcs
+    sig_vj: float | np.ndarray = sigma_vjerk_mps3
+    if dt_typ <= 2.0 and np.isfinite(vr[seg]).sum() > 5:
+        fin = wvu > 0
+        acc = np.zeros(seg.size)
+        acc[fin] = np.gradient(vu_fix[fin], ts[fin])
+        hot = fin & (_running_median(np.abs(acc), 5) >= VMAN_ACC_MPS2)
+        if hot.any():
+            near = np.zeros(grid.size, bool)
+            for tk_ in ts[hot]:
+                near |= np.abs(grid - tk_) <= 10.0
+            sig_vj = np.where(near[1:-2], VMAN_JERK_MPS3, sigma_vjerk_mps3)
+            rep.notes.append(
+                f"vertical manoeuvres (vertical acceleration ≥ {VMAN_ACC_MPS2:g} m/s² over "
+                f"{int(hot.sum())} fixes): vertical jerk prior {VMAN_JERK_MPS3:g} m/s³ there")
+    yn, ye, kn, ke = _local_en(lat[seg], lon[seg], lat0, lon0)
+    vyn = vn_fix * kn / r_n
+    vye = ve_fix * ke / (r_e * np.cos(lat[seg]))
+    spd_fix, trk_fix = np.hypot(vye, vyn), np.arctan2(vye, vyn)
+
+    def fit(use: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The smoothing fit over the fixes ``use`` (outliers rejected, iterated). Where it
+        slows below half the fixes' speed between two fixes (a linear smoother bridging a
+        sparse interval or a gap in a turn cuts the corner through zero speed), the motion
+        between those fixes is added as a steady-turn model (:func:`_turn_intervals`) of
+        velocity pseudo-observations (σ 3 m/s) and the fit repeated."""
+        flagged = np.zeros((0, 2), int)          # (first, second) fix of each interval
+        pseudo: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        mis_flag = np.zeros(0)
+        for _attempt in range(3):
+            ok = use.copy()
+            for _ in range(4):
+                xn = _fit_axis(s_mat, d1, d3, yn, vyn, wp * ok, wv * ok, sigma_jerk_mps3,
+                               None if pseudo is None else (pseudo[0], pseudo[1], pseudo[3]))
+                xe = _fit_axis(s_mat, d1, d3, ye, vye, wp * ok, wv * ok, sigma_jerk_mps3,
+                               None if pseudo is None else (pseudo[0], pseudo[2], pseudo[3]))
+                xh = _fit_axis(s_mat, d1, d3, h_fix, vu_fix, wh * ok, wvu * ok, sig_vj)
+                res = np.hypot(s_mat @ xn - yn, s_mat @ xe - ye)
+                rv = np.hypot(s_mat @ d1 @ xn - vyn, s_mat @ d1 @ xe - vye)
+                mad = 1.4826 * np.median(np.abs(res[ok]))
+                madv = 1.4826 * np.median(np.abs(rv[ok]))
+                new_ok = use & (res < max(6.0 * mad, outlier_m)) & (rv < max(6.0 * madv, 10.0))
+                if np.array_equal(new_ok, ok):
+                    break
+                ok = new_ok
+            # intervals between used fixes where the fit is slower than half the fixes' speed
+            k_ok = np.flatnonzero(ok)
+            if k_ok.size < 2:
+                break
+            tk = ts[k_ok]
+            j = np.clip(np.searchsorted(tk, grid, side="right") - 1, 0, tk.size - 2)
+            inner = (grid > tk[j] + 1e-9) & (grid < tk[j + 1] - 1e-9)
+            vfit = np.hypot(d1 @ xn, d1 @ xe)
+            slow = inner & (vfit < 0.5 * np.minimum(spd_fix[k_ok][j], spd_fix[k_ok][j + 1]))
+            if turn_model == "never" or (turn_model == "auto" and not sparse
+                                         and vfit.min() >= MIN_SPEED_MPS):
+                break
+            q_slow = np.unique(j[slow])
+            pairs = np.stack([k_ok[q_slow], k_ok[q_slow + 1]], 1)
+            known = {(int(x), int(y)) for x, y in flagged}
+            pairs = np.array([p_ for p_ in pairs.tolist() if tuple(p_) not in known],
+                             int).reshape(-1, 2)
+            if pairs.size == 0:
+                break
+            flagged = np.concatenate([flagged, pairs])
+            a_, b_ = flagged[:, 0], flagged[:, 1]
+            dpsi, f0, wdw, mis = _turn_intervals(
+                np.stack([ts[a_], ts[b_]], 1).ravel(), np.stack([ye[a_], ye[b_]], 1).ravel(),
+                np.stack([yn[a_], yn[b_]], 1).ravel(),
+                np.stack([spd_fix[a_], spd_fix[b_]], 1).ravel(),
+                np.unwrap(np.stack([trk_fix[a_], trk_fix[b_]], 1).ravel()))
+            dpsi, f0, wdw, mis_flag = dpsi[::2], f0[::2], wdw[::2], mis[::2]
+            gi_l, q_l = [], []
+            for q, (ia, ib) in enumerate(flagged):
+                g_in = np.flatnonzero((grid > ts[ia] + 1e-9) & (grid < ts[ib] - 1e-9))
+                gi_l.append(g_in)
+                q_l.append(np.full(g_in.size, q))
+            gi, q = np.concatenate(gi_l), np.concatenate(q_l)
+            fr = (grid[gi] - ts[a_][q]) / (ts[b_][q] - ts[a_][q])
+            ang = _turn_profile(fr, trk_fix[a_][q], dpsi[q], f0[q], wdw[q])
+            sp_ = spd_fix[a_][q] + fr * (spd_fix[b_][q] - spd_fix[a_][q])
+            pseudo = (gi, sp_ * np.cos(ang), sp_ * np.sin(ang),
+                      np.full(gi.size, 1.0 / PSEUDO_SIGMA_MPS**2))
+        return xn, xe, xh, ok, flagged, mis_flag
+
+    xn, xe, xh, ok, flagged, mis_flag = fit(np.ones(seg.size, bool))
+    rep.sampling_s = dt_typ
+    if sparse and seg.size >= 7:
+        # uncertainty between sparse fixes, measured: refit without every second fix and
+        # compare with the fixes left out (the error at twice the sampling interval, so an
+        # upper estimate of the error between the fixes actually used)
+        half = ok.copy()
+        half[1:-1:2] = False
+        xn2, xe2, *_ = fit(half)
+        out_ = ok & ~half
+        d_out = np.hypot((s_mat @ xn2 - yn)[out_], (s_mat @ xe2 - ye)[out_])
+    if sparse and seg.size >= 7 and d_out.size:
+        rep.interp_check_rms_m = float(np.sqrt(np.mean(d_out**2)))
+        rep.interp_check_max_m = float(d_out.max())
+        rep.notes.append(
+            f"uncertainty between fixes (median interval {dt_typ:.0f} s): a refit without every "
+            f"second fix misses those fixes by {rep.interp_check_rms_m:.0f} m RMS, "
+            f"{rep.interp_check_max_m:.0f} m max (at twice the interval: typically an upper estimate)")
+    long_checks = [c for c in rep.bridge_checks if ts[0] <= c[0] < ts[-1]]
+    if long_checks:
+        worst = max(long_checks, key=lambda c: c[2])
+        n_unsteady = sum(c[2] > c[3] for c in long_checks)
+        rep.notes.append(
+            f"{len(long_checks)} interval(s) of {check_s:g} s or more bridged in the kept "
+            f"segment (longest {max(c[1] for c in long_checks):.0f} s); {n_unsteady} of them "
+            f"are not one steady manoeuvre (worst: {worst[2]:.0f} m from it over "
+            f"{worst[1]:.0f} s at t = {worst[0]:.0f} s) — the path inside is interpolated, "
+            "not observed")
+    if flagged.size:
+        lens = ts[flagged[:, 1]] - ts[flagged[:, 0]]
+        rep.add("turn_model_intervals", len(flagged))
+        rep.notes.append(
+            f"{len(flagged)} interval(s) between fixes (longest {lens.max():.0f} s) "
+            "reconstructed as a steady turn: the smoothing fit alone slowed below half the "
+            f"fixes' speed there; the turn model matches the fixes to {mis_flag.max():.0f} m "
+            "(max)")
     n_out = int((~ok).sum())
     rep.add("fit_outliers", n_out)
     if n_out > 0.1 * seg.size:
@@ -696,9 +1013,15 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     vu = d1 @ xh
     v_enu = np.stack([ve, vn, vu], -1)
     vh = np.hypot(ve, vn)
-    if np.min(vh) < 5.0:
+    if np.min(vh) < MIN_SPEED_MPS:
         raise TrajectoryError(f"horizontal speed drops to {np.min(vh):.1f} m/s in the kept "
                               "segment (heading undefined)", source=src, column="groundspeed")
+    ratio = float(np.min(vh) / np.min(gs[seg][ok]))
+    if ratio < 0.5:
+        rep.notes.append(
+            f"the reconstruction slows to {np.min(vh) / KT:.0f} kt where the fixes never go "
+            f"below {np.min(gs[seg][ok]) / KT:.0f} kt: the motion between some fixes is not "
+            "resolved (see the uncertainty between fixes)")
     heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
     psi_dot = np.gradient(np.unwrap(heading), grid)
     pitch_raw = np.arctan2(vu, vh)
