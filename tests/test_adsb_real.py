@@ -14,8 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolsynth import adsb, earth
+from tolsynth.core import earth
 from tolsynth.errors import TrajectoryError
+from tolsynth.io import adsb
 
 RAW = Path("/work/shared/data/adsb")
 needs_raw = pytest.mark.skipif(not RAW.is_dir(), reason="raw ADS-B recordings not available")
@@ -413,8 +414,8 @@ def test_slow_at_altitude_but_positions_run_away_refused() -> None:
 def test_cli_sparse_feed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``tolsynth import-adsb`` on a once-a-minute JSON feed: exit 0, the notes (sampling,
     uncertainty between fixes) on the console, a trajectory covering every fix."""
-    from tolsynth import cli
-    from tolsynth.trajectory import read_trajectory
+    from tolsynth.app import cli
+    from tolsynth.core.trajectory import read_trajectory
     fixes = sparse_feed("sydney").iloc[100:118].reset_index(drop=True)
     rec = tmp_path / "feed.json"
     rec.write_text(fixes.to_json(orient="records"))
