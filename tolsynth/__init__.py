@@ -88,10 +88,13 @@ Verification
     ≥ 0.1 % of the strongest response, and the error-free run reproduces the trajectory to
     round-off.
 
-Modules
-    earth, attitude, units, errormodel, trajectory, increments, flights, adsb, maps, ins,
-    requirements, zonotope, solve, linearity, results, plots, report, problem, pipeline,
-    outputs, limits, cli, errors.
+Modules (layers, lowest first; a module imports only from its own layer or below)
+    base: errors, outputs, limits.
+    core: earth, attitude, units, errormodel, trajectory, increments, maps.
+    io: adsb.  sim: flights, ins (the reference; imports nothing it verifies).
+    synth: requirements, zonotope, objectives, solve, checks, certify, linearity, results,
+    geometry, verdicts.  viz: plots, report.  app: problem, inputs, tasks, pipeline,
+    commands, cli. The flat names of 0.1 (``tolsynth.maps`` …) alias the moved modules.
 """
 
 __version__ = "0.1.0"
