@@ -13,8 +13,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tolsynth import adsb
-from tolsynth.trajectory import write_trajectory
+from tolsynth.core.trajectory import write_trajectory
+from tolsynth.io import adsb
 
 #: 14 flights spread over latitudes 67.8° N … 34° S.
 FLIGHTS = ("kiruna", "bornholm", "london_gatwick", "brussels_ils", "munich", "london_heathrow",
