@@ -441,6 +441,10 @@ def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str
         f_body = np.stack([vals[c] for c in IMU_COLUMNS[:3]], axis=-1)
         omega_body = np.stack([vals[c] for c in IMU_COLUMNS[3:]], axis=-1)
         imu_source = "given"
+        imu_issue = _check_imu_motion(t, lat, lon, alt, v, heading, pitch, roll, f_body,
+                                      omega_body)
+        if imu_issue is not None:
+            fail(*imu_issue)
     else:
         f_body, omega_body = imu_from_kinematics(t, lat, lon, alt, v, heading, pitch, roll)
         imu_source = "kinematics"
@@ -521,6 +525,50 @@ def check_plausible(vals: dict[str, np.ndarray], present: bool
                 "(free fall or wrong units?)", i, "fx_mps2/fy_mps2/fz_mps2")
     return None
 
+
+
+#: Given IMU columns against the IMU the kinematics imply (:func:`imu_from_kinematics`):
+#: the median difference over the flight may not exceed these (0.1 g, ≈ 1.1 deg/s). Real
+#: IMUs and exact synthetic ones agree far better (the derived IMU reproduces the maps to
+#: < 0.1 %); a median beyond them means wrong units (ft/s², deg/s), axes or signs, or a
+#: specific force that does not belong to the motion (free fall in flight).
+IMU_MOTION_F_MPS2 = 0.1 * 9.80665
+IMU_MOTION_W_RADPS = 0.02
+IMU_MOTION_MIN_ROWS = 20
+#: Accepted least-squares scale of the given IMU signal against the implied one.
+IMU_MOTION_SCALE = (0.8, 1.25)
+
+
+def _check_imu_motion(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
+                      v: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
+                      f_body: np.ndarray, omega_body: np.ndarray
+                      ) -> tuple[str, int, str] | None:
+    """(message, row index, columns) when the given IMU does not belong to the motion."""
+    if t.size < IMU_MOTION_MIN_ROWS:
+        return None
+    f_kin, w_kin = imu_from_kinematics(t, lat, lon, alt, v, heading, pitch, roll)
+    for given, kin, limit, floor, unit, cols in (
+            (f_body, f_kin, IMU_MOTION_F_MPS2, 1.0, "m/s²", "fx_mps2/fy_mps2/fz_mps2"),
+            (omega_body, w_kin, IMU_MOTION_W_RADPS, 0.005, "rad/s",
+             "wx_radps/wy_radps/wz_radps")):
+        diff = np.linalg.norm(given - kin, axis=1)
+        med = float(np.median(diff))
+        if med > limit:
+            i = int(np.argmax(diff))
+            return (f"IMU columns do not match the motion: median |given − implied by the "
+                    f"positions, velocities and attitude| = {med:.3g} {unit} (> {limit:.3g} "
+                    f"{unit}; wrong units, axes or signs?), largest here", i, cols)
+        # the scale of the given signal against the implied one (least squares), where the
+        # motion makes it measurable: catches deg/s for rad/s in a mostly straight flight
+        big = np.linalg.norm(kin, axis=1) > floor
+        if big.sum() >= IMU_MOTION_MIN_ROWS:
+            scale = float(np.sum(given[big] * kin[big]) / np.sum(kin[big] * kin[big]))
+            if not IMU_MOTION_SCALE[0] <= scale <= IMU_MOTION_SCALE[1]:
+                i = int(np.flatnonzero(big)[0])
+                return (f"IMU columns do not match the motion: they are {scale:.3g} × the "
+                        f"signal implied by the positions, velocities and attitude where it "
+                        f"exceeds {floor:g} {unit} (wrong units or signs?)", i, cols)
+    return None
 
 
 _NAN_WORDS = {"nan", "-nan", "+nan", "na", "n/a", "nat", "null", "none", "<na>"}
