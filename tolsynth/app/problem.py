@@ -71,8 +71,10 @@ from pathlib import Path
 from typing import Any
 
 from tolsynth.core import units
-from tolsynth.core.errormodel import CATALOGUE, GROUPS, MODELS, ErrorModel
+from tolsynth.core.errormodel import ALIGNMENTS, CATALOGUE, GROUPS, MODELS, ErrorModel
 from tolsynth.errors import InputError, ProblemError, UnitError
+from tolsynth.synth.objectives import objective_names
+from tolsynth.synth.requirements import interpolate_tolerance
 
 __all__ = [
     "Problem", "TrajectorySpec", "ModelSpec", "ToleranceSpec", "BoxSpec", "WorstCaseSpec",
@@ -110,11 +112,11 @@ RADIUS_RANGE_M = (1e-3, 2.0e7)
 #: Largest log-volume weight accepted.
 MAX_WEIGHT = 1e6
 
-ALIGNMENTS = ("ground", "none")
 STEPS = ("increments", "heun", "euler")
 EQUATIONS = ("complete", "paper", "corrected", "printed")
 KINDS = ("circular", "square")
-OBJECTIVES = ("uniform", "logvolume")
+#: Box objective names at import (the registry, :func:`objective_names`, is read when parsing).
+OBJECTIVES = objective_names()
 
 #: The embedded demo (= problems/demo.toml): built-in synthetic flights, 21 parameters,
 #: 2 km at 1 h; ball, box (uniform + log-volume), worst case of a navigation-grade spec.
@@ -197,15 +199,7 @@ class ToleranceSpec:
         if not self.radius_table:
             assert self.radius_m is not None
             return self.radius_m
-        ts = [p[0] for p in self.radius_table]
-        rs = [p[1] for p in self.radius_table]
-        if t_s <= ts[0]:
-            return rs[0]
-        for k in range(1, len(ts)):
-            if t_s <= ts[k]:
-                w = (t_s - ts[k - 1]) / (ts[k] - ts[k - 1])
-                return rs[k - 1] + w * (rs[k] - rs[k - 1])
-        return rs[-1]
+        return float(interpolate_tolerance(self.radius_table, t_s))
 
 
 @dataclass(frozen=True)
@@ -664,16 +658,18 @@ def _parse_tolerance(c: _Checker, t: Mapping[str, Any]) -> ToleranceSpec:
 
 
 def _box_objectives(c: _Checker, t: Mapping[str, Any]) -> list[str]:
-    """[box] objective: one name or a list of distinct names of OBJECTIVES."""
+    """[box] objective: one name or a list of distinct names of the registered objectives
+    (:func:`tolsynth.synth.objectives.objective_names`)."""
+    names = objective_names()
+    listed = ", ".join(f"'{n}'" for n in names)
     obj = t.get("objective", "uniform")
     objs = [obj] if isinstance(obj, str) else obj
     if not isinstance(objs, list) or not objs:
-        raise c.fail("box", "objective", "must be 'uniform', 'logvolume' or a list "
-                                            "of them")
+        raise c.fail("box", "objective", f"must be {listed} or a list of them")
     for o in objs:
-        if not isinstance(o, str) or o not in OBJECTIVES:
-            raise c.fail("box", "objective", f"must be one of 'uniform', 'logvolume', "
-                            f"got {o!r}{_suggest(str(o), OBJECTIVES)}")
+        if not isinstance(o, str) or o not in names:
+            raise c.fail("box", "objective", f"must be one of {listed}, "
+                            f"got {o!r}{_suggest(str(o), names)}")
     if len(set(objs)) != len(objs):
         raise c.fail("box", "objective", "an objective is listed twice")
     return objs

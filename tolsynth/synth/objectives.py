@@ -20,12 +20,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, Protocol
 
-import cvxpy as cp
 import numpy as np
 
 from tolsynth.errors import InfeasibleError, InputError, UnboundedError
 
 if TYPE_CHECKING:
+    import cvxpy as cp  # only in annotations; imported lazily where an expression is built
+
     from tolsynth.core.errormodel import ErrorModel
 
 
@@ -285,6 +286,8 @@ class LogVolume:
 
     def expression(self, y: cp.Variable, var: BoxVariables) -> cp.Expression:
         sel = self._weighted(var)
+        import cvxpy as cp  # lazy: the registry's names must not need cvxpy
+
         w = var.weight[sel]
         return cp.geo_mean(y[sel], p=list(w / w.sum()))
 
