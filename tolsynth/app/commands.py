@@ -98,15 +98,14 @@ def parse_point(text: str, model: ErrorModel) -> np.ndarray:
         if "=" not in item:
             raise InputError(f"--point: expected NAME=VALUE UNIT, got {item.strip()!r}")
         name, val = (s.strip() for s in item.split("=", 1))
-        if name in model.names:
-            idx = [model.index(name)]
-        elif name in GROUPS:
-            idx = [i for i, n in enumerate(model.names) if n in GROUPS[name]]
-            if not idx:
-                raise InputError(f"--point: group '{name}' has no member in the model")
-        else:
+        try:
+            idx = model.group_members(name)
+        except InputError:
+            if name in GROUPS:
+                raise InputError(f"--point: group '{name}' has no member in the model"
+                                 ) from None
             raise InputError(f"--point: unknown parameter or group '{name}' (model: "
-                             f"{', '.join(model.names)})")
+                             f"{', '.join(model.names)})") from None
         for i in idx:
             p = model.params[i]
             if p.name in seen:

@@ -11,6 +11,7 @@ import numpy as np
 
 from tolsynth.app.problem import Problem
 from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.maps import select_epochs
 from tolsynth.errors import ProblemError
 
 __all__ = ["load_flights", "check_epochs", "build_requirements", "si_vector",
@@ -58,21 +59,17 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
 
 
 def check_epochs(problem: Problem, trajs: list) -> int:
-    """Refuse a [tolerance] that leaves no epoch 0 < t <= horizon on the stride grid (the
-    same selection as :meth:`tolsynth.maps.MapSet.stack`), naming the key; returns the
-    number of epochs kept."""
+    """Refuse a [tolerance] that leaves no epoch 0 < t <= horizon on the stride grid
+    (:func:`tolsynth.core.maps.select_epochs`, the selection of the requirements), naming
+    the key; returns the number of epochs kept."""
     tol = problem.tolerance
     total, any_in_horizon, steps = 0, False, []
     for tr in trajs:
         t = np.asarray(tr.time, float) - float(tr.time[0])
         steps.append(float(t[1]) if t.size > 1 else float("inf"))
-        keep = t > 0
-        if tol.horizon_s is not None:
-            keep &= t <= tol.horizon_s + 1e-9
-        any_in_horizon |= bool(keep.any())
-        if tol.stride_s:
-            keep &= np.mod(t + 1e-6, tol.stride_s) < 2e-6 + 1e-9 * tol.stride_s
-        total += int(keep.sum())
+        in_horizon = (t > 0) & select_epochs(t, tol.horizon_s)
+        any_in_horizon |= bool(in_horizon.any())
+        total += int((in_horizon & select_epochs(t, None, tol.stride_s)).sum())
     if total:
         return total
     if not any_in_horizon:

@@ -415,14 +415,16 @@ class _Checker:
         return {p: out[p] for p in model.parameters if p in out}
 
     def members(self, name: str, table: str, key: str, model: ModelSpec) -> list[str]:
-        if name in model.parameters:
-            return [name]
+        """Parameters of ``model`` named by ``name`` (a parameter or a group), resolved by
+        :meth:`ErrorModel.group_members`; otherwise a one-line error naming file and key."""
+        em = model.error_model()
+        try:
+            return [em.names[i] for i in em.group_members(name)]
+        except InputError:
+            pass
         if name in GROUPS:
-            mem = [p for p in model.parameters if p in GROUPS[name]]
-            if not mem:
-                raise self.fail(table, key, f"group {name!r} has no member in the model "
-                                            f"({', '.join(model.parameters)})")
-            return mem
+            raise self.fail(table, key, f"group {name!r} has no member in the model "
+                                        f"({', '.join(model.parameters)})")
         if name in CATALOGUE:
             raise self.fail(table, key, f"parameter {name!r} is not in the model "
                                         f"({', '.join(model.parameters)})")
