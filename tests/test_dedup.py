@@ -45,3 +45,22 @@ def test_problem_parsing_does_not_import_cvxpy() -> None:
             "assert 'cvxpy' not in sys.modules, 'cvxpy imported'; "
             "assert p.OBJECTIVES == o.objective_names() == ('uniform', 'logvolume')")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_section_2d_is_the_former_plot_section() -> None:
+    from tolsynth.synth import solve
+    from tolsynth.synth.requirements import section_2d
+
+    assert solve.section_2d is section_2d
+    rng = np.random.default_rng(2)
+    G = rng.normal(size=(30, 2, 4))
+    G[:, :, 3] = 0.0                                            # κ_3 unconstrained
+    ang = np.linspace(0.0, 2.0 * np.pi, 361)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    for a, b in [(0, 1), (1, 2), (0, 3)]:
+        nr = np.linalg.norm(np.einsum("krc,ac->akr", G[:, :, [a, b]], d), axis=2).max(axis=1)
+        ref = d / np.where(nr > 0, nr, np.nan)[:, None]          # the former plots formula
+        sec = section_2d(G, a, b)
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(sec[fin], ref[fin], rtol=1e-12)
+        assert np.all(~np.isfinite(sec[~fin]) | (d[~fin] == 0))

@@ -339,3 +339,31 @@ def build_rows(mapset: MapSet, req: Reqs) -> Rows:
 
 #: One requirement or several (their cones are intersected), as the solvers accept them.
 Reqs = Requirement | Sequence[Requirement]
+
+
+def section_2d(G: np.ndarray, i: int, j: int, n_angles: int = 361, chunk: int = 4096
+               ) -> np.ndarray:
+    """Exact section of the row set {κ : ||G_k κ|| ≤ 1 ∀k} by the (κ_i, κ_j) plane through 0.
+
+    Parameters
+    ----------
+    G : ndarray, shape (K, 2, m)
+        Rows (dimensionless, e.g. :attr:`Rows.G`).
+    i, j : int
+        Parameter indices spanning the plane.
+    n_angles : int
+        Directions on [0, 2π].
+
+    Returns
+    -------
+    ndarray, shape (n_angles, 2)
+        Boundary points (κ_i, κ_j); ±inf along directions no row constrains.
+    """
+    ang = np.linspace(0.0, 2.0 * np.pi, n_angles)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    nr = np.zeros(n_angles)
+    for a in range(0, G.shape[0], chunk):
+        gij = G[a:a + chunk][:, :, [i, j]]
+        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
+    rad = np.where(nr > 0, 1.0 / np.where(nr > 0, nr, 1.0), np.inf)
+    return d * rad[:, None]

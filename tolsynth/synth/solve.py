@@ -44,7 +44,7 @@ from tolsynth.errors import (
 from tolsynth.synth import checks, zonotope
 from tolsynth.synth.checks import GUARANTEE_TOL
 from tolsynth.synth.objectives import BoxObjective, BoxSetup, BoxVariables, get_objective
-from tolsynth.synth.requirements import Rows, build_rows
+from tolsynth.synth.requirements import Rows, build_rows, section_2d  # noqa: F401 (re-export)
 from tolsynth.synth.results import (
     BallResult,
     BoxResult,
@@ -1214,20 +1214,6 @@ def epoch_svd(mapset: MapSet, req: Reqs | None = None) -> EpochSVD:
         G, ep = rows.G, rows.epoch
     _, s, vt = np.linalg.svd(G, full_matrices=False)
     return EpochSVD(s, vt, ep, np.asarray(mapset.t)[ep], np.asarray(mapset.traj)[ep])
-
-
-def section_2d(G: np.ndarray, i: int, j: int, n_angles: int = 361, chunk: int = 4096
-               ) -> np.ndarray:
-    """Boundary (n_angles, 2) of the exact section of {κ : ||G_k κ|| ≤ 1 ∀k} by the
-    (κ_i, κ_j) plane through 0; ±inf along directions no row constrains."""
-    ang = np.linspace(0.0, 2.0 * np.pi, n_angles)
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    nr = np.zeros(n_angles)
-    for a in range(0, G.shape[0], chunk):
-        gij = G[a:a + chunk][:, :, [i, j]]
-        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
-    rad = np.where(nr > 0, 1.0 / np.where(nr > 0, nr, 1.0), np.inf)
-    return d * rad[:, None]
 
 
 def sample_set(mapset: MapSet, req: Reqs, n: int, rng: np.random.Generator,

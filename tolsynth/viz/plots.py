@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING, Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from tolsynth.synth.requirements import section_2d
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
@@ -173,14 +175,12 @@ def _cylinder_section(ax, G: np.ndarray, live: np.ndarray, scale: np.ndarray, L:
     """The cylinders (thin) and their intersection (bold) cut by the plane of parameters
     a, b through 0, within ±L (κ)."""
     Ld = L * np.abs(scale)
-    ang = np.linspace(0.0, 2.0 * np.pi, 361)
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
     for i in live[:: max(1, len(live) // 60)]:
         e = _ellipse_2d(G[i][:, [a, b]], 1.0)
         if e is not None:
             ax.plot(e[:, 0] * scale[a], e[:, 1] * scale[b], color="C0", lw=0.4, alpha=0.3)
-    nr = np.linalg.norm(np.einsum("krc,ac->akr", G[:, :, [a, b]], d), axis=2).max(axis=1)
-    sec = d / np.where(nr > 0, nr, np.nan)[:, None]
+    sec = section_2d(G, a, b)
+    sec = np.where(np.isfinite(sec), sec, np.nan)          # unconstrained directions: a gap
     ax.fill(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", alpha=0.35, lw=0)
     ax.plot(sec[:, 0] * scale[a], sec[:, 1] * scale[b], color="C1", lw=1.8)
     ax.set_xlim(-Ld[a], Ld[a])
