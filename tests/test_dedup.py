@@ -64,3 +64,77 @@ def test_section_2d_is_the_former_plot_section() -> None:
         fin = np.isfinite(ref)
         np.testing.assert_allclose(sec[fin], ref[fin], rtol=1e-12)
         assert np.all(~np.isfinite(sec[~fin]) | (d[~fin] == 0))
+
+
+SMALL = """\
+[trajectories]
+synthetic = {count = 1, seed = 1, duration_s = 120.0}
+[model]
+parameters = ["nu0_1", "nu0_3", "df0_2"]
+[tolerance]
+kind = "circular"
+radius_m = 2000.0
+horizon_s = 120.0
+[worst_case]
+spec = {SPEC}
+"""
+
+
+@pytest.mark.parametrize("spec, expect", [
+    ('{nu0 = "0.01 deg/h", df0_2 = "50 ug"}', None),
+    ('{nu0 = "0.01 deg/h", df0_2 = "50 ug", Gamma_scale = "1 ppm"}',
+     "[worst_case] spec.Gamma_scale: group 'Gamma_scale' has no member in the model"),
+    ('{nu0 = "0.01 deg/h", df0_2 = "50 ug", df0_1 = "5 ug"}',
+     "[worst_case] spec.df0_1: parameter 'df0_1' is not in the model"),
+    ('{nu0 = "0.01 deg/h", df0_2 = "50 ug", nuO = "5 ug"}',
+     "[worst_case] spec.nuO: unknown parameter or group 'nuO'"),
+])
+def test_problem_names_resolve_through_group_members(tmp_path, spec, expect) -> None:
+    from tolsynth.app.problem import load_problem
+    from tolsynth.core import units
+    from tolsynth.errors import ProblemError
+
+    p = tmp_path / "x.toml"
+    p.write_text(SMALL.replace("{SPEC}", spec))
+    if expect is None:
+        wc = load_problem(p).worst_case.spec
+        assert list(wc) == ["nu0_1", "nu0_3", "df0_2"]
+        assert wc["nu0_3"] == pytest.approx(units.parse_quantity("0.01 deg/h", "rate"))
+        return
+    with pytest.raises(ProblemError) as exc:
+        load_problem(p)
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(str(p)) and expect in msg
+
+
+def test_point_names_resolve_through_group_members() -> None:
+    from tolsynth.app.commands import parse_point
+    from tolsynth.core.errormodel import ErrorModel
+    from tolsynth.errors import InputError
+
+    em = ErrorModel(["nu0_1", "nu0_3", "df0_2"])
+    z = parse_point("nu0 = 1 deg/h, df0_2 = 0", em)
+    assert z[0] == z[1] > 0 and z[2] == 0
+    with pytest.raises(InputError, match="--point: group 'Gamma_scale' has no member"):
+        parse_point("Gamma_scale=1 ppm", em)
+    with pytest.raises(InputError, match=r"--point: unknown parameter or group 'df0_1' \(model"):
+        parse_point("df0_1=1 ug", em)
+    with pytest.raises(InputError, match="given twice"):
+        parse_point("nu0=1 deg/h, nu0_1=1 deg/h", em)
+
+
+def test_check_epochs_counts_select_epochs() -> None:
+    from types import SimpleNamespace
+
+    from tolsynth.app.inputs import check_epochs
+    from tolsynth.app.problem import default_problem
+    from tolsynth.core.maps import select_epochs
+
+    prob = default_problem()
+    tol = prob.tolerance
+    trajs = [SimpleNamespace(time=np.arange(0.0, 4000.0, dt) + 7.0) for dt in (1.0, 0.5, 2.5)]
+    want = 0
+    for tr in trajs:
+        t = tr.time - tr.time[0]
+        want += int(((t > 0) & select_epochs(t, tol.horizon_s, tol.stride_s)).sum())
+    assert check_epochs(prob, trajs) == want > 0
