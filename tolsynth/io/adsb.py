@@ -55,7 +55,6 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
 from __future__ import annotations
 
 import gzip
-import importlib
 import io
 import json
 import zlib
@@ -67,8 +66,8 @@ import pandas as pd
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from tolsynth.core import attitude, earth
-from tolsynth.core.trajectory import Trajectory
+from tolsynth.core import earth
+from tolsynth.core.trajectory import Trajectory, imu_from_kinematics, write_trajectory
 from tolsynth.errors import TrajectoryError
 
 FT = 0.3048
@@ -570,41 +569,6 @@ def _soft_limit(x: np.ndarray, limit: float, knee: float = 0.8) -> tuple[np.ndar
     return np.sign(x) * y, int(over.sum())
 
 
-def _imu_fallback(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
-                  v_enu: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Specific force and absolute angular rate in body axes from kinematics (ENU mechanisation).
-
-    f = dV/dt + (2Ω + ω_en) × V − g (ENU), f_b = Cᵀ f; ω_b = Cᵀ(Ω + ω_en) + ω_nb from Cᵀ dC/dt.
-    Used only if :func:`tolsynth.trajectory.imu_from_kinematics` is not available.
-    """
-    c = attitude.body_to_enu(heading, pitch, roll)
-    dvdt = np.gradient(v_enu, time, axis=0)
-    w_ie = earth.earth_rate_enu(lat)
-    w_en = earth.transport_rate_enu(lat, alt, v_enu)
-    g = np.zeros_like(v_enu)
-    g[:, 2] = -earth.gravity(lat, alt)
-    f_enu = dvdt + np.cross(2.0 * w_ie + w_en, v_enu) - g
-    f_body = np.einsum("nji,nj->ni", c, f_enu)
-    rel = np.einsum("nji,njk->nik", c[:-1], c[1:])          # C_kᵀ C_{k+1}
-    ang = np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
-    vee = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
-                    rel[:, 1, 0] - rel[:, 0, 1]], -1) / 2.0
-    fac = np.where(ang < 1e-8, 1.0, ang / np.where(ang < 1e-8, 1.0, np.sin(ang)))
-    w_mid = vee * fac[:, None] / np.diff(time)[:, None]
-    w_nb = np.empty_like(v_enu)
-    w_nb[1:-1] = 0.5 * (w_mid[1:] + w_mid[:-1])
-    w_nb[0], w_nb[-1] = w_mid[0], w_mid[-1]
-    omega_body = np.einsum("nji,nj->ni", c, w_ie + w_en) + w_nb
-    return f_body, omega_body
-
-
-def _imu(*args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mod = importlib.import_module("tolsynth.core.trajectory")
-    fn = getattr(mod, "imu_from_kinematics", None)
-    return fn(*args) if fn is not None else _imu_fallback(*args)
-
-
 # --------------------------------------------------------------------------------------------
 # import
 
@@ -1043,7 +1007,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             np.concatenate([np.zeros(nr), roll])
         rep.notes.append(f"prepended {nr * grid_s:g} s at rest before the first fix "
                          "(negative time_s)")
-    f_body, omega_body = _imu(time, glat, glon, galt, v_enu, heading, pitch, roll)
+    f_body, omega_body = imu_from_kinematics(time, glat, glon, galt, v_enu, heading, pitch,
+                                             roll)
     if not (np.all(np.isfinite(f_body)) and np.all(np.isfinite(omega_body))):
         raise TrajectoryError("reconstruction produced non-finite IMU values", source=src)
 
@@ -1091,39 +1056,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
 # --------------------------------------------------------------------------------------------
 # CSV output
 
-CSV_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps", "vu_mps",
-               "heading_deg", "pitch_deg", "roll_deg", "fx_mps2", "fy_mps2", "fz_mps2",
-               "wx_radps", "wy_radps", "wz_radps")
-
-
-def _write_csv_fallback(traj: Trajectory, path: str | Path) -> None:
-    """Contract trajectory CSV (NOTES §6), used only if trajectory.write_trajectory is absent."""
-    cols = [traj.time, np.degrees(traj.lat), np.degrees(traj.lon), traj.alt,
-            *traj.v_enu.T, np.degrees(traj.heading), np.degrees(traj.pitch),
-            np.degrees(traj.roll), *traj.f_body.T, *traj.omega_body.T]
-    fmts = ["%.3f", "%.9f", "%.9f", "%.3f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f",
-            "%.6f", "%.6f", "%.6f", "%.9e", "%.9e", "%.9e"]
-    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(CSV_COLUMNS),
-               comments="", fmt=fmts)
-
-
-def write_trajectory_csv(traj: Trajectory, path: str | Path) -> None:
-    """Write with :func:`tolsynth.trajectory.write_trajectory` (fallback: contract columns)."""
-    mod = importlib.import_module("tolsynth.core.trajectory")
-    fn = getattr(mod, "write_trajectory", None)
-    if fn is not None:
-        fn(traj, path)
-    else:
-        _write_csv_fallback(traj, path)
-
-
 def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
                        ) -> ImportReport:
     """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report.
 
     The output is checked before the recording is read (never the recording itself, never a
     file tolsynth did not write unless ``overwrite=True``) and written atomically."""
-    from tolsynth.core.trajectory import write_trajectory
     from tolsynth.errors import OutputError
     from tolsynth.outputs import check_target, owned
 
