@@ -806,14 +806,19 @@ def _check_horizon(c: _Checker, trajs: TrajectorySpec, tol: ToleranceSpec, check
 # ----------------------------------------------------------------------------- utilities
 
 def _file_duration(path: Path) -> float | None:
-    """Duration [s] of a trajectory file from its ``time_s`` column (None if unreadable)."""
+    """Duration [s] of a trajectory file from its ``time_s`` column (None if unreadable).
+
+    Read with the trajectory reader (:func:`tolsynth.core.trajectory.read_trajectory_frame`,
+    the one registry of :mod:`tolsynth.core.readers`), only the ``time_s`` column."""
+    from tolsynth.core.trajectory import read_trajectory_frame
+
     try:
         import pandas as pd
 
-        if path.suffix.lower() in (".parquet", ".pq"):
-            col = pd.read_parquet(path, columns=["time_s"])["time_s"]
-        else:
-            col = pd.read_csv(path, usecols=["time_s"], comment="#")["time_s"]
+        df, _ = read_trajectory_frame(path, columns=["time_s"])
+        col = df["time_s"]
+        if col.dtype == object:                  # CSV cells are read as text
+            col = col.str.strip()
         col = pd.to_numeric(col, errors="coerce").dropna()
         if col.empty:
             return None

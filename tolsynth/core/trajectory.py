@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -57,7 +58,7 @@ import numpy as np
 import pandas as pd
 from scipy.interpolate import CubicSpline
 
-from tolsynth.core import attitude, earth
+from tolsynth.core import attitude, earth, readers
 from tolsynth.errors import AlignmentError, TrajectoryError
 
 #: Required columns (contract, NOTES §6).
@@ -305,34 +306,53 @@ def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
 
     See the module docstring for the columns, the checks and the row-number convention.
     Without IMU columns the IMU comes from :func:`imu_from_kinematics`
-    (``imu_source='kinematics'``), otherwise from the file (``'given'``).
+    (``imu_source='kinematics'``), otherwise from the file (``'given'``). The reader is picked
+    by :func:`tolsynth.core.readers.find` (kind ``"trajectory"``; formats registered below).
     """
     p = Path(path)
     src = str(p)
-    if not p.is_file():
-        raise TrajectoryError("file not found", source=src)
-    suffix = "".join(p.suffixes[-2:]).lower() if p.suffix.lower() == ".gz" else p.suffix.lower()
-    if suffix in (".parquet", ".pq"):
-        try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # noqa: BLE001 - any reader failure is a user-file problem
-            raise TrajectoryError(f"cannot read Parquet file ({_first_line(exc)})",
-                                  source=src) from None
-        line_offset = None
-    else:
-        try:
-            df = pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True,
-                             comment=None)
-        except pd.errors.EmptyDataError:
-            raise TrajectoryError("file is empty (no header, no data)", source=src) from None
-        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-            raise TrajectoryError(f"cannot parse CSV ({_first_line(exc)})", source=src) from None
-        except (EOFError, OSError, zlib.error) as exc:   # truncated or corrupt .gz
-            raise TrajectoryError(f"cannot read the file: corrupt or truncated "
-                                  f"({_first_line(exc)})", source=src) from None
-        line_offset = 1
+    df, fmt = read_trajectory_frame(p)
     return trajectory_from_frame(df, source=src, name=name or p.name.split(".")[0],
-                                 line_offset=line_offset)
+                                 line_offset=1 if fmt.text else None)
+
+
+def read_trajectory_frame(path: str | Path, columns: list[str] | None = None
+                          ) -> tuple[pd.DataFrame, readers.Format]:
+    """The raw frame of a trajectory file (not validated) and the format that read it.
+
+    ``columns``: read only these (e.g. ``["time_s"]``). Raises :class:`TrajectoryError` with a
+    one-line reason (file not found, empty, unparsable, corrupt)."""
+    p = Path(path)
+    if not p.is_file():
+        raise TrajectoryError("file not found", source=str(p))
+    return readers.read_frame("trajectory", p, columns)
+
+
+def _read_parquet(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(p, columns=None if columns is None else list(columns))
+    except Exception as exc:  # noqa: BLE001 - any reader failure is a user-file problem
+        raise TrajectoryError(f"cannot read Parquet file ({_first_line(exc)})",
+                              source=src) from None
+
+
+def _read_csv(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    try:
+        return pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True,
+                           comment=None, usecols=None if columns is None else list(columns))
+    except pd.errors.EmptyDataError:
+        raise TrajectoryError("file is empty (no header, no data)", source=src) from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise TrajectoryError(f"cannot parse CSV ({_first_line(exc)})", source=src) from None
+    except (EOFError, OSError, zlib.error) as exc:   # truncated or corrupt .gz
+        raise TrajectoryError(f"cannot read the file: corrupt or truncated "
+                              f"({_first_line(exc)})", source=src) from None
+
+
+# Trajectory formats (adding one: a reader above + one line here; see tolsynth.core.readers).
+readers.register("trajectory", "parquet", _read_parquet, suffixes=(".parquet", ".pq"),
+                 gzip=False, text=False)
+readers.register("trajectory", "csv", _read_csv, suffixes=(".csv",), default=True)
 
 
 def write_trajectory(traj: Trajectory, path: str | Path, *, command: str = "write",

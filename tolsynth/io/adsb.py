@@ -58,6 +58,7 @@ import gzip
 import io
 import json
 import zlib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -66,7 +67,7 @@ import pandas as pd
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from tolsynth.core import earth
+from tolsynth.core import earth, readers
 from tolsynth.core.trajectory import Trajectory, imu_from_kinematics, write_trajectory
 from tolsynth.errors import TrajectoryError
 
@@ -173,27 +174,17 @@ def read_recording(path: str | Path) -> pd.DataFrame:
 
     JSON (list of records, or column-oriented ``{column: {row: value}}`` / ``{column: [...]}``),
     gzipped JSON (``.gz``), CSV (also gzipped) or Parquet. Values are not converted (see
-    :func:`import_adsb` for units); column names are stripped, lower-cased and aliased.
+    :func:`import_adsb` for units); column names are stripped, lower-cased and aliased. The
+    reader is picked by :func:`tolsynth.core.readers.find` (kind ``"recording"``; formats
+    registered below: a ``.parquet``/``.pq`` suffix, a ``.json`` suffix or text starting with
+    ``[``/``{``, otherwise CSV).
     """
     p = Path(path)
     src = str(path)
     if not p.is_file():
         raise TrajectoryError("file not found", source=src)
-    name = p.name.lower()
-    base = name[:-3] if name.endswith(".gz") else name
     try:
-        if base.endswith(".parquet") or base.endswith(".pq"):
-            df = pd.read_parquet(p)
-        else:
-            raw = p.read_bytes()
-            if raw[:2] == b"\x1f\x8b":
-                raw = gzip.decompress(raw)
-            text = raw.decode("utf-8-sig")
-            stripped = text.lstrip()
-            if base.endswith(".json") or stripped[:1] in "[{":
-                df = _frame_from_json(json.loads(text))
-            else:
-                df = pd.read_csv(io.StringIO(text))
+        df, _ = readers.read_frame("recording", p)
     except TrajectoryError:
         raise
     except RecursionError:
@@ -205,6 +196,36 @@ def read_recording(path: str | Path) -> pd.DataFrame:
         raise TrajectoryError(f"cannot read recording ({msg})", source=src) from None
     df.columns = canonical_columns(df.columns, src)
     return df.reset_index(drop=True)
+
+
+def _recording_text(p: Path) -> str:
+    raw = p.read_bytes()
+    if raw[:2] == b"\x1f\x8b":
+        raw = gzip.decompress(raw)
+    return raw.decode("utf-8-sig")
+
+
+def _read_recording_parquet(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    return pd.read_parquet(p, columns=None if columns is None else list(columns))
+
+
+def _read_recording_json(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    df = _frame_from_json(json.loads(_recording_text(p)))
+    return df if columns is None else df[list(columns)]
+
+
+def _read_recording_csv(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    return pd.read_csv(io.StringIO(_recording_text(p)),
+                       usecols=None if columns is None else list(columns))
+
+
+# Recording formats (adding one: a reader above + one line here; see tolsynth.core.readers).
+# Errors are wrapped by read_recording. Empty text counts as JSON (json.loads names it).
+readers.register("recording", "parquet", _read_recording_parquet, suffixes=(".parquet", ".pq"),
+                 text=False)
+readers.register("recording", "json", _read_recording_json, suffixes=(".json",),
+                 sniff=lambda head: head[:1] in "[{")
+readers.register("recording", "csv", _read_recording_csv, default=True)
 
 
 def canonical_columns(columns: object, src: str) -> list[str]:
