@@ -603,6 +603,55 @@ def import_adsb(path: str | Path | pd.DataFrame, **options: object
         return _import_adsb(path, **options)  # type: ignore[arg-type]
 
 
+def _clean_times(df: pd.DataFrame, src: str, rep: ImportReport
+                 ) -> tuple[pd.DataFrame, np.ndarray]:
+    """Stage "clean times": parse, drop unparsable, sort, drop duplicates (counted in ``rep``).
+
+    Returns the kept rows (re-indexed) and their times [s] from the first fix (n,); refuses a
+    recording with more than 5 % unparsable or backward timestamps."""
+    t_unix = _unix_seconds(df["timestamp"], src)
+    bad = ~np.isfinite(t_unix)
+    if bad.mean() > 0.05:
+        row = int(np.flatnonzero(bad)[0])
+        raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
+                              f"(first: {_short(df['timestamp'].iloc[row])})", source=src, row=row,
+                              column="timestamp")
+    rep.add("bad_time", bad.sum())
+    df = df.loc[~bad].copy()
+    t_unix = t_unix[~bad]
+    back = np.diff(t_unix) < 0
+    if back.mean() > 0.05:
+        row = int(np.flatnonzero(back)[0]) + 1
+        raise TrajectoryError(f"garbled timestamps: {back.sum()} of {len(t_unix)} go backwards",
+                              source=src, row=row, column="timestamp")
+    rep.add("unsorted", back.sum())
+    order = np.argsort(t_unix, kind="stable")
+    df, t_unix = df.iloc[order].reset_index(drop=True), t_unix[order]
+    dup = np.concatenate([[False], np.diff(t_unix) == 0])
+    rep.add("duplicate_time", dup.sum())
+    df, t_unix = df.loc[~dup].reset_index(drop=True), t_unix[~dup]
+    rep.first_fix_unix_s = float(t_unix[0])
+    return df, t_unix - t_unix[0]
+
+
+def _attitude_from_track(grid: np.ndarray, glat: np.ndarray, galt: np.ndarray,
+                         v_enu: np.ndarray, rep: ImportReport, roll_limit_deg: float,
+                         pitch_limit_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stage "attitude from track": heading = course over ground, pitch = flight-path angle,
+    roll from the coordinated turn tg γ = V_h ψ̇ / g, softly limited (counts in ``rep``).
+
+    ``grid`` (n,) [s], ``glat`` [rad], ``galt`` [m], ``v_enu`` (n, 3) [m/s]; returns
+    heading, pitch, roll (n,) [rad]."""
+    vh = np.hypot(v_enu[:, 0], v_enu[:, 1])
+    heading = np.mod(np.arctan2(v_enu[:, 0], v_enu[:, 1]), 2 * np.pi)
+    psi_dot = np.gradient(np.unwrap(heading), grid)
+    pitch_raw = np.arctan2(v_enu[:, 2], vh)
+    roll_raw = np.arctan(vh * psi_dot / earth.gravity(glat, galt))
+    roll, rep.roll_limited = _soft_limit(roll_raw, np.radians(roll_limit_deg))
+    pitch, rep.pitch_limited = _soft_limit(pitch_raw, np.radians(pitch_limit_deg))
+    return heading, pitch, roll
+
+
 def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                 grid_s: float = 1.0, max_duration_s: float | None = None,
                 min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
@@ -641,29 +690,7 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         raise TrajectoryError(f"too short: {len(df)} fixes", source=src)
 
     # ---- times
-    t_unix = _unix_seconds(df["timestamp"], src)
-    bad = ~np.isfinite(t_unix)
-    if bad.mean() > 0.05:
-        row = int(np.flatnonzero(bad)[0])
-        raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
-                              f"(first: {_short(df['timestamp'].iloc[row])})", source=src, row=row,
-                              column="timestamp")
-    rep.add("bad_time", bad.sum())
-    df = df.loc[~bad].copy()
-    t_unix = t_unix[~bad]
-    back = np.diff(t_unix) < 0
-    if back.mean() > 0.05:
-        row = int(np.flatnonzero(back)[0]) + 1
-        raise TrajectoryError(f"garbled timestamps: {back.sum()} of {len(t_unix)} go backwards",
-                              source=src, row=row, column="timestamp")
-    rep.add("unsorted", back.sum())
-    order = np.argsort(t_unix, kind="stable")
-    df, t_unix = df.iloc[order].reset_index(drop=True), t_unix[order]
-    dup = np.concatenate([[False], np.diff(t_unix) == 0])
-    rep.add("duplicate_time", dup.sum())
-    df, t_unix = df.loc[~dup].reset_index(drop=True), t_unix[~dup]
-    rep.first_fix_unix_s = float(t_unix[0])
-    t = t_unix - t_unix[0]
+    df, t = _clean_times(df, src, rep)
 
     # ---- values, missing and out of range
     alt_col = altitude
@@ -1007,12 +1034,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             f"the reconstruction slows to {np.min(vh) / KT:.0f} kt where the fixes never go "
             f"below {np.min(gs[seg][ok]) / KT:.0f} kt: the motion between some fixes is not "
             "resolved (see the uncertainty between fixes)")
-    heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
-    psi_dot = np.gradient(np.unwrap(heading), grid)
-    pitch_raw = np.arctan2(vu, vh)
-    roll_raw = np.arctan(vh * psi_dot / earth.gravity(glat, galt))
-    roll, rep.roll_limited = _soft_limit(roll_raw, np.radians(roll_limit_deg))
-    pitch, rep.pitch_limited = _soft_limit(pitch_raw, np.radians(pitch_limit_deg))
+    heading, pitch, roll = _attitude_from_track(grid, glat, galt, v_enu, rep,
+                                                roll_limit_deg, pitch_limit_deg)
 
     time = grid
     if prepend_rest_s > 0:
