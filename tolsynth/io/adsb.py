@@ -634,6 +634,43 @@ def _clean_times(df: pd.DataFrame, src: str, rep: ImportReport
     return df, t_unix - t_unix[0]
 
 
+def _clean_values(df: pd.DataFrame, n: int, src: str, rep: ImportReport, altitude: str
+                  ) -> tuple[np.ndarray, ...]:
+    """Stage "clean values": numbers from the columns, missing and out-of-range rows flagged.
+
+    Returns ``lat_d, lon_d`` [deg], ``alt_ft``, ``gs_kt``, ``trk_d`` [deg], ``vr`` [ft/min]
+    (NaN where absent or absurd), ``onground`` (bool) and ``keep`` (bool: usable row), each
+    (n,); counts go to ``rep``."""
+    alt_col = altitude
+    if altitude == "auto":
+        alt_col = ("geoaltitude" if "geoaltitude" in df.columns
+                   and _to_numeric(df["geoaltitude"]).notna().mean() >= 0.9
+                   else "altitude")
+    if alt_col not in df.columns:
+        raise TrajectoryError(f"missing column '{alt_col}'", source=src)
+    rep.altitude_source = alt_col
+
+    def num(c: str) -> np.ndarray:
+        return np.array(_to_numeric(df[c]), dtype=float)
+
+    lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
+    gs_kt, trk_d = num("groundspeed"), num("track")
+    vr = num("vertical_rate") if "vertical_rate" in df.columns else np.full(n, np.nan)
+    onground = np.zeros(n, bool)
+    if "onground" in df.columns:
+        og = df["onground"]
+        onground = (og.astype(str).str.lower().isin(["true", "1", "1.0", "yes"])).to_numpy()
+    missing = ~np.isfinite(lat_d + lon_d + alt_ft + gs_kt + trk_d)
+    rep.add("missing", missing.sum())
+    rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
+                        | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
+                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
+    rep.add("out_of_range", rng.sum())
+    keep = ~(missing | rng)
+    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
+    return lat_d, lon_d, alt_ft, gs_kt, trk_d, vr, onground, keep
+
+
 def _attitude_from_track(grid: np.ndarray, glat: np.ndarray, galt: np.ndarray,
                          v_enu: np.ndarray, rep: ImportReport, roll_limit_deg: float,
                          pitch_limit_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -693,33 +730,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     df, t = _clean_times(df, src, rep)
 
     # ---- values, missing and out of range
-    alt_col = altitude
-    if altitude == "auto":
-        alt_col = ("geoaltitude" if "geoaltitude" in df.columns
-                   and _to_numeric(df["geoaltitude"]).notna().mean() >= 0.9
-                   else "altitude")
-    if alt_col not in df.columns:
-        raise TrajectoryError(f"missing column '{alt_col}'", source=src)
-    rep.altitude_source = alt_col
-
-    def num(c: str) -> np.ndarray:
-        return np.array(_to_numeric(df[c]), dtype=float)
-
-    lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
-    gs_kt, trk_d = num("groundspeed"), num("track")
-    vr = num("vertical_rate") if "vertical_rate" in df.columns else np.full(t.size, np.nan)
-    onground = np.zeros(t.size, bool)
-    if "onground" in df.columns:
-        og = df["onground"]
-        onground = (og.astype(str).str.lower().isin(["true", "1", "1.0", "yes"])).to_numpy()
-    missing = ~np.isfinite(lat_d + lon_d + alt_ft + gs_kt + trk_d)
-    rep.add("missing", missing.sum())
-    rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
-                        | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
-                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
-    rep.add("out_of_range", rng.sum())
-    keep = ~(missing | rng)
-    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
+    lat_d, lon_d, alt_ft, gs_kt, trk_d, vr, onground, keep = _clean_values(
+        df, t.size, src, rep, altitude)
 
     # ---- interpolated fills: long runs where position, altitude, groundspeed and vertical
     # rate are all exactly linear in time (resampling across a gap of the original data)
