@@ -55,10 +55,10 @@ An ADS-B recording (OpenSky / ``traffic`` format: ``timestamp``, ``latitude``, `
 from __future__ import annotations
 
 import gzip
-import importlib
 import io
 import json
 import zlib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -67,8 +67,8 @@ import pandas as pd
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from tolsynth.core import attitude, earth
-from tolsynth.core.trajectory import Trajectory
+from tolsynth.core import earth, readers
+from tolsynth.core.trajectory import Trajectory, imu_from_kinematics, write_trajectory
 from tolsynth.errors import TrajectoryError
 
 FT = 0.3048
@@ -174,27 +174,17 @@ def read_recording(path: str | Path) -> pd.DataFrame:
 
     JSON (list of records, or column-oriented ``{column: {row: value}}`` / ``{column: [...]}``),
     gzipped JSON (``.gz``), CSV (also gzipped) or Parquet. Values are not converted (see
-    :func:`import_adsb` for units); column names are stripped, lower-cased and aliased.
+    :func:`import_adsb` for units); column names are stripped, lower-cased and aliased. The
+    reader is picked by :func:`tolsynth.core.readers.find` (kind ``"recording"``; formats
+    registered below: a ``.parquet``/``.pq`` suffix, a ``.json`` suffix or text starting with
+    ``[``/``{``, otherwise CSV).
     """
     p = Path(path)
     src = str(path)
     if not p.is_file():
         raise TrajectoryError("file not found", source=src)
-    name = p.name.lower()
-    base = name[:-3] if name.endswith(".gz") else name
     try:
-        if base.endswith(".parquet") or base.endswith(".pq"):
-            df = pd.read_parquet(p)
-        else:
-            raw = p.read_bytes()
-            if raw[:2] == b"\x1f\x8b":
-                raw = gzip.decompress(raw)
-            text = raw.decode("utf-8-sig")
-            stripped = text.lstrip()
-            if base.endswith(".json") or stripped[:1] in "[{":
-                df = _frame_from_json(json.loads(text))
-            else:
-                df = pd.read_csv(io.StringIO(text))
+        df, _ = readers.read_frame("recording", p)
     except TrajectoryError:
         raise
     except RecursionError:
@@ -206,6 +196,36 @@ def read_recording(path: str | Path) -> pd.DataFrame:
         raise TrajectoryError(f"cannot read recording ({msg})", source=src) from None
     df.columns = canonical_columns(df.columns, src)
     return df.reset_index(drop=True)
+
+
+def _recording_text(p: Path) -> str:
+    raw = p.read_bytes()
+    if raw[:2] == b"\x1f\x8b":
+        raw = gzip.decompress(raw)
+    return raw.decode("utf-8-sig")
+
+
+def _read_recording_parquet(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    return pd.read_parquet(p, columns=None if columns is None else list(columns))
+
+
+def _read_recording_json(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    df = _frame_from_json(json.loads(_recording_text(p)))
+    return df if columns is None else df[list(columns)]
+
+
+def _read_recording_csv(p: Path, src: str, columns: Sequence[str] | None) -> pd.DataFrame:
+    return pd.read_csv(io.StringIO(_recording_text(p)),
+                       usecols=None if columns is None else list(columns))
+
+
+# Recording formats (adding one: a reader above + one line here; see tolsynth.core.readers).
+# Errors are wrapped by read_recording. Empty text counts as JSON (json.loads names it).
+readers.register("recording", "parquet", _read_recording_parquet, suffixes=(".parquet", ".pq"),
+                 text=False)
+readers.register("recording", "json", _read_recording_json, suffixes=(".json",),
+                 sniff=lambda head: head[:1] in "[{")
+readers.register("recording", "csv", _read_recording_csv, default=True)
 
 
 def canonical_columns(columns: object, src: str) -> list[str]:
@@ -570,41 +590,6 @@ def _soft_limit(x: np.ndarray, limit: float, knee: float = 0.8) -> tuple[np.ndar
     return np.sign(x) * y, int(over.sum())
 
 
-def _imu_fallback(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
-                  v_enu: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Specific force and absolute angular rate in body axes from kinematics (ENU mechanisation).
-
-    f = dV/dt + (2Ω + ω_en) × V − g (ENU), f_b = Cᵀ f; ω_b = Cᵀ(Ω + ω_en) + ω_nb from Cᵀ dC/dt.
-    Used only if :func:`tolsynth.trajectory.imu_from_kinematics` is not available.
-    """
-    c = attitude.body_to_enu(heading, pitch, roll)
-    dvdt = np.gradient(v_enu, time, axis=0)
-    w_ie = earth.earth_rate_enu(lat)
-    w_en = earth.transport_rate_enu(lat, alt, v_enu)
-    g = np.zeros_like(v_enu)
-    g[:, 2] = -earth.gravity(lat, alt)
-    f_enu = dvdt + np.cross(2.0 * w_ie + w_en, v_enu) - g
-    f_body = np.einsum("nji,nj->ni", c, f_enu)
-    rel = np.einsum("nji,njk->nik", c[:-1], c[1:])          # C_kᵀ C_{k+1}
-    ang = np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
-    vee = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
-                    rel[:, 1, 0] - rel[:, 0, 1]], -1) / 2.0
-    fac = np.where(ang < 1e-8, 1.0, ang / np.where(ang < 1e-8, 1.0, np.sin(ang)))
-    w_mid = vee * fac[:, None] / np.diff(time)[:, None]
-    w_nb = np.empty_like(v_enu)
-    w_nb[1:-1] = 0.5 * (w_mid[1:] + w_mid[:-1])
-    w_nb[0], w_nb[-1] = w_mid[0], w_mid[-1]
-    omega_body = np.einsum("nji,nj->ni", c, w_ie + w_en) + w_nb
-    return f_body, omega_body
-
-
-def _imu(*args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mod = importlib.import_module("tolsynth.core.trajectory")
-    fn = getattr(mod, "imu_from_kinematics", None)
-    return fn(*args) if fn is not None else _imu_fallback(*args)
-
-
 # --------------------------------------------------------------------------------------------
 # import
 
@@ -616,6 +601,92 @@ def import_adsb(path: str | Path | pd.DataFrame, **options: object
     floating-point warnings about them are silenced (the report says what was dropped)."""
     with np.errstate(all="ignore"):
         return _import_adsb(path, **options)  # type: ignore[arg-type]
+
+
+def _clean_times(df: pd.DataFrame, src: str, rep: ImportReport
+                 ) -> tuple[pd.DataFrame, np.ndarray]:
+    """Stage "clean times": parse, drop unparsable, sort, drop duplicates (counted in ``rep``).
+
+    Returns the kept rows (re-indexed) and their times [s] from the first fix (n,); refuses a
+    recording with more than 5 % unparsable or backward timestamps."""
+    t_unix = _unix_seconds(df["timestamp"], src)
+    bad = ~np.isfinite(t_unix)
+    if bad.mean() > 0.05:
+        row = int(np.flatnonzero(bad)[0])
+        raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
+                              f"(first: {_short(df['timestamp'].iloc[row])})", source=src, row=row,
+                              column="timestamp")
+    rep.add("bad_time", bad.sum())
+    df = df.loc[~bad].copy()
+    t_unix = t_unix[~bad]
+    back = np.diff(t_unix) < 0
+    if back.mean() > 0.05:
+        row = int(np.flatnonzero(back)[0]) + 1
+        raise TrajectoryError(f"garbled timestamps: {back.sum()} of {len(t_unix)} go backwards",
+                              source=src, row=row, column="timestamp")
+    rep.add("unsorted", back.sum())
+    order = np.argsort(t_unix, kind="stable")
+    df, t_unix = df.iloc[order].reset_index(drop=True), t_unix[order]
+    dup = np.concatenate([[False], np.diff(t_unix) == 0])
+    rep.add("duplicate_time", dup.sum())
+    df, t_unix = df.loc[~dup].reset_index(drop=True), t_unix[~dup]
+    rep.first_fix_unix_s = float(t_unix[0])
+    return df, t_unix - t_unix[0]
+
+
+def _clean_values(df: pd.DataFrame, n: int, src: str, rep: ImportReport, altitude: str
+                  ) -> tuple[np.ndarray, ...]:
+    """Stage "clean values": numbers from the columns, missing and out-of-range rows flagged.
+
+    Returns ``lat_d, lon_d`` [deg], ``alt_ft``, ``gs_kt``, ``trk_d`` [deg], ``vr`` [ft/min]
+    (NaN where absent or absurd), ``onground`` (bool) and ``keep`` (bool: usable row), each
+    (n,); counts go to ``rep``."""
+    alt_col = altitude
+    if altitude == "auto":
+        alt_col = ("geoaltitude" if "geoaltitude" in df.columns
+                   and _to_numeric(df["geoaltitude"]).notna().mean() >= 0.9
+                   else "altitude")
+    if alt_col not in df.columns:
+        raise TrajectoryError(f"missing column '{alt_col}'", source=src)
+    rep.altitude_source = alt_col
+
+    def num(c: str) -> np.ndarray:
+        return np.array(_to_numeric(df[c]), dtype=float)
+
+    lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
+    gs_kt, trk_d = num("groundspeed"), num("track")
+    vr = num("vertical_rate") if "vertical_rate" in df.columns else np.full(n, np.nan)
+    onground = np.zeros(n, bool)
+    if "onground" in df.columns:
+        og = df["onground"]
+        onground = (og.astype(str).str.lower().isin(["true", "1", "1.0", "yes"])).to_numpy()
+    missing = ~np.isfinite(lat_d + lon_d + alt_ft + gs_kt + trk_d)
+    rep.add("missing", missing.sum())
+    rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
+                        | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
+                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
+    rep.add("out_of_range", rng.sum())
+    keep = ~(missing | rng)
+    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
+    return lat_d, lon_d, alt_ft, gs_kt, trk_d, vr, onground, keep
+
+
+def _attitude_from_track(grid: np.ndarray, glat: np.ndarray, galt: np.ndarray,
+                         v_enu: np.ndarray, rep: ImportReport, roll_limit_deg: float,
+                         pitch_limit_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stage "attitude from track": heading = course over ground, pitch = flight-path angle,
+    roll from the coordinated turn tg γ = V_h ψ̇ / g, softly limited (counts in ``rep``).
+
+    ``grid`` (n,) [s], ``glat`` [rad], ``galt`` [m], ``v_enu`` (n, 3) [m/s]; returns
+    heading, pitch, roll (n,) [rad]."""
+    vh = np.hypot(v_enu[:, 0], v_enu[:, 1])
+    heading = np.mod(np.arctan2(v_enu[:, 0], v_enu[:, 1]), 2 * np.pi)
+    psi_dot = np.gradient(np.unwrap(heading), grid)
+    pitch_raw = np.arctan2(v_enu[:, 2], vh)
+    roll_raw = np.arctan(vh * psi_dot / earth.gravity(glat, galt))
+    roll, rep.roll_limited = _soft_limit(roll_raw, np.radians(roll_limit_deg))
+    pitch, rep.pitch_limited = _soft_limit(pitch_raw, np.radians(pitch_limit_deg))
+    return heading, pitch, roll
 
 
 def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
@@ -656,58 +727,11 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         raise TrajectoryError(f"too short: {len(df)} fixes", source=src)
 
     # ---- times
-    t_unix = _unix_seconds(df["timestamp"], src)
-    bad = ~np.isfinite(t_unix)
-    if bad.mean() > 0.05:
-        row = int(np.flatnonzero(bad)[0])
-        raise TrajectoryError(f"garbled timestamps: {bad.sum()} of {len(df)} unparsable "
-                              f"(first: {_short(df['timestamp'].iloc[row])})", source=src, row=row,
-                              column="timestamp")
-    rep.add("bad_time", bad.sum())
-    df = df.loc[~bad].copy()
-    t_unix = t_unix[~bad]
-    back = np.diff(t_unix) < 0
-    if back.mean() > 0.05:
-        row = int(np.flatnonzero(back)[0]) + 1
-        raise TrajectoryError(f"garbled timestamps: {back.sum()} of {len(t_unix)} go backwards",
-                              source=src, row=row, column="timestamp")
-    rep.add("unsorted", back.sum())
-    order = np.argsort(t_unix, kind="stable")
-    df, t_unix = df.iloc[order].reset_index(drop=True), t_unix[order]
-    dup = np.concatenate([[False], np.diff(t_unix) == 0])
-    rep.add("duplicate_time", dup.sum())
-    df, t_unix = df.loc[~dup].reset_index(drop=True), t_unix[~dup]
-    rep.first_fix_unix_s = float(t_unix[0])
-    t = t_unix - t_unix[0]
+    df, t = _clean_times(df, src, rep)
 
     # ---- values, missing and out of range
-    alt_col = altitude
-    if altitude == "auto":
-        alt_col = ("geoaltitude" if "geoaltitude" in df.columns
-                   and _to_numeric(df["geoaltitude"]).notna().mean() >= 0.9
-                   else "altitude")
-    if alt_col not in df.columns:
-        raise TrajectoryError(f"missing column '{alt_col}'", source=src)
-    rep.altitude_source = alt_col
-
-    def num(c: str) -> np.ndarray:
-        return np.array(_to_numeric(df[c]), dtype=float)
-
-    lat_d, lon_d, alt_ft = num("latitude"), num("longitude"), num(alt_col)
-    gs_kt, trk_d = num("groundspeed"), num("track")
-    vr = num("vertical_rate") if "vertical_rate" in df.columns else np.full(t.size, np.nan)
-    onground = np.zeros(t.size, bool)
-    if "onground" in df.columns:
-        og = df["onground"]
-        onground = (og.astype(str).str.lower().isin(["true", "1", "1.0", "yes"])).to_numpy()
-    missing = ~np.isfinite(lat_d + lon_d + alt_ft + gs_kt + trk_d)
-    rep.add("missing", missing.sum())
-    rng = (~missing) & ((np.abs(lat_d) > 90) | (np.abs(lon_d) > 360) | (gs_kt < 0)
-                        | (gs_kt > 700) | (alt_ft < -2000) | (alt_ft > 60000)
-                        | (np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM))
-    rep.add("out_of_range", rng.sum())
-    keep = ~(missing | rng)
-    vr[np.abs(np.nan_to_num(vr)) > VRATE_MAX_FPM] = np.nan
+    lat_d, lon_d, alt_ft, gs_kt, trk_d, vr, onground, keep = _clean_values(
+        df, t.size, src, rep, altitude)
 
     # ---- interpolated fills: long runs where position, altitude, groundspeed and vertical
     # rate are all exactly linear in time (resampling across a gap of the original data)
@@ -1022,12 +1046,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             f"the reconstruction slows to {np.min(vh) / KT:.0f} kt where the fixes never go "
             f"below {np.min(gs[seg][ok]) / KT:.0f} kt: the motion between some fixes is not "
             "resolved (see the uncertainty between fixes)")
-    heading = np.mod(np.arctan2(ve, vn), 2 * np.pi)
-    psi_dot = np.gradient(np.unwrap(heading), grid)
-    pitch_raw = np.arctan2(vu, vh)
-    roll_raw = np.arctan(vh * psi_dot / earth.gravity(glat, galt))
-    roll, rep.roll_limited = _soft_limit(roll_raw, np.radians(roll_limit_deg))
-    pitch, rep.pitch_limited = _soft_limit(pitch_raw, np.radians(pitch_limit_deg))
+    heading, pitch, roll = _attitude_from_track(grid, glat, galt, v_enu, rep,
+                                                roll_limit_deg, pitch_limit_deg)
 
     time = grid
     if prepend_rest_s > 0:
@@ -1043,7 +1063,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             np.concatenate([np.zeros(nr), roll])
         rep.notes.append(f"prepended {nr * grid_s:g} s at rest before the first fix "
                          "(negative time_s)")
-    f_body, omega_body = _imu(time, glat, glon, galt, v_enu, heading, pitch, roll)
+    f_body, omega_body = imu_from_kinematics(time, glat, glon, galt, v_enu, heading, pitch,
+                                             roll)
     if not (np.all(np.isfinite(f_body)) and np.all(np.isfinite(omega_body))):
         raise TrajectoryError("reconstruction produced non-finite IMU values", source=src)
 
@@ -1091,39 +1112,12 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
 # --------------------------------------------------------------------------------------------
 # CSV output
 
-CSV_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_m", "ve_mps", "vn_mps", "vu_mps",
-               "heading_deg", "pitch_deg", "roll_deg", "fx_mps2", "fy_mps2", "fz_mps2",
-               "wx_radps", "wy_radps", "wz_radps")
-
-
-def _write_csv_fallback(traj: Trajectory, path: str | Path) -> None:
-    """Contract trajectory CSV (NOTES §6), used only if trajectory.write_trajectory is absent."""
-    cols = [traj.time, np.degrees(traj.lat), np.degrees(traj.lon), traj.alt,
-            *traj.v_enu.T, np.degrees(traj.heading), np.degrees(traj.pitch),
-            np.degrees(traj.roll), *traj.f_body.T, *traj.omega_body.T]
-    fmts = ["%.3f", "%.9f", "%.9f", "%.3f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f",
-            "%.6f", "%.6f", "%.6f", "%.9e", "%.9e", "%.9e"]
-    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(CSV_COLUMNS),
-               comments="", fmt=fmts)
-
-
-def write_trajectory_csv(traj: Trajectory, path: str | Path) -> None:
-    """Write with :func:`tolsynth.trajectory.write_trajectory` (fallback: contract columns)."""
-    mod = importlib.import_module("tolsynth.core.trajectory")
-    fn = getattr(mod, "write_trajectory", None)
-    if fn is not None:
-        fn(traj, path)
-    else:
-        _write_csv_fallback(traj, path)
-
-
 def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
                        ) -> ImportReport:
     """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report.
 
     The output is checked before the recording is read (never the recording itself, never a
     file tolsynth did not write unless ``overwrite=True``) and written atomically."""
-    from tolsynth.core.trajectory import write_trajectory
     from tolsynth.errors import OutputError
     from tolsynth.outputs import check_target, owned
 
