@@ -90,7 +90,7 @@ Verification
 
 Modules (layers, lowest first; a module imports only from its own layer or below)
     base: errors, outputs, limits.
-    core: earth, attitude, units, errormodel, trajectory, increments, maps.
+    core: earth, attitude, units, errormodel, readers, trajectory, increments, maps.
     io: adsb.  sim: flights, ins (the reference; imports nothing it verifies).
     synth: requirements, zonotope, objectives, solve, checks, certify, linearity, results,
     geometry, verdicts.  viz: plots, report.  app: problem, inputs, tasks, pipeline,
