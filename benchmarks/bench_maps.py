@@ -33,7 +33,7 @@ def naive_maps(traj, model) -> np.ndarray:
 
     c_all = traj.c_body_to_model()
     v_all, u_all, w_all = traj.v_model(), traj.earth_rate_model(), traj.omega_model()
-    y = initial_state(traj, model, "ground")
+    y = initial_state(traj, model, "ground", equations="paper")
     out = np.empty((traj.n, 2, model.m))
     out[0] = y[:2]
     eps = traj.wander()

@@ -36,11 +36,11 @@ def main(count: int = 3, seed: int = 11, duration: float = 3600.0) -> None:
     model = ErrorModel.named("standard21")
     coarse = generate_set(count, seed, duration_s=duration, dt=1.0)
     fine = generate_set(count, seed, duration_s=duration, dt=0.1)
-    ref = compute_maps_many(fine, model, step="heun", outputs="position")
+    ref = compute_maps_many(fine, model, step="heun", outputs="position", equations="paper")
     runs = {
-        "euler_1s": compute_maps_many(coarse, model, step="euler", outputs="position"),
-        "heun_1s": compute_maps_many(coarse, model, step="heun", outputs="position"),
-        "euler_0.1s": compute_maps_many(fine, model, step="euler", outputs="position"),
+        "euler_1s": compute_maps_many(coarse, model, step="euler", outputs="position", equations="paper"),
+        "heun_1s": compute_maps_many(coarse, model, step="heun", outputs="position", equations="paper"),
+        "euler_0.1s": compute_maps_many(fine, model, step="euler", outputs="position", equations="paper"),
     }
     out: dict[str, list] = {}
     for name, maps in runs.items():
