@@ -551,13 +551,6 @@ def _compare(tr: Trajectory, fd_traj: Trajectory | None = None, stride: int = 1
     return out
 
 
-needs_maps = pytest.mark.skipif(
-    importlib.util.find_spec("tolsynth.core.maps") is None
-    or not hasattr(importlib.import_module("tolsynth.core.maps"), "compute_maps"),
-    reason="tolsynth.maps.compute_maps not available yet")
-
-
-@needs_maps
 def test_linear_maps_match_nonlinear_ins_one_flight():
     """One 1-h manoeuvring flight, dt = 1 s, FD of the 1-s INS (default 'increments').
     Measured (seed 2, 50°): corrected FᵀF max 0.83 % (median 0.15 %), σ₁ max 0.38 % — the
@@ -578,7 +571,6 @@ def test_linear_maps_match_nonlinear_ins_one_flight():
 
 
 @pytest.mark.slow
-@needs_maps
 @pytest.mark.parametrize(("seed", "lat"), [(1, 20.0), (2, 50.0), (3, 65.0), (4, -35.0)])
 def test_linear_maps_match_nonlinear_ins_fine_ground_truth(seed, lat):
     """Several flights; the FD ground truth flies the same flight sampled at 0.1 s
@@ -596,7 +588,6 @@ def test_linear_maps_match_nonlinear_ins_fine_ground_truth(seed, lat):
 
 
 @pytest.mark.slow
-@needs_maps
 @pytest.mark.parametrize("kind", [0, 1])
 def test_linear_maps_match_nonlinear_ins_local_kinematics(kind):
     """Independent kinematics (this file's generator, 60° bank, climbs), 1-s epochs."""
@@ -607,7 +598,6 @@ def test_linear_maps_match_nonlinear_ins_local_kinematics(kind):
 
 
 @pytest.mark.slow
-@needs_maps
 @pytest.mark.parametrize("model_name", ["standard21+gsens", "standard21+attitude0"])
 def test_extension_models_match_nonlinear_ins(model_name):
     """The model extensions (g-sensitive gyro drift; initial attitude errors as parameters)

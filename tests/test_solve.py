@@ -3,7 +3,6 @@ enumeration, one-shot formulations with all epochs, Clarabel's dual bound."""
 
 from __future__ import annotations
 
-import importlib
 import json
 
 import cvxpy as cp
@@ -394,8 +393,6 @@ def test_tables_and_summary(ms6: MapSet, tmp_path) -> None:
     assert b["guaranteed"] is True and b["max_violation"] <= 1e-6
 
 
-@pytest.mark.skipif(importlib.util.find_spec("tolsynth.sim.flights") is None,
-                    reason="flights not available")
 def test_real_maps_box_certified() -> None:
     from tolsynth.core import maps
     from tolsynth.sim import flights
