@@ -689,29 +689,66 @@ def _attitude_from_track(grid: np.ndarray, glat: np.ndarray, galt: np.ndarray,
     return heading, pitch, roll
 
 
-def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
-                grid_s: float = 1.0, max_duration_s: float | None = None,
-                min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
-                edge_s: float = 20.0,
-                ground_speed_kt: float = 50.0, ground_alt_ft: float | None = 0.0,
-                ground_margin_ft: float = 150.0,
-                altitude: str = "auto", sigma_pos_m: float = 30.0, sigma_vel_mps: float = 1.0,
-                sigma_alt_m: float = 8.0, sigma_vrate_mps: float = 0.5,
-                sigma_jerk_mps3: float = 0.5, sigma_vjerk_mps3: float = 0.2,
-                teleport_m: float = 1500.0, outlier_m: float = 400.0,
-                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 75.0,
-                prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
-                turn_model: str = "auto",
-                return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
-    """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
+@dataclass
+class _Fixes:
+    """The cleaned fixes of the recording (all (n,), row-aligned with the cleaned times).
 
-    Units of the recording: latitude/longitude deg, altitude/geoaltitude ft, groundspeed kt,
-    track deg (clockwise from North), vertical_rate ft/min. ``altitude='auto'`` uses
-    ``geoaltitude`` when ≥ 90 % of it is present, else barometric ``altitude``.
-    ``max_duration_s`` trims the kept segment (from its start). ``time`` counts seconds from
-    the recording's first fix. Raises :class:`TrajectoryError` (one line) for a recording that
-    cannot give a sane trajectory. With ``return_report`` returns ``(traj, ImportReport)``.
-    """
+    ``t`` [s] from the first fix; ``lat_d, lon_d`` [deg], ``alt_ft``, ``gs_kt``, ``trk_d``
+    [deg] (unwrapped in place per piece by :func:`_split_segments`), ``vr`` [ft/min];
+    ``keep``: usable row, ``air``: kept airborne row; ``lat, lon`` [rad] (longitude unwrapped
+    over the kept fixes), ``gs`` [m/s]."""
+
+    t: np.ndarray
+    lat_d: np.ndarray
+    lon_d: np.ndarray
+    alt_ft: np.ndarray
+    gs_kt: np.ndarray
+    trk_d: np.ndarray
+    vr: np.ndarray
+    keep: np.ndarray
+    air: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    gs: np.ndarray
+
+
+@dataclass
+class _Segment:
+    """The kept segment: ``seg`` row indices into :class:`_Fixes`; the sampling figures."""
+
+    seg: np.ndarray
+    dt_typ: float
+    sparse: bool
+    check_s: float
+
+
+@dataclass
+class _Fit:
+    """The smoothing fit of the kept segment on the output grid."""
+
+    grid: np.ndarray
+    ts: np.ndarray
+    lat0: float
+    lon0: float
+    h_fix: np.ndarray
+    r_e: np.ndarray
+    r_n: np.ndarray
+    kn: float
+    ke: float
+    yn: np.ndarray
+    ye: np.ndarray
+    s_mat: sp.csr_matrix
+    d1: sp.csr_matrix
+    xn: np.ndarray
+    xe: np.ndarray
+    xh: np.ndarray
+    ok: np.ndarray
+
+
+def _read_input(path: str | Path | pd.DataFrame, name: str | None
+                ) -> tuple[str, pd.DataFrame, str, ImportReport]:
+    """Stage "read": source name, recording (canonical columns), trajectory name, report;
+    refuses a recording without the required columns or with fewer than 10 rows."""
     if isinstance(path, pd.DataFrame):
         src, df = (name or "recording"), path.copy()
         df.columns = canonical_columns(df.columns, src)
@@ -725,11 +762,15 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                                   source=src)
     if len(df) < 10:
         raise TrajectoryError(f"too short: {len(df)} fixes", source=src)
+    return src, df, stem, rep
 
-    # ---- times
-    df, t = _clean_times(df, src, rep)
 
-    # ---- values, missing and out of range
+def _clean_fixes(df: pd.DataFrame, t: np.ndarray, src: str, rep: ImportReport, *,
+                 altitude: str, fill_s: float, ground_speed_kt: float,
+                 ground_alt_ft: float | None, ground_margin_ft: float, prepend_rest_s: float,
+                 rest_speed_kt: float) -> _Fixes:
+    """Stage "clean fixes": values (:func:`_clean_values`), interpolated fills and ground rows
+    flagged, radians; refuses ``prepend_rest_s`` for a recording that does not start at rest."""
     lat_d, lon_d, alt_ft, gs_kt, trk_d, vr, onground, keep = _clean_values(
         df, t.size, src, rep, altitude)
 
@@ -762,8 +803,18 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     lon_k = pd.Series(np.where(keep, lon_d, np.nan)).ffill().bfill().to_numpy()
     lon = np.unwrap(np.radians(np.nan_to_num(lon_k)))
     gs = gs_kt * KT
+    return _Fixes(t=t, lat_d=lat_d, lon_d=lon_d, alt_ft=alt_ft, gs_kt=gs_kt, trk_d=trk_d,
+                  vr=vr, keep=keep, air=air, lat=lat, lon=lon, gs=gs)
 
-    # ---- segments by gaps (over kept airborne rows)
+
+def _split_segments(fx: _Fixes, src: str, rep: ImportReport, *, max_gap_s: float,
+                    edge_s: float, turn_model: str, teleport_m: float, min_duration_s: float,
+                    max_duration_s: float | None) -> _Segment:
+    """Stage "split segments": the kept airborne fixes split at gaps, position jumps and
+    inconsistent intervals, cleaned per piece (int8 track, velocity spikes, position spikes,
+    edges); keeps the longest segment (trimmed to ``max_duration_s``). Refuses too few or too
+    sparse fixes, an unknown ``turn_model``, teleporting positions and a too short segment."""
+    t, lat, lon, gs, trk_d, keep, air = fx.t, fx.lat, fx.lon, fx.gs, fx.trk_d, fx.keep, fx.air
     idx = np.flatnonzero(air)
     if idx.size < 10:
         raise TrajectoryError(f"too short: only {idx.size} usable airborne fixes", source=src)
@@ -859,6 +910,8 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             f"groundspeed by more than {teleport_m:g} m", source=src, column="latitude")
     if not segments:
         raise TrajectoryError("too short: no usable airborne segment", source=src)
+
+    # ---- choose the kept segment
     rep.segments = [(float(t[s[0]]), float(t[s[-1]]), int(s.size)) for s in segments]
     durations = np.array([t[s[-1]] - t[s[0]] for s in segments])
     best = int(np.argmax(durations))
@@ -881,15 +934,26 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
             f"{t[seg[-1]]:.0f} s)")
     if max_duration_s is not None:
         seg = seg[t[seg] - t[seg[0]] <= max_duration_s + 1e-9]
+    return _Segment(seg=seg, dt_typ=dt_typ, sparse=sparse, check_s=check_s)
 
-    # ---- reconstruction on the grid
-    ts = t[seg]
+
+def _fit_track(fx: _Fixes, sg: _Segment, src: str, rep: ImportReport, *, grid_s: float,
+               sigma_pos_m: float, sigma_vel_mps: float, sigma_alt_m: float,
+               sigma_vrate_mps: float, sigma_jerk_mps3: float, sigma_vjerk_mps3: float,
+               outlier_m: float, turn_model: str) -> _Fit:
+    """Stage "fit track": the smoothing fit of the kept segment on the grid (outliers
+    rejected, vertical manoeuvres, steady-turn reconstruction of slow intervals), the measured
+    uncertainty between sparse fixes and the notes on bridged intervals; refuses a segment
+    with more than 10 % fit outliers."""
+    seg, dt_typ, sparse, check_s = sg.seg, sg.dt_typ, sg.sparse, sg.check_s
+    lat, lon, gs, vr = fx.lat, fx.lon, fx.gs, fx.vr
+    ts = fx.t[seg]
     g0 = np.ceil(ts[0] / grid_s - 1e-9) * grid_s
     grid = np.arange(g0, ts[-1] + 1e-9, grid_s)
     lat0, lon0 = float(lat[seg[0]]), float(lon[seg[0]])
-    h_fix = alt_ft[seg] * FT
+    h_fix = fx.alt_ft[seg] * FT
     r_e, r_n = earth.principal_radii(lat[seg], h_fix)
-    tr = np.radians(trk_d[seg])
+    tr = np.radians(fx.trk_d[seg])
     ve_fix, vn_fix = gs[seg] * np.sin(tr), gs[seg] * np.cos(tr)
     vu_fix = vr[seg] * FPM
     s_mat, d1, d3 = _smoothing_system(ts, grid)
@@ -1027,24 +1091,36 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
         raise TrajectoryError(
             f"positions teleport: {n_out} of {seg.size} fixes of the kept segment are "
             f"inconsistent with the ADS-B velocity", source=src, column="latitude")
+    return _Fit(grid=grid, ts=ts, lat0=lat0, lon0=lon0, h_fix=h_fix, r_e=r_e, r_n=r_n, kn=kn,
+                ke=ke, yn=yn, ye=ye, s_mat=s_mat, d1=d1, xn=xn, xe=xe, xh=xh, ok=ok)
 
-    glat = lat0 + xn / kn
-    glon = lon0 + xe / ke
+
+def _states_from_fit(fx: _Fixes, sg: _Segment, ft: _Fit, src: str, rep: ImportReport, *,
+                     grid_s: float, roll_limit_deg: float, pitch_limit_deg: float,
+                     prepend_rest_s: float) -> dict[str, np.ndarray]:
+    """Stage "states": position and velocity from the fit, attitude
+    (:func:`_attitude_from_track`), the rest prepended, the IMU from the kinematics. Returns
+    the :class:`Trajectory` arrays ``time … omega_body`` (longitude not yet wrapped); refuses
+    a reconstruction slower than MIN_SPEED_MPS or with non-finite IMU values."""
+    grid, xn, xe, xh, d1 = ft.grid, ft.xn, ft.xe, ft.xh, ft.d1
+    glat = ft.lat0 + xn / ft.kn
+    glon = ft.lon0 + xe / ft.ke
     galt = xh
     r_eg, r_ng = earth.principal_radii(glat, galt)
-    vn = (d1 @ xn) * r_ng / kn
-    ve = (d1 @ xe) * r_eg * np.cos(glat) / ke
+    vn = (d1 @ xn) * r_ng / ft.kn
+    ve = (d1 @ xe) * r_eg * np.cos(glat) / ft.ke
     vu = d1 @ xh
     v_enu = np.stack([ve, vn, vu], -1)
     vh = np.hypot(ve, vn)
     if np.min(vh) < MIN_SPEED_MPS:
         raise TrajectoryError(f"horizontal speed drops to {np.min(vh):.1f} m/s in the kept "
                               "segment (heading undefined)", source=src, column="groundspeed")
-    ratio = float(np.min(vh) / np.min(gs[seg][ok]))
+    gs_ok = fx.gs[sg.seg][ft.ok]
+    ratio = float(np.min(vh) / np.min(gs_ok))
     if ratio < 0.5:
         rep.notes.append(
             f"the reconstruction slows to {np.min(vh) / KT:.0f} kt where the fixes never go "
-            f"below {np.min(gs[seg][ok]) / KT:.0f} kt: the motion between some fixes is not "
+            f"below {np.min(gs_ok) / KT:.0f} kt: the motion between some fixes is not "
             "resolved (see the uncertainty between fixes)")
     heading, pitch, roll = _attitude_from_track(grid, glat, galt, v_enu, rep,
                                                 roll_limit_deg, pitch_limit_deg)
@@ -1067,18 +1143,27 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
                                              roll)
     if not (np.all(np.isfinite(f_body)) and np.all(np.isfinite(omega_body))):
         raise TrajectoryError("reconstruction produced non-finite IMU values", source=src)
+    return {"time": time, "lat": glat, "lon": glon, "alt": galt, "v_enu": v_enu,
+            "heading": heading, "pitch": pitch, "roll": roll, "f_body": f_body,
+            "omega_body": omega_body}
 
-    # ---- report figures
+
+def _report(df: pd.DataFrame, fx: _Fixes, sg: _Segment, ft: _Fit, st: dict[str, np.ndarray],
+            rep: ImportReport, prepend_rest_s: float) -> dict:
+    """Stage "report": the fit figures and closing notes into ``rep``; returns the
+    trajectory's ``meta`` (with ``rep.as_dict()`` and callsign/icao24 when present)."""
+    seg, ok, s_mat, d1, xn, xe, xh = sg.seg, ft.ok, ft.s_mat, ft.d1, ft.xn, ft.xe, ft.xh
+    lat, gs, time, roll, pitch = fx.lat, fx.gs, st["time"], st["roll"], st["pitch"]
     fit_n, fit_e = (s_mat @ xn)[ok], (s_mat @ xe)[ok]
-    yn, ye, _, _ = _local_en(lat[seg], lon[seg], lat0, lon0)
+    yn, ye, _, _ = _local_en(lat[seg], fx.lon[seg], ft.lat0, ft.lon0)
     d_h = np.hypot(fit_n - yn[ok], fit_e - ye[ok])
     rep.track_rms_m = float(np.sqrt(np.mean(d_h**2)))
     rep.track_max_m = float(np.max(d_h))
-    rep.altitude_rms_m = float(np.sqrt(np.mean(((s_mat @ xh) - h_fix)[ok] ** 2)))
+    rep.altitude_rms_m = float(np.sqrt(np.mean(((s_mat @ xh) - ft.h_fix)[ok] ** 2)))
     sv = s_mat @ d1
     rep.speed_rms_mps = float(np.sqrt(np.mean(
-        (np.hypot((sv @ xn) * r_n / kn, (sv @ xe) * r_e * np.cos(lat[seg]) / ke) - gs[seg])[ok]
-        ** 2)))
+        (np.hypot((sv @ xn) * ft.r_n / ft.kn, (sv @ xe) * ft.r_e * np.cos(lat[seg]) / ft.ke)
+         - gs[seg])[ok] ** 2)))
     rep.t_start_s, rep.t_end_s = float(time[0]) + 0.0, float(time[-1]) + 0.0
     rep.n_fixes_used = int(ok.sum())
     rep.n_epochs = int(time.size)
@@ -1102,10 +1187,54 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
     for key in ("callsign", "icao24"):
         if key in df.columns and df[key].notna().any():
             meta[key] = str(df[key].dropna().iloc[0]).strip()
-    glon = (glon + np.pi) % (2.0 * np.pi) - np.pi        # contract range [-180, 180)
-    traj = Trajectory(time=time, lat=glat, lon=glon, alt=galt, v_enu=v_enu, heading=heading,
-                      pitch=pitch, roll=roll, f_body=f_body, omega_body=omega_body, name=stem,
-                      source=src, imu_source="kinematics", meta=meta)
+    return meta
+
+
+def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
+                grid_s: float = 1.0, max_duration_s: float | None = None,
+                min_duration_s: float = 900.0, max_gap_s: float = 60.0, fill_s: float = 30.0,
+                edge_s: float = 20.0,
+                ground_speed_kt: float = 50.0, ground_alt_ft: float | None = 0.0,
+                ground_margin_ft: float = 150.0,
+                altitude: str = "auto", sigma_pos_m: float = 30.0, sigma_vel_mps: float = 1.0,
+                sigma_alt_m: float = 8.0, sigma_vrate_mps: float = 0.5,
+                sigma_jerk_mps3: float = 0.5, sigma_vjerk_mps3: float = 0.2,
+                teleport_m: float = 1500.0, outlier_m: float = 400.0,
+                roll_limit_deg: float = 65.0, pitch_limit_deg: float = 75.0,
+                prepend_rest_s: float = 0.0, rest_speed_kt: float = 3.0,
+                turn_model: str = "auto",
+                return_report: bool = False) -> Trajectory | tuple[Trajectory, ImportReport]:
+    """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
+
+    Units of the recording: latitude/longitude deg, altitude/geoaltitude ft, groundspeed kt,
+    track deg (clockwise from North), vertical_rate ft/min. ``altitude='auto'`` uses
+    ``geoaltitude`` when ≥ 90 % of it is present, else barometric ``altitude``.
+    ``max_duration_s`` trims the kept segment (from its start). ``time`` counts seconds from
+    the recording's first fix. Raises :class:`TrajectoryError` (one line) for a recording that
+    cannot give a sane trajectory. With ``return_report`` returns ``(traj, ImportReport)``.
+
+    Stages: read → clean times → clean fixes → split segments → fit track → states →
+    report; each refuses what it cannot handle and counts what it drops in the report.
+    """
+    src, df, stem, rep = _read_input(path, name)
+    df, t = _clean_times(df, src, rep)
+    fx = _clean_fixes(df, t, src, rep, altitude=altitude, fill_s=fill_s,
+                      ground_speed_kt=ground_speed_kt, ground_alt_ft=ground_alt_ft,
+                      ground_margin_ft=ground_margin_ft, prepend_rest_s=prepend_rest_s,
+                      rest_speed_kt=rest_speed_kt)
+    sg = _split_segments(fx, src, rep, max_gap_s=max_gap_s, edge_s=edge_s,
+                         turn_model=turn_model, teleport_m=teleport_m,
+                         min_duration_s=min_duration_s, max_duration_s=max_duration_s)
+    ft = _fit_track(fx, sg, src, rep, grid_s=grid_s, sigma_pos_m=sigma_pos_m,
+                    sigma_vel_mps=sigma_vel_mps, sigma_alt_m=sigma_alt_m,
+                    sigma_vrate_mps=sigma_vrate_mps, sigma_jerk_mps3=sigma_jerk_mps3,
+                    sigma_vjerk_mps3=sigma_vjerk_mps3, outlier_m=outlier_m,
+                    turn_model=turn_model)
+    st = _states_from_fit(fx, sg, ft, src, rep, grid_s=grid_s, roll_limit_deg=roll_limit_deg,
+                          pitch_limit_deg=pitch_limit_deg, prepend_rest_s=prepend_rest_s)
+    meta = _report(df, fx, sg, ft, st, rep, prepend_rest_s)
+    st["lon"] = (st["lon"] + np.pi) % (2.0 * np.pi) - np.pi     # contract range [-180, 180)
+    traj = Trajectory(**st, name=stem, source=src, imu_source="kinematics", meta=meta)
     return (traj, rep) if return_report else traj
 
 
