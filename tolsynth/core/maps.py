@@ -240,35 +240,6 @@ def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
     }
 
 
-def _rate_partials(kin: dict[str, np.ndarray], omit: frozenset[str]
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """u, Ω (…, 3) in ENU and their partials δu = P_u x, δΩ = P_Ω x (…, 3, 7) with respect
-    to the state x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U) (δφ_lat = δr_N/(R_M + h))."""
-    lat, v, re, rm = kin["lat"], kin["v"], kin["re"], kin["rm"]
-    sl, cl = np.sin(lat), np.cos(lat)
-    tl = sl / cl
-    ve, vn = v[..., 0], v[..., 1]
-    zero = np.zeros_like(lat)
-    u = np.stack([zero, earth.RATE * cl, earth.RATE * sl], axis=-1)
-    om = np.stack([-vn / rm, ve / re, ve * tl / re], axis=-1)
-    p_u = np.zeros(lat.shape + (3, 7))
-    p_om = np.zeros(lat.shape + (3, 7))
-    if "earth_rate_errors" not in omit:
-        p_u[..., 1, 1] = -earth.RATE * sl / rm
-        p_u[..., 2, 1] = earth.RATE * cl / rm
-    if "transport_rate_errors" not in omit:
-        p_om[..., 0, 3] = -1.0 / rm
-        p_om[..., 1, 2] = 1.0 / re
-        p_om[..., 2, 2] = tl / re
-        dre, drm = kin["dre"], kin["drm"]
-        if "radius_derivatives" in omit:
-            dre, drm = zero, zero
-        p_om[..., 0, 1] = vn * drm / rm**2 / rm
-        p_om[..., 1, 1] = -ve * dre / re**2 / rm
-        p_om[..., 2, 1] = ve * (1.0 / (cl**2 * re) - tl * dre / re**2) / rm
-    return u, om, p_u, p_om
-
-
 def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozenset()
                        ) -> tuple[np.ndarray, np.ndarray]:
     """A (…, 7, 7) and the sensor-channel forcing S (…, 7, 6) of the complete tangent-linear
@@ -287,38 +258,11 @@ def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozen
     δu, δΩ the Earth and transport rates' changes with the computed latitude and velocity
     (WGS-84 radii and their latitude derivatives R_N', R_M'). ``omit`` leaves out named
     couplings (:data:`COMPLETE_TERMS`) for the measurement of what each is worth.
+    A is built by :func:`_matrices_complete_bl` (batch last) and moved to batch first.
     """
-    lat, v, f_n, c = kin["lat"], kin["v"], kin["f_n"], kin["c"]
-    re, rm = kin["re"], kin["rm"]
-    u, om, p_u, p_om = _rate_partials(kin, omit)
-    if "v_up" in omit:
-        v = v.copy()
-        v[..., 2] = 0.0
-    if "f_horizontal" in omit or "f_vertical" in omit:
-        f_n = f_n.copy()
-        if "f_horizontal" in omit:
-            f_n[..., :2] = 0.0
-        if "f_vertical" in omit:
-            f_n[..., 2] = kin["g"]
-    a = np.zeros(lat.shape + (7, 7))
-    dre = np.zeros_like(lat) if "radius_derivatives" in omit else kin["dre"]
-    q = dre / re - np.tan(lat)
-    a[..., 0, 2] = 1.0
-    a[..., 0, 0] = v[..., 2] / re + v[..., 1] / rm * q
-    a[..., 0, 1] = -v[..., 0] * q / rm
-    a[..., 1, 3] = 1.0
-    a[..., 1, 1] = v[..., 2] / rm
-    vel = np.zeros(lat.shape + (3, 7))
-    # V × (2δu + δΩ): the rate partials live in columns 1–3 (δr_N, δV_E, δV_N)
-    vel[..., :, 1:4] = attitude.skew(v) @ (2.0 * p_u[..., :, 1:4] + p_om[..., :, 1:4])
-    vel[..., :, 4:7] = attitude.skew(f_n)                     # f_n × φ
-    if "coriolis" not in omit:
-        vel[..., :, 2:4] -= attitude.skew(2.0 * u + om)[..., :, 0:2]
-    a[..., 2:4, :] = vel[..., 0:2, :]
-    att = p_u + p_om
-    att[..., :, 4:7] -= attitude.skew(u + om)
-    a[..., 4:7, :] = att
-    s = np.zeros(lat.shape + (7, 6))
+    a = np.ascontiguousarray(np.moveaxis(_matrices_complete_bl(kin, omit), (0, 1), (-2, -1)))
+    c = kin["c"]
+    s = np.zeros(c.shape[:-2] + (7, 6))
     s[..., 2:4, 0:3] = c[..., 0:2, :]                         # Δf = C Δf_z (E, N)
     s[..., 4:7, 3:6] = -c                                     # −C ν_z
     return a, s

@@ -148,9 +148,10 @@ def check(result: Any, points: list[ExtremePoint], trajs: list[Trajectory], maps
     caps = model.validity_caps() * model.scale
     rows = build_rows(mapset, req)
     table: list[dict] = []
-    inside = all(bool(np.all(np.abs(p.kappa) <= caps * (1 + 1e-9))) for p in points)
-    if getattr(result, "kind", "") == "box":
-        inside = bool(np.all(result.halfwidth_kappa <= caps * (1 + 1e-9)))
+    # a box's extent is its half-widths (its binding vertex is one corner); otherwise the points
+    extent = ([result.halfwidth_kappa] if getattr(result, "kind", "") == "box"
+              else [p.kappa for p in points])
+    inside = all(bool(np.all(np.abs(k) <= caps * (1 + 1e-9))) for k in extent)
     ins_ratio = np.full(len(points), np.nan)
     ins_err = np.full(len(points), np.nan)
     if fly:
