@@ -26,7 +26,8 @@ import numpy as np
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
-__all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check"]
+__all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check",
+           "span_rows", "SPAN_RTOL"]
 
 #: (kind, value): see the module docstring.
 Probe = tuple[str, "np.ndarray | None"]
@@ -165,6 +166,77 @@ def _flight_max(row_flight: np.ndarray, flights: np.ndarray, score: np.ndarray) 
     return out
 
 
+def _column_argmax_per_flight(row_flight: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Row (index) of each flight's largest ``col[:, j]`` for every parameter j (rows of a
+    flight where the column is zero throughout are skipped); ties: earliest row."""
+    out = []
+    for j in range(col.shape[1]):
+        score = col[:, j]
+        out.append(_top_per_flight(row_flight, score, np.flatnonzero(score > 0), 1))
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+#: Relative size (in columns scaled to a largest row norm of 1) below which the part of a
+#: row outside the span of the chosen rows counts as spanned (:func:`span_rows`).
+SPAN_RTOL = 1e-9
+
+
+def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL) -> np.ndarray:
+    """Rows (indices into G (K, r, m)) to add to ``have`` so that the chosen rows span what
+    all K rows span.
+
+    Greedy: columns are scaled by their single-parameter limits c_j = 1/max_k ||G_k e_j||
+    (so no parameter's units decide); the row whose part outside the span of the chosen
+    rows, ||(I − Q Qᵀ) G_k||_F, is largest joins them, until every row's part is at most
+    ``rtol`` (Q: an orthonormal basis of the chosen rows, grown by Gram–Schmidt). At most m
+    rows are added; when the K rows themselves leave a direction of κ free, so do the
+    chosen ones (the solver on them then refuses as the solver on all rows would).
+
+    Parameters
+    ----------
+    G : ndarray (K, r, m)
+        Normalised rows ||G_k κ|| ≤ 1.
+    have : ndarray of int
+        Rows already chosen.
+    rtol : float
+        Relative residual counted as spanned.
+
+    Returns
+    -------
+    ndarray of int
+        The added rows, in the order chosen (empty when ``have`` spans already).
+    """
+    K, r, m = G.shape
+    if K == 0:
+        return np.zeros(0, np.int64)
+    cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
+    R = (G / np.where(cn > 0, cn, 1.0)).reshape(K * r, m)       # scaled, one row per line
+    have = np.unique(np.asarray(have, np.int64))
+    B = R.reshape(K, r, m)[have].reshape(-1, m)
+    if len(B):
+        u, s, vt = np.linalg.svd(B, full_matrices=False)
+        Q = vt[s > rtol * max(float(s[0]), 1.0)] if s.size else np.zeros((0, m))
+    else:
+        Q = np.zeros((0, m))
+    R = R - (R @ Q.T) @ Q
+    added: list[int] = []
+    while Q.shape[0] < m:
+        res = np.sqrt(np.einsum("krj,krj->k", R.reshape(K, r, m), R.reshape(K, r, m)))
+        k = int(np.argmax(res))
+        if res[k] <= rtol:
+            break
+        added.append(k)
+        for q in R[k * r:(k + 1) * r].copy():            # Gram–Schmidt, twice for round-off
+            q = q - Q.T @ (Q @ q)
+            q = q - Q.T @ (Q @ q)
+            nq = float(np.linalg.norm(q))
+            if nq > rtol and Q.shape[0] < m:
+                q /= nq
+                Q = np.vstack([Q, q])
+                R = R - np.outer(R @ q, q)
+    return np.asarray(added, np.int64)
+
+
 def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs: bool = False,
          stride_counts: np.ndarray | None = None) -> ScanPart:
     """Per-flight summaries and candidate epochs of a chunk (module docstring).
@@ -194,8 +266,11 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         for score in [s1, *ratios]:
             cand = np.flatnonzero(_peaks(rows, rf, score) & (score > 0))
             picked.append(rows.epoch[_top_per_flight(rf, score, cand, per_flight)])
-        col = np.einsum("krj,krj->kj", rows.G, rows.G)
-        picked.append(rows.epoch[np.argmax(col, axis=0)])     # single-parameter limits
+        col = np.einsum("krj,krj->kj", rows.G, rows.G)       # ||G_k e_j||² (K, m)
+        picked.append(rows.epoch[_column_argmax_per_flight(rf, col)])  # single-parameter
+        rix = np.unique(np.concatenate([np.flatnonzero(np.isin(rows.epoch, e))
+                                        for e in picked]))
+        picked.append(rows.epoch[span_rows(rows.G, rix)])    # rows spanning the chunk's
         epochs = np.concatenate(picked)
     ms = chunk.mapset
     n_ep = np.bincount(np.asarray(ms.traj), minlength=len(fl))

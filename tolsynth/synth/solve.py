@@ -1104,8 +1104,12 @@ def ellipsoid(mapset: MapSet, req: Reqs, *, tol: float = 1e-6, max_rounds: int =
     limits = _column_limits(rows.G)
     _refuse_unbounded_ellipsoid(rows, mapset, limits)
     model = mapset.model
-    ext_cap = (model.validity_caps() * model.scale / limits if validity_caps
-               else np.full(rows.m, np.inf))                 # √X_jj limits, scaled columns
+    if validity_caps:         # columns scaled by min(limit, cap): rows and caps both O(1)
+        kcap = model.validity_caps() * model.scale
+        limits = np.minimum(limits, kcap)
+        ext_cap = kcap / limits                                # √X_jj limits (≥ 1)
+    else:
+        ext_cap = np.full(rows.m, np.inf)
     G_scaled = rows.G * limits[None, None, :]
     srows = Rows(G_scaled, rows.linear, rows.epoch, rows.block, rows.tol, rows.labels,
                  rows.units, rows.kinds)
