@@ -1,0 +1,117 @@
+"""The streamed scan's candidate epochs (issue 9): they span every direction of κ the rows
+span, so a first solve on them is bounded whenever the in-memory one is; the streamed
+ellipsoid equals the in-memory one to solver accuracy, certified on every epoch."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from tolsynth.app import pipeline
+from tolsynth.app.problem import DEMO, Problem
+from tolsynth.compute.reduce import scan, span_rows
+from tolsynth.synth.checks import GUARANTEE_TOL
+from tolsynth.synth.requirements import CircularTolerance, build_rows
+
+DURATION = 900.0
+
+
+def _ellipsoid_problem(compute: dict | None = None) -> Problem:
+    """2 synthetic flights of 900 s, 2 km, stride 10 s, the ellipsoid only."""
+    d = copy.deepcopy(DEMO)
+    for k in ("ball", "box", "worst_case", "tighten"):
+        d.pop(k, None)
+    d["ellipsoid"] = {}
+    d["trajectories"] = {"synthetic": {"count": 2, "seed": 1, "duration_s": DURATION,
+                                       "dt_s": 1.0}}
+    d["tolerance"].update(horizon_s=DURATION, stride_s=10.0)
+    d["output"] = {"plots": False, "report": False, "verify": False}
+    if compute is not None:
+        d["compute"] = compute
+    return Problem.from_dict(d, source="<scan test>")
+
+
+def _all_rows():
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.compute.source import _stack
+
+    src = flight_source(_ellipsoid_problem())
+    ms = _stack(src.maps(range(src.n), outputs="position"), DURATION)
+    return src, ms, build_rows(ms, [CircularTolerance(2000.0, DURATION)])
+
+
+def _scaled_rank(G: np.ndarray) -> int:
+    cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
+    A = (G / np.where(cn > 0, cn, 1.0)).reshape(-1, G.shape[2])
+    s = np.linalg.svd(A, compute_uv=False)
+    return int(np.sum(s > 1e-9 * s[0]))
+
+
+def test_span_rows_completes_the_span_and_no_more() -> None:
+    """Greedy completion reaches the rank of all rows; a direction no row constrains stays
+    free (the solver then refuses as on all rows)."""
+    rng = np.random.default_rng(3)
+    m = 6
+    G = rng.normal(size=(40, 2, m)) * np.array([1e-6, 1.0, 1e3, 1.0, 1.0, 1.0])
+    have = np.array([0])                                      # rank 2
+    add = span_rows(G, have)
+    assert _scaled_rank(G[np.r_[have, add]]) == m and len(add) == 2   # 2 rows per epoch
+    assert len(span_rows(G, np.arange(40))) == 0
+    G0 = G.copy()
+    G0[:, :, 4] = G0[:, :, 3]                                 # κ₃ − κ₄ unconstrained
+    add = span_rows(G0, have)
+    assert _scaled_rank(G0[np.r_[have, add]]) == _scaled_rank(G0) == m - 1
+
+
+def test_scan_candidates_span_kappa() -> None:
+    """The candidates of the scan (σ₁ peaks, per-flight single-parameter maxima, span
+    completion) constrain every direction of κ: their stacked rows have rank m."""
+    src, ms, rows = _all_rows()
+    part = scan(src.chunk(range(src.n)), [], 4)
+    chosen = set(zip(part.candidates.flight.tolist(), part.candidates.t.tolist(),
+                     strict=True))
+    keep = np.array([(int(f), float(t)) in chosen
+                     for f, t in zip(ms.traj, ms.t, strict=True)])
+    G = rows.G[keep[rows.epoch]]
+    assert _scaled_rank(G) == _scaled_rank(rows.G) == ms.model.m
+    # per flight, every parameter's largest column norm is a candidate epoch
+    col = np.einsum("krj,krj->kj", rows.G, rows.G)
+    flight = np.asarray(ms.traj)[rows.epoch]
+    for f in range(src.n):
+        on = flight == f
+        best = np.asarray(ms.t)[rows.epoch[on][np.argmax(col[on], axis=0)]]
+        got = set(part.candidates.t[part.candidates.flight == f].tolist())
+        assert set(best.tolist()) <= got
+
+
+@pytest.fixture(scope="module")
+def ellipsoids(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ell")
+    mem = pipeline.run(_ellipsoid_problem(), out / "mem", quiet=True)
+    stream = pipeline.run(_ellipsoid_problem({"engine": "local", "chunk_flights": 1}),
+                          out / "stream", quiet=True)
+    return mem, stream
+
+
+def test_streamed_ellipsoid_equals_in_memory(ellipsoids) -> None:
+    """The defect of issue 9: with [compute] the first solve on the candidates was refused
+    as unbounded. Now both solves are certified on every epoch and their volumes agree to
+    the solvers' accuracy (each certificate's relative volume gap)."""
+    mem, stream = (e["ellipsoid"] for e in ellipsoids)
+    _, ms, rows = _all_rows()
+    for e in (mem, stream):
+        assert e["guaranteed"] and e["certificate"]["status"] == "optimal"
+        X = np.asarray(e["shape_dimensionless"], float)
+        # independent exact check of every epoch: λ_max(G_k X G_kᵀ) by eigvalsh
+        lam = np.linalg.eigvalsh(np.einsum("kri,ij,ksj->krs", rows.G, X, rows.G))[:, -1]
+        assert lam.max() <= 1.0 + GUARANTEE_TOL
+        caps = ms.model.validity_caps() * ms.model.scale
+        assert np.all(np.sqrt(np.diag(X)) <= caps * (1.0 + GUARANTEE_TOL))
+    assert stream["all_epochs_check"]["epochs"] == len(ms)
+    assert stream["all_epochs_check"]["candidate_epochs"] < len(ms) / 10
+    gap = max(mem["gap"], stream["gap"], 1e-9)
+    assert stream["geo_mean_radius"] == pytest.approx(mem["geo_mean_radius"], rel=gap)
+    assert stream["geo_mean_radius"] <= mem["geo_mean_upper"] * (1.0 + 1e-9)
+    assert mem["geo_mean_radius"] <= stream["geo_mean_upper"] * (1.0 + 1e-9)
