@@ -373,3 +373,28 @@ def test_streamed_verification_flies_the_right_flights(tmp_path) -> None:
     assert st["verify"]["ball tangent point"]["ins_max_m"] == pytest.approx(2000.0, rel=0.01)
     for name in ("ball", "box_uniform", "worst_case"):
         assert st[name]["verify"]["nonlinear_check"] == "passed"
+
+
+def test_streamed_tighten_equals_in_memory(classic, streamed) -> None:
+    """[tighten] (a log-volume box with the spec as caps): certified by an exact check of
+    every epoch, the same optimum as in memory to the constraint-generation tolerance."""
+    c, s = classic["tighten"], streamed["tighten"]
+    ms, rows = _full_rows()
+    h = np.array(list(s["halfwidth_si"].values())) * ms.model.scale
+    assert rows.box_ratio(h)[0].max() <= 1.0 + GUARANTEE_TOL
+    assert s["guaranteed"] and s["all_epochs_check"]["epochs"] == len(ms)
+    assert abs(s["objective_value"] - c["objective_value"]) <= (
+        len(h) * GENERATION_TOL * max(1.0, abs(c["objective_value"])))
+
+
+def test_dask_ellipsoid_identical_to_local(tmp_path, cluster) -> None:
+    """The streamed ellipsoid (2 flights of 900 s) on a real cluster: the local engine's
+    bits (the same reductions in the same order)."""
+    from tests.test_scan import _ellipsoid_problem
+
+    cl, _ = cluster
+    loc = pipeline.run(_ellipsoid_problem({"engine": "local"}), tmp_path / "l", quiet=True)
+    das = pipeline.run(_ellipsoid_problem({"engine": "dask", "scheduler": cl.scheduler_address,
+                                           "persist": False}), tmp_path / "d", quiet=True)
+    assert das["compute"]["engine"] == "dask" and loc["ellipsoid"]["guaranteed"]
+    assert _numbers(das) == _numbers(loc)
