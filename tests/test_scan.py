@@ -66,8 +66,8 @@ def test_span_rows_completes_the_span_and_no_more() -> None:
 
 
 def test_scan_candidates_span_kappa() -> None:
-    """The candidates of the scan (σ₁ peaks, per-flight single-parameter maxima, span
-    completion) constrain every direction of κ: their stacked rows have rank m."""
+    """The candidates of the scan (σ₁ peaks, single-parameter maxima, span completion)
+    constrain every direction of κ: their stacked rows have rank m."""
     src, ms, rows = _all_rows()
     part = scan(src.chunk(range(src.n)), [], 4)
     chosen = set(zip(part.candidates.flight.tolist(), part.candidates.t.tolist(),
@@ -76,14 +76,11 @@ def test_scan_candidates_span_kappa() -> None:
                      for f, t in zip(ms.traj, ms.t, strict=True)])
     G = rows.G[keep[rows.epoch]]
     assert _scaled_rank(G) == _scaled_rank(rows.G) == ms.model.m
-    # per flight, every parameter's largest column norm is a candidate epoch
+    # each parameter's single-parameter limit (its largest column norm) is a candidate
     col = np.einsum("krj,krj->kj", rows.G, rows.G)
-    flight = np.asarray(ms.traj)[rows.epoch]
-    for f in range(src.n):
-        on = flight == f
-        best = np.asarray(ms.t)[rows.epoch[on][np.argmax(col[on], axis=0)]]
-        got = set(part.candidates.t[part.candidates.flight == f].tolist())
-        assert set(best.tolist()) <= got
+    best = set(zip(np.asarray(ms.traj)[rows.epoch[np.argmax(col, axis=0)]].tolist(),
+                   np.asarray(ms.t)[rows.epoch[np.argmax(col, axis=0)]].tolist(), strict=True))
+    assert best <= chosen
 
 
 @pytest.fixture(scope="module")

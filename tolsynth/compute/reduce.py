@@ -11,7 +11,9 @@ A *probe* is a quantity whose exact ratio error/tolerance is evaluated on every 
 :func:`scan` (once per solve) gives per-flight summaries and *candidate epochs* — the
 epochs a solver on a small subset needs to reproduce the exact answer: every flight's
 largest σ₁ and largest probe ratios (local maxima in time), the largest single-parameter
-row norms; :func:`check` (once per certification round) the exact max of each probe over
+row norms, and rows that complete their span (:func:`span_rows`: the candidates of a chunk
+constrain every direction of κ its rows constrain, so the union over chunks spans what all
+rows span and a first solve on it is bounded whenever the in-memory one is); :func:`check` (once per certification round) the exact max of each probe over
 the chunk and its most violated rows. Epochs travel as :class:`EpochMaps` (the maps at
 those epochs only: a few kB per flight).
 """
@@ -166,31 +168,41 @@ def _flight_max(row_flight: np.ndarray, flights: np.ndarray, score: np.ndarray) 
     return out
 
 
-def _column_argmax_per_flight(row_flight: np.ndarray, col: np.ndarray) -> np.ndarray:
-    """Row (index) of each flight's largest ``col[:, j]`` for every parameter j (rows of a
-    flight where the column is zero throughout are skipped); ties: earliest row."""
-    out = []
-    for j in range(col.shape[1]):
-        score = col[:, j]
-        out.append(_top_per_flight(row_flight, score, np.flatnonzero(score > 0), 1))
-    return np.concatenate(out) if out else np.zeros(0, np.int64)
-
-
 #: Relative size (in columns scaled to a largest row norm of 1) below which the part of a
 #: row outside the span of the chosen rows counts as spanned (:func:`span_rows`).
 SPAN_RTOL = 1e-9
 
 
-def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL) -> np.ndarray:
+def _extend_basis(Q: np.ndarray, vectors: np.ndarray, rtol: float) -> np.ndarray:
+    """Q (q, m) orthonormal rows, extended by the parts of ``vectors`` outside their span
+    (Gram–Schmidt, twice for round-off) that are larger than ``rtol``."""
+    for v in vectors:
+        v = v - Q.T @ (Q @ v)
+        v = v - Q.T @ (Q @ v)
+        nv = float(np.linalg.norm(v))
+        if nv > rtol and Q.shape[0] < Q.shape[1]:
+            Q = np.vstack([Q, v / nv])
+    return Q
+
+
+def _residuals(R: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """||(I − QᵀQ) R_k||_F per row k of R (K, r, m)."""
+    E = R - (R @ Q.T) @ Q
+    return np.sqrt(np.einsum("krj,krj->k", E, E))
+
+
+def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL,
+              pool_step: int = 16) -> np.ndarray:
     """Rows (indices into G (K, r, m)) to add to ``have`` so that the chosen rows span what
     all K rows span.
 
     Greedy: columns are scaled by their single-parameter limits c_j = 1/max_k ||G_k e_j||
     (so no parameter's units decide); the row whose part outside the span of the chosen
-    rows, ||(I − Q Qᵀ) G_k||_F, is largest joins them, until every row's part is at most
-    ``rtol`` (Q: an orthonormal basis of the chosen rows, grown by Gram–Schmidt). At most m
-    rows are added; when the K rows themselves leave a direction of κ free, so do the
-    chosen ones (the solver on them then refuses as the solver on all rows would).
+    rows, ||(I − QᵀQ) G_k||_F, is largest joins them (Q: an orthonormal basis of the
+    chosen rows, grown by Gram–Schmidt), first among every ``pool_step``-th row, then among
+    all rows, until every row's part is at most ``rtol``. At most m rows are added; when
+    the K rows themselves leave a direction of κ free, so do the chosen ones (a solver on
+    them then refuses as a solver on all rows would).
 
     Parameters
     ----------
@@ -200,6 +212,8 @@ def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL) -> np.nd
         Rows already chosen.
     rtol : float
         Relative residual counted as spanned.
+    pool_step : int
+        Stride of the first, cheap pass.
 
     Returns
     -------
@@ -210,30 +224,21 @@ def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL) -> np.nd
     if K == 0:
         return np.zeros(0, np.int64)
     cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
-    R = (G / np.where(cn > 0, cn, 1.0)).reshape(K * r, m)       # scaled, one row per line
+    R = G / np.where(cn > 0, cn, 1.0)                          # scaled columns
     have = np.unique(np.asarray(have, np.int64))
-    B = R.reshape(K, r, m)[have].reshape(-1, m)
-    if len(B):
-        u, s, vt = np.linalg.svd(B, full_matrices=False)
-        Q = vt[s > rtol * max(float(s[0]), 1.0)] if s.size else np.zeros((0, m))
-    else:
-        Q = np.zeros((0, m))
-    R = R - (R @ Q.T) @ Q
+    Q = _extend_basis(np.zeros((0, m)), R[have].reshape(-1, m), rtol)
     added: list[int] = []
-    while Q.shape[0] < m:
-        res = np.sqrt(np.einsum("krj,krj->k", R.reshape(K, r, m), R.reshape(K, r, m)))
-        k = int(np.argmax(res))
-        if res[k] <= rtol:
-            break
-        added.append(k)
-        for q in R[k * r:(k + 1) * r].copy():            # Gram–Schmidt, twice for round-off
-            q = q - Q.T @ (Q @ q)
-            q = q - Q.T @ (Q @ q)
-            nq = float(np.linalg.norm(q))
-            if nq > rtol and Q.shape[0] < m:
-                q /= nq
-                Q = np.vstack([Q, q])
-                R = R - np.outer(R @ q, q)
+    for pool in (np.arange(0, K, max(1, int(pool_step))), np.arange(K)):
+        while Q.shape[0] < m:
+            res = _residuals(R[pool], Q)
+            i = int(np.argmax(res))
+            if res[i] <= rtol:
+                break
+            q = Q.shape[0]
+            Q = _extend_basis(Q, R[pool[i]], rtol)
+            if Q.shape[0] == q:                  # nothing left above rtol (round-off)
+                break
+            added.append(int(pool[i]))
     return np.asarray(added, np.int64)
 
 
@@ -267,10 +272,11 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
             cand = np.flatnonzero(_peaks(rows, rf, score) & (score > 0))
             picked.append(rows.epoch[_top_per_flight(rf, score, cand, per_flight)])
         col = np.einsum("krj,krj->kj", rows.G, rows.G)       # ||G_k e_j||² (K, m)
-        picked.append(rows.epoch[_column_argmax_per_flight(rf, col)])  # single-parameter
-        rix = np.unique(np.concatenate([np.flatnonzero(np.isin(rows.epoch, e))
-                                        for e in picked]))
-        picked.append(rows.epoch[span_rows(rows.G, rix)])    # rows spanning the chunk's
+        picked.append(rows.epoch[np.argmax(col, axis=0)])     # single-parameter limits
+        # and rows until the candidates span every direction of κ the chunk's rows span
+        # (else a first solve on them may leave a direction free: an unbounded ellipsoid)
+        rix = np.flatnonzero(np.isin(rows.epoch, np.concatenate(picked)))
+        picked.append(rows.epoch[span_rows(rows.G, rix)])
         epochs = np.concatenate(picked)
     ms = chunk.mapset
     n_ep = np.bincount(np.asarray(ms.traj), minlength=len(fl))
