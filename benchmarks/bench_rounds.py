@@ -1,5 +1,5 @@
 """Check rounds of the streamed solve against the scan's candidates (issue 9): N synthetic
-1-h flights (seed 1, 1 Hz), the demo's tasks (ball, uniform and log-volume box, worst case
+1-h flights (``--seed``, 1 Hz), the demo's tasks (ball, uniform and log-volume box, worst case
 of the navigation-grade spec, tighten; 2 km at 1 h) on the local engine with persisted
 chunks. Writes ``results/bench/rounds.json``.
 
@@ -45,12 +45,12 @@ class _Clock:
         return cm()
 
 
-def problem(n: int, per_flight: int):
+def problem(n: int, per_flight: int, seed: int = 1):
     """The demo problem on n synthetic 1-h flights, streamed on the local engine."""
     from tolsynth.app.problem import DEMO, Problem
 
     d = copy.deepcopy(DEMO)
-    d["trajectories"] = {"synthetic": {"count": n, "seed": 1, "duration_s": 3600.0,
+    d["trajectories"] = {"synthetic": {"count": n, "seed": seed, "duration_s": 3600.0,
                                        "dt_s": 1.0}}
     d["output"] = {"plots": False, "report": False, "verify": False}
     d["compute"] = {"engine": "local", "persist": True, "candidates_per_flight": per_flight}
@@ -77,13 +77,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=200)
     ap.add_argument("--values", type=int, nargs="+", default=[2, 4, 8, 16])
+    ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--name", default="rounds")
     args = ap.parse_args()
 
     from tolsynth.app.fleet import FleetRun
     from tolsynth.app.tasks import plan_tasks
 
-    prob = problem(args.flights, args.values[0])
+    prob = problem(args.flights, args.values[0], args.seed)
     first = FleetRun.from_problem(prob)
     engine = first.engine
     clock = _Clock()
@@ -93,7 +94,7 @@ def main() -> None:
     engine.open = lambda *a, **k: None          # keep the persisted chunks from now on
     rows = []
     for per_flight in args.values:
-        p = problem(args.flights, per_flight)
+        p = problem(args.flights, per_flight, args.seed)
         run = FleetRun(p, engine, first.source, first.chunk_flights, per_flight,
                        p.compute.memory_epochs)
         clock = _Clock()
@@ -106,7 +107,7 @@ def main() -> None:
         total = time.perf_counter() - t0
         check_rounds = engine.rounds - r0 - 1
         tm = clock.timings
-        row = {"flights": args.flights, "candidates_per_flight": per_flight,
+        row = {"flights": args.flights, "seed": args.seed, "candidates_per_flight": per_flight,
                "candidate_epochs": len(run.cands), "epochs": run.n_epochs,
                "check_rounds": check_rounds,
                "resolves": {k: v.get("rounds", 0) for k, v in records.items()},
@@ -133,7 +134,7 @@ def main() -> None:
             / max(1.0, abs(ref[k]["objective_value"]))
             for k in a if "objective_value" in a[k])
     print(f"maps (first scan) {maps_s:.1f} s")
-    write_json(args.name, [{"maps_s": round(maps_s, 2), "flights": args.flights}, *rows])
+    write_json(args.name, [{"maps_s": round(maps_s, 2), "flights": args.flights, "seed": args.seed}, *rows])
     assert all(r["all_guaranteed"] for r in rows)
     assert np.all([r["ball_identical"] and r["worst_case_identical"] for r in rows])
 

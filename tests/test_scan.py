@@ -112,3 +112,68 @@ def test_streamed_ellipsoid_equals_in_memory(ellipsoids) -> None:
     assert stream["geo_mean_radius"] == pytest.approx(mem["geo_mean_radius"], rel=gap)
     assert stream["geo_mean_radius"] <= mem["geo_mean_upper"] * (1.0 + 1e-9)
     assert mem["geo_mean_radius"] <= stream["geo_mean_upper"] * (1.0 + 1e-9)
+
+
+def _box_problem(compute: dict) -> Problem:
+    """3 synthetic flights of 1200 s, 2 km, the ball and the uniform box."""
+    d = copy.deepcopy(DEMO)
+    for k in ("worst_case", "tighten"):
+        d.pop(k, None)
+    d["box"]["objective"] = ["uniform"]
+    d["trajectories"] = {"synthetic": {"count": 3, "seed": 1, "duration_s": 1200.0,
+                                       "dt_s": 1.0}}
+    d["tolerance"]["horizon_s"] = 1200.0
+    d["output"] = {"plots": False, "report": False, "verify": False}
+    d["compute"] = compute
+    return Problem.from_dict(d, source="<scan test>")
+
+
+def test_resolve_certified_from_the_check(tmp_path, monkeypatch) -> None:
+    """The scan misses the binding epochs of the box and the ball (removed from its
+    candidates): the first check finds them; the re-solved box and ball are certified
+    from that check (near epochs exactly, every other row by ratio(h') ≤ max_j(h'_j/h_j)
+    · ratio(h)) with no second pass over every epoch — the same results, bit for bit, as
+    with the second pass, and an independent exact check of every epoch agrees."""
+    import tolsynth.app.fleet as fleet
+    import tolsynth.compute.engine as engine
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.compute import reduce
+    from tolsynth.compute.source import _stack
+
+    comp = {"engine": "local", "chunk_flights": 2}
+    ref = pipeline.run(_box_problem(comp), tmp_path / "ref", quiet=True)
+    src = flight_source(_box_problem(comp))
+    ms = _stack(src.maps(range(src.n), outputs="position"), 1200.0)
+    rows = build_rows(ms, [CircularTolerance(2000.0, 1200.0)])
+    scale = ms.model.scale
+    h = np.array(list(ref["box"]["halfwidth_si"].values())) * scale
+    ep = rows.epoch[(rows.box_ratio(h)[0] >= 1.0 - 1e-9)
+                    | (rows.sigma()[0] * ref["ball"]["radius"] >= 1.0 - 1e-9)]
+    drop = set(zip(np.asarray(ms.traj)[ep].tolist(), np.asarray(ms.t)[ep].tolist(),
+                   strict=True))
+    real = reduce.scan
+
+    def scan_missing(ch, probes, per_flight, all_epochs, stride_counts=None):
+        part = real(ch, probes, per_flight, all_epochs, stride_counts)
+        c = part.candidates
+        k = np.array([(f, t) not in drop for f, t in zip(c.flight.tolist(), c.t.tolist(),
+                                                          strict=True)], bool)
+        part.candidates = reduce.EpochMaps(c.flight[k], c.t[k], c.F[k], c.V[k], c.A[k])
+        return part
+
+    monkeypatch.setattr(engine, "scan", scan_missing)
+    new = pipeline.run(_box_problem(comp), tmp_path / "new", quiet=True)
+    monkeypatch.setattr(fleet.FleetRun, "_certify_from_check", lambda *a, **k: False)
+    old = pipeline.run(_box_problem(comp), tmp_path / "old", quiet=True)
+    for name in ("box", "ball"):
+        an, ao = new[name]["all_epochs_check"], old[name]["all_epochs_check"]
+        assert an["rounds"] == ao["rounds"] == 1 and "certified_from_check" in an
+        assert an["checks"] == 1 and ao["checks"] == 2
+    assert new["compute"]["rounds"] == old["compute"]["rounds"] - 1
+    assert new["ball"]["radius"] == old["ball"]["radius"] == ref["ball"]["radius"]
+    bn = new["box"]
+    assert bn["halfwidth_si"] == old["box"]["halfwidth_si"] and bn["guaranteed"]
+    hn = np.array(list(bn["halfwidth_si"].values())) * scale
+    exact = rows.box_ratio(hn)[0].max()                # independent: every epoch
+    assert exact <= 1.0 + GUARANTEE_TOL
+    assert bn["all_epochs_check"]["max_violation"] == pytest.approx(exact - 1.0, abs=1e-12)

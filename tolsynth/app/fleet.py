@@ -38,7 +38,7 @@ from tolsynth.app.inputs import build_requirements, check_epochs, progress_bar, 
 from tolsynth.app.problem import Problem
 from tolsynth.app.tasks import Task
 from tolsynth.compute.engine import Engine, make_engine
-from tolsynth.compute.reduce import EpochMaps, Probe
+from tolsynth.compute.reduce import EpochMaps, Probe, probe_ratio, rest_bound, scaled_bound
 from tolsynth.compute.source import FlightSource, flight_names
 from tolsynth.core.errormodel import ErrorModel
 from tolsynth.core.maps import Maps, MapSet
@@ -283,18 +283,23 @@ class FleetRun:
         """Check every result on every epoch; add violated epochs to S and solve again."""
         assert self.cands is not None
         by_name = {t.name: t for t in tasks}
-        state = {n: {"resolved": 0, "max_violation_before": None} for n in results}
+        state = {n: {"resolved": 0, "max_violation_before": None, "checks": 0}
+                 for n in results}
         names = list(results)                     # checked this round: all, then re-solved
         for _ in range(MAX_ROUNDS):
             tops = [0 if results[n].kind == "worst_case" else self.top for n in names]
-            parts = self.engine.check([result_probe(results[n]) for n in names], tops,
-                                      GUARANTEE_TOL)
+            probes = [result_probe(results[n]) for n in names]
+            parts = self.engine.check(probes, tops, GUARANTEE_TOL)
             viol = np.max(np.stack([p.max_ratio for p in parts]), axis=0) - 1.0
             keep = _global_top(parts, self.top)
             added = sum(self.cands.add(p.epochs, keep) for p in parts)
             redo = [n for i, n in enumerate(names) if _needs_resolve(results[n], viol[i])]
+            near = {}
             for i, n in enumerate(names):
                 state[n]["max_violation"] = float(viol[i])
+                state[n]["checks"] += 1
+                if n in redo:
+                    near[n] = _NearRecord.of(parts, i, probes[i])
             names = redo
             if not redo or not added:
                 break
@@ -307,9 +312,43 @@ class FleetRun:
                 state[n]["resolved"] += 1
                 with clock.step(n):
                     results[n] = by_name[n].solve(S, data.reqs_all)
+            # a re-solved box (ball) only slightly larger than the one just checked is
+            # certified from that check (its near epochs exactly, every other row by the
+            # scaling bound): no further pass over every epoch
+            names = [n for n in redo
+                     if not self._certify_from_check(results[n], near[n], data, state[n])]
+            if not names:
+                break
         data.mapset = data.mapset_all = self.cands.mapset(
             self.source.names, self.source.model(), self.source.horizon_s)
         return state
+
+    def _certify_from_check(self, result: Any, rec: _NearRecord, data: FleetData,
+                            st: dict) -> bool:
+        """True (and ``st`` updated) when the check of the previous result certifies
+        ``result`` on every epoch: max(exact ratio on the near epochs, c · rest bound)
+        ≤ 1 + GUARANTEE_TOL, the bound of every chunk's other rows by
+        :func:`~tolsynth.compute.reduce.rest_bound`."""
+        new = result_probe(result)
+        c = scaled_bound(rec.probe, new)
+        rest = max((rest_bound(rec.probe, new, r, col) for r, col in rec.rest),
+                   default=-np.inf)
+        if not rest <= 1.0 + GUARANTEE_TOL:
+            return False
+        exact = -np.inf
+        if len(rec.cands):
+            from tolsynth.synth.requirements import build_rows
+
+            ms = rec.cands.mapset(self.source.names, self.source.model(),
+                                  self.source.horizon_s)
+            exact = float(np.max(probe_ratio(build_rows(ms, data.reqs_all), new)))
+        worst = max(exact, rest)
+        if worst - 1.0 > GUARANTEE_TOL:
+            return False
+        st["max_violation"] = worst - 1.0
+        st["certified_from_check"] = {"near_epochs": len(rec.cands), "scale": c,
+                                      "rest_bound": rest, "near_max_ratio": exact}
+        return True
 
     def _finish(self, results: dict[str, Any], records: dict[str, dict],
                 state: dict[str, dict]) -> None:
@@ -334,6 +373,9 @@ class FleetRun:
                    "candidate_epochs": len(self.cands or ()), "guaranteed": cert.guaranteed}
             if st["max_violation_before"] is not None:
                 rec["max_violation_before"] = st["max_violation_before"]
+            rec["checks"] = st["checks"]
+            if "certified_from_check" in st:
+                rec["certified_from_check"] = st["certified_from_check"]
             records[name] = rec
 
     def featured_maps(self, results: dict[str, Any]) -> list[Maps]:
@@ -356,6 +398,29 @@ class FleetRun:
         """Record the engine and close it (its chunks, its cluster)."""
         self.stats["engine"] = self.engine.info()
         self.engine.close()
+
+
+@dataclass
+class _NearRecord:
+    """What one check saw of one probe: the probe, the maps at its near epochs (all
+    chunks) and per chunk (ratio bound, single-parameter row norms) on its other rows
+    (NaN: not recorded)."""
+
+    probe: Probe
+    cands: Candidates
+    rest: list[tuple[float, np.ndarray]]
+
+    @classmethod
+    def of(cls, parts: list, i: int, probe: Probe) -> _NearRecord:
+        """Probe i of the chunk parts of a check."""
+        rests = [(float(p.rest_max[i]), p.rest_col[i]) if p.rest_max is not None
+                 else (np.nan, None) for p in parts]
+        cands = Candidates(parts[0].epochs.F.shape[2] if parts[0].epochs is not None else 0)
+        for p in parts:
+            if p.near and len(p.near[i][0]):
+                keys = set(zip(p.near[i][0].tolist(), p.near[i][1].tolist(), strict=True))
+                cands.add(p.epochs, keys)
+        return cls(probe, cands, rests)
 
 
 def _global_top(parts: list, top: int) -> set[tuple[int, float]]:

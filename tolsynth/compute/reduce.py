@@ -29,7 +29,8 @@ from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
 __all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check",
-           "span_rows", "SPAN_RTOL"]
+           "span_rows", "SPAN_RTOL", "scaled_bound", "rest_bound", "NEAR_MARGIN",
+           "NEAR_MAX"]
 
 #: (kind, value): see the module docstring.
 Probe = tuple[str, "np.ndarray | None"]
@@ -86,7 +87,13 @@ class ScanPart:
 class CheckPart:
     """:func:`check` of one chunk: per probe the max ratio ``max_ratio`` (n_probes,), where
     (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated``; ``epochs``
-    the maps at the argmax epochs and the most violated ones; ``n_rows`` rows checked."""
+    the maps at the argmax epochs, the most violated ones and the near ones; ``n_rows``
+    rows checked. For box and ball probes, ``near`` (flight, t) of the epochs whose ratio
+    exceeds 1/(1 + near margin) (at most ``near_max``, the largest) and ``rest_max``
+    (n_probes,) an upper bound of the ratio on every other row of the chunk (−inf: none;
+    NaN: not a box or ball probe), ``rest_col`` per probe the largest single-parameter
+    row norms max_k ||G_k e_j|| (m,) over those rows — what certifies a slightly larger
+    box without another pass (:func:`rest_bound`)."""
 
     max_ratio: np.ndarray
     arg_flight: np.ndarray
@@ -95,6 +102,9 @@ class CheckPart:
     top: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     epochs: EpochMaps | None = None
     n_rows: int = 0
+    near: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    rest_max: np.ndarray | None = None
+    rest_col: list[np.ndarray] = field(default_factory=list)
 
 
 def probe_ratio(rows: Rows, probe: Probe) -> np.ndarray:
@@ -288,8 +298,76 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
                     rows.K, chunk.nbytes)
 
 
+#: A box or ball re-solved after a check may grow by up to this factor (relative) and still
+#: be certified from that check's near epochs and rest bound (:func:`scaled_bound`).
+NEAR_MARGIN = 0.02
+#: Near epochs kept per chunk and probe (the largest ratios; the others count in the bound).
+NEAR_MAX = 256
+
+
+def scaled_bound(old: Probe, new: Probe) -> float:
+    """c with ratio_k(new) ≤ c · ratio_k(old) on every row (inf when there is none).
+
+    A box |κ| ≤ h' lies inside the box c·h with c = max_j h'_j / h_j, and the box ratio
+    (the largest vertex norm of the zonotope G_k·box) is monotone in the half-widths and
+    homogeneous of degree 1; a ball's ratio r σ₁ is linear in r.
+    """
+    if old[0] != new[0] or old[0] not in ("box", "ball"):
+        return np.inf
+    if old[0] == "ball":
+        return float(new[1]) / float(old[1]) if float(old[1]) > 0 else np.inf
+    h, h2 = np.abs(np.asarray(old[1], float)), np.abs(np.asarray(new[1], float))
+    if np.any((h == 0) & (h2 > 0)):
+        return np.inf
+    pos = h > 0
+    return float(np.max(h2[pos] / h[pos])) if pos.any() else 0.0
+
+
+def rest_bound(old: Probe, new: Probe, rest_max: float, rest_col: np.ndarray) -> float:
+    """Upper bound of the ratio of ``new`` on rows where the ratio of ``old`` is at most
+    ``rest_max`` and the single-parameter row norms at most ``rest_col`` (m,).
+
+    The smaller of c · rest_max (:func:`scaled_bound`) and, for boxes, the Minkowski bound
+    rest_max + Σ_j max(h'_j − h_j, 0) · rest_col_j (box(h') ⊆ box(h) + box(δ), and the
+    ratio of the box δ on a row is at most Σ_j δ_j ||G_k e_j||). −inf when there is no such
+    row; inf when nothing bounds it.
+    """
+    if rest_max == -np.inf:
+        return -np.inf
+    if np.isnan(rest_max):
+        return np.inf
+    c = scaled_bound(old, new)
+    out = c * rest_max if np.isfinite(c) else np.inf
+    if old[0] == new[0] == "box" and rest_col is not None and len(rest_col):
+        d = np.maximum(np.abs(np.asarray(new[1], float)) - np.abs(np.asarray(old[1], float)),
+                       0.0)
+        out = min(out, rest_max + float(d @ np.asarray(rest_col, float)))
+    return float(out)
+
+
+def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int
+          ) -> tuple[np.ndarray, float, np.ndarray]:
+    """Epochs whose largest ratio exceeds 1/(1 + margin) (at most n_max, the largest), an
+    upper bound of the ratio on every row at the other epochs (``bound`` (K,): an upper
+    bound of each row's ratio where ``r`` is not exact) and their largest single-parameter
+    row norms (m,)."""
+    ep = rows.epoch
+    worst = np.full(int(ep.max()) + 1 if len(ep) else 0, -np.inf)
+    np.maximum.at(worst, ep, np.maximum(r, bound))
+    cand = np.flatnonzero(worst > 1.0 / (1.0 + margin))
+    keep = cand[np.argsort(-worst[cand], kind="stable")][:n_max]
+    rest = np.ones(len(worst), bool)
+    rest[keep] = False
+    rest = rest[ep]
+    if not rest.any():
+        return keep, -np.inf, np.zeros(rows.m)
+    col = np.sqrt(np.max(np.einsum("krj,krj->kj", rows.G[rest], rows.G[rest]), axis=0))
+    return keep, float(np.max(np.maximum(r, bound)[rest])), col
+
+
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
-          tol: float = 1e-9) -> CheckPart:
+          tol: float = 1e-9, near: float = NEAR_MARGIN, near_max: int = NEAR_MAX
+          ) -> CheckPart:
     """Exact max ratio of each probe over the chunk, where, and the most violated rows.
 
     Parameters
@@ -302,20 +380,39 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
         case, where "violated" is not a question).
     tol : float
         Relative violation above which a row counts as violated.
+    near, near_max : float, int
+        Box and ball probes checked with top > 0: the epochs with a ratio above
+        1/(1 + near) (at most near_max) and a bound on all other rows (:class:`CheckPart`).
     """
     rows, rf = chunk.rows, chunk.row_flight
     n = len(probes)
     tops = [int(top)] * n if np.isscalar(top) else [int(x) for x in top]
     out = CheckPart(np.zeros(n), np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
-                    n_rows=rows.K)
+                    n_rows=rows.K, rest_max=np.full(n, np.nan))
     epochs = []
     t = np.asarray(chunk.mapset.t)
     for i, p in enumerate(probes):
         top = tops[i]
+        want_near = bool(top) and p[0] in ("box", "ball") and rows.K > 0
+        floor = 1.0 / (1.0 + near) if want_near else 1.0 + tol
+        bound = np.zeros(rows.K)
         if p[0] == "box" and not rows.linear.any():
-            r = _box_ratio_pruned(rows, p[1], 1.0 + tol if top else np.inf)
+            r = _box_ratio_pruned(rows, p[1], floor if top else np.inf)
+            if want_near:          # pruned rows: ratio ≤ b_k (the pruning bound)
+                b = np.linalg.norm(np.abs(rows.G) @ np.abs(np.asarray(p[1], float)), axis=1)
+                bound = np.where(r == 0.0, b, 0.0)
         else:
             r = probe_ratio(rows, p)
+        if want_near:
+            ne, out.rest_max[i], col = _near(rows, r, bound, near, near_max)
+            out.rest_col.append(col)
+            rf_ep = np.zeros(len(t), np.int64)
+            rf_ep[rows.epoch] = rf
+            out.near.append((rf_ep[ne], t[ne]))
+            epochs.append(ne)
+        else:
+            out.near.append((np.zeros(0, np.int64), np.zeros(0)))
+            out.rest_col.append(np.zeros(0))
         k = int(np.argmax(r))
         out.max_ratio[i], out.arg_flight[i] = r[k], rf[k]
         out.arg_t[i] = t[rows.epoch[k]]
