@@ -11,7 +11,12 @@ passes over every epoch), the seconds of scan, solves and checks, and the answer
 ball and the worst case must be the same bits for every value, the boxes the same optimum
 to the constraint-generation tolerance, all certified).
 
-    python benchmarks/bench_rounds.py [--flights 200] [--values 2 4 8 16]
+Each value is run twice (``--modes``): ``pass`` — a re-solved result is certified by
+another pass over every epoch (the driver before); ``from_check`` — by the check that
+found its violation (near epochs exactly, every other row by the scaling bound,
+:func:`tolsynth.compute.reduce.rest_bound`), another pass only when that bound fails.
+
+    python benchmarks/bench_rounds.py [--flights 200] [--seed 1] [--values 1 2 4 8]
 """
 
 from __future__ import annotations
@@ -76,8 +81,9 @@ def answers(results: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=200)
-    ap.add_argument("--values", type=int, nargs="+", default=[2, 4, 8, 16])
+    ap.add_argument("--values", type=int, nargs="+", default=[1, 2, 4, 8])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--modes", nargs="+", default=["pass", "from_check"])
     ap.add_argument("--name", default="rounds")
     args = ap.parse_args()
 
@@ -93,7 +99,12 @@ def main() -> None:
     maps_s = time.perf_counter() - t0
     engine.open = lambda *a, **k: None          # keep the persisted chunks from now on
     rows = []
-    for per_flight in args.values:
+    certify = FleetRun._certify_from_check
+    for per_flight, mode in [(v, m) for v in args.values for m in args.modes]:
+        # "pass": every re-solved result checked by another pass over every epoch (the
+        # earlier driver); "from_check": certified from the check that found the violation
+        FleetRun._certify_from_check = (certify if mode == "from_check"
+                                        else lambda *a, **k: False)
         p = problem(args.flights, per_flight, args.seed)
         run = FleetRun(p, engine, first.source, first.chunk_flights, per_flight,
                        p.compute.memory_epochs)
@@ -108,16 +119,19 @@ def main() -> None:
         check_rounds = engine.rounds - r0 - 1
         tm = clock.timings
         row = {"flights": args.flights, "seed": args.seed, "candidates_per_flight": per_flight,
+               "mode": mode,
                "candidate_epochs": len(run.cands), "epochs": run.n_epochs,
                "check_rounds": check_rounds,
                "resolves": {k: v.get("rounds", 0) for k, v in records.items()},
+               "certified_from_check": sorted(k for k, v in records.items()
+                                              if "certified_from_check" in v),
                "scan_s": round(scan_s, 3),
                "check_s": round(tm.get("certify_all_epochs", 0.0), 3),
                "solve_s": round(total - scan_s, 3), "total_s": round(total, 3),
                "task_s": {t.name: round(tm.get(t.name, 0.0), 3) for t in tasks},
                "answers": answers(results)}
         rows.append(row)
-        print(f"per_flight {per_flight:3d}: candidates {row['candidate_epochs']:6d}, "
+        print(f"{mode:10s} per_flight {per_flight:3d}: candidates {row['candidate_epochs']:6d}, "
               f"check rounds {check_rounds}, scan {scan_s:6.2f} s, solve+check "
               f"{total - scan_s:6.2f} s (checks {row['check_s']:.2f} s), total {total:6.2f} s",
               flush=True)

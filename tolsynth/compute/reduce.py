@@ -124,7 +124,8 @@ def probe_ratio(rows: Rows, probe: Probe) -> np.ndarray:
 
 
 def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
-                      group: np.ndarray | None = None) -> np.ndarray:
+                      group: np.ndarray | None = None, with_bound: bool = False
+                      ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Exact box ratio on the rows that can reach max(ratio) (per ``group`` of rows, e.g.
     per flight, if given) or ``floor``; 0 elsewhere.
 
@@ -146,6 +147,10 @@ def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
     out = np.zeros(rows.K)
     if len(need):
         out[need] = rows.take(need).box_ratio(h, with_vertex=False)[0]
+    if with_bound:            # (ratio, an upper bound of the ratio where it was not evaluated)
+        bound = b.copy()
+        bound[need] = 0.0
+        return out, bound
     return out
 
 
@@ -345,24 +350,29 @@ def rest_bound(old: Probe, new: Probe, rest_max: float, rest_col: np.ndarray) ->
     return float(out)
 
 
-def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int
-          ) -> tuple[np.ndarray, float, np.ndarray]:
+def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int,
+          col_rows: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Epochs whose largest ratio exceeds 1/(1 + margin) (at most n_max, the largest), an
     upper bound of the ratio on every row at the other epochs (``bound`` (K,): an upper
     bound of each row's ratio where ``r`` is not exact) and their largest single-parameter
-    row norms (m,)."""
+    row norms (m,) (``col_rows`` (K, m) those of every row, ``col`` (m,) their maximum)."""
     ep = rows.epoch
+    rb = np.maximum(r, bound)
     worst = np.full(int(ep.max()) + 1 if len(ep) else 0, -np.inf)
-    np.maximum.at(worst, ep, np.maximum(r, bound))
+    if len(ep) < 2 or np.all(ep[1:] > ep[:-1]):
+        worst[ep] = rb                                   # one row per epoch (one block)
+    else:
+        np.maximum.at(worst, ep, rb)
     cand = np.flatnonzero(worst > 1.0 / (1.0 + margin))
     keep = cand[np.argsort(-worst[cand], kind="stable")][:n_max]
+    if len(keep) == 0:
+        return keep, float(rb.max()) if len(rb) else -np.inf, col
     rest = np.ones(len(worst), bool)
     rest[keep] = False
     rest = rest[ep]
     if not rest.any():
         return keep, -np.inf, np.zeros(rows.m)
-    col = np.sqrt(np.max(np.einsum("krj,krj->kj", rows.G[rest], rows.G[rest]), axis=0))
-    return keep, float(np.max(np.maximum(r, bound)[rest])), col
+    return keep, float(np.max(rb[rest])), np.max(col_rows[rest], axis=0)
 
 
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
@@ -391,21 +401,25 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
                     n_rows=rows.K, rest_max=np.full(n, np.nan))
     epochs = []
     t = np.asarray(chunk.mapset.t)
+    col_rows = col = None
     for i, p in enumerate(probes):
         top = tops[i]
         want_near = bool(top) and p[0] in ("box", "ball") and rows.K > 0
-        floor = 1.0 / (1.0 + near) if want_near else 1.0 + tol
         bound = np.zeros(rows.K)
         if p[0] == "box" and not rows.linear.any():
-            r = _box_ratio_pruned(rows, p[1], floor if top else np.inf)
             if want_near:          # pruned rows: ratio ≤ b_k (the pruning bound)
-                b = np.linalg.norm(np.abs(rows.G) @ np.abs(np.asarray(p[1], float)), axis=1)
-                bound = np.where(r == 0.0, b, 0.0)
+                r, bound = _box_ratio_pruned(rows, p[1], 1.0 / (1.0 + near),
+                                             with_bound=True)
+            else:
+                r = _box_ratio_pruned(rows, p[1], 1.0 + tol if top else np.inf)
         else:
             r = probe_ratio(rows, p)
         if want_near:
-            ne, out.rest_max[i], col = _near(rows, r, bound, near, near_max)
-            out.rest_col.append(col)
+            if col_rows is None:
+                col_rows = np.sqrt(np.einsum("krj,krj->kj", rows.G, rows.G))
+                col = col_rows.max(axis=0)
+            ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col_rows, col)
+            out.rest_col.append(c)
             rf_ep = np.zeros(len(t), np.int64)
             rf_ep[rows.epoch] = rf
             out.near.append((rf_ep[ne], t[ne]))
