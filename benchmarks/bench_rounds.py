@@ -98,6 +98,9 @@ def main() -> None:
     first.load(clock, True)                      # the maps of every chunk, made once
     maps_s = time.perf_counter() - t0
     engine.open = lambda *a, **k: None          # keep the persisted chunks from now on
+    warm = FleetRun(prob, engine, first.source, first.chunk_flights, args.values[0], 0)
+    warm.solve(warm.load(_Clock(), True), plan_tasks(prob), _Clock(), True)   # imports,
+    # solver set-up: not charged to the first value
     rows = []
     certify = FleetRun._certify_from_check
     for per_flight, mode in [(v, m) for v in args.values for m in args.modes]:
