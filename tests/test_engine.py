@@ -139,6 +139,18 @@ def test_local_and_dask_identical(tmp_path, streamed, cluster) -> None:
     assert _numbers(d) == _numbers(streamed)
 
 
+def test_chunks_kept_on_disk_identical(tmp_path, streamed, cluster) -> None:
+    """persist = "disk" (chunks in mapped files on the worker's local disk, only block bounds
+    in memory), locally and on a running cluster: the same bits as the streamed solve."""
+    cl, _ = cluster
+    for i, compute in enumerate(({"engine": "local"},
+                                 {"engine": "dask", "scheduler": cl.scheduler_address})):
+        s = pipeline.run(_problem({**compute, "persist": "disk", "chunk_flights": 2}),
+                         tmp_path / str(i), quiet=True)
+        assert s["compute"]["persist"] == "disk"
+        assert _numbers(s) == _numbers(streamed)
+
+
 @pytest.mark.slow
 def test_local_cluster_started_by_the_run(tmp_path, streamed) -> None:
     """No scheduler given: a LocalCluster of 2 workers started and closed by the run."""

@@ -272,7 +272,8 @@ class ComputeSpec:
     ``engine`` 'local' | 'dask'; ``scheduler`` 'tcp://host:port' of a running Dask
     scheduler (dask; None: a LocalCluster of ``workers`` processes started and closed by
     the run); ``persist`` keep each chunk's maps where they were made between rounds
-    (None: local False, dask True); ``chunk_flights`` flights per chunk (task);
+    (None: local False, dask True; "disk": in a mapped file on that process's local disk);
+    ``chunk_flights`` flights per chunk (task);
     ``memory_epochs`` up to this many epochs the whole map set is held (the in-memory
     solve); ``candidates_per_flight`` candidate epochs per flight and score;
     ``timeout_s`` how long to try to reach the scheduler.
@@ -281,7 +282,7 @@ class ComputeSpec:
     engine: str = "local"
     scheduler: str | None = None
     workers: int = 2
-    persist: bool | None = None
+    persist: bool | str | None = None
     chunk_flights: int = 8
     memory_epochs: int = 0
     candidates_per_flight: int = 4
@@ -1012,8 +1013,9 @@ def _parse_compute(c: _Checker, t: Mapping[str, Any]) -> ComputeSpec:
         return int(v)
 
     persist = t.get("persist")
-    if persist is not None and not isinstance(persist, bool):
-        raise c.fail("compute", "persist", f"must be true or false, got {_tname(persist)}")
+    if persist is not None and not isinstance(persist, bool) and persist != "disk":
+        raise c.fail("compute", "persist", f'must be true, false or "disk", got '
+                                           f"{_tname(persist)} {persist!r}")
     timeout = c.number(t, "compute", "timeout_s", default=10.0)
     return ComputeSpec(engine=engine, scheduler=sched, workers=count("workers", 2, 1),
                        persist=persist, chunk_flights=count("chunk_flights", 8, 1),

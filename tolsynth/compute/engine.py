@@ -70,8 +70,21 @@ def _identity(x: Any) -> Any:
     return x
 
 
-def _make_chunk(source: FlightSource, flights: np.ndarray) -> Chunk:
-    return source.chunk(flights)
+def _spill_dir() -> str:
+    """Where this process spills chunks: a Dask worker's local directory, else the temp dir."""
+    import tempfile
+
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError):
+        return tempfile.gettempdir()
+
+
+def _make_chunk(source: FlightSource, flights: np.ndarray, spill: bool = False) -> Chunk:
+    chunk = source.chunk(flights)
+    return chunk.spill(_spill_dir()) if spill else chunk
 
 
 def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per_flight: int,
@@ -105,8 +118,8 @@ class LocalEngine:
 
     name = "local"
 
-    def __init__(self, persist: bool = False) -> None:
-        self.persist = bool(persist)
+    def __init__(self, persist: bool = False, spill: bool = False) -> None:
+        self.persist, self.spill = bool(persist) or bool(spill), bool(spill)
         self.source: FlightSource | None = None
         self.chunks: list[np.ndarray] = []
         self._kept: dict[int, Chunk] = {}
@@ -121,7 +134,7 @@ class LocalEngine:
         assert self.source is not None
         out = []
         for i, idx in enumerate(self.chunks):
-            ch = self._kept.get(i) or self.source.chunk(idx)
+            ch = self._kept.get(i) or _make_chunk(self.source, idx, self.spill)
             if self.persist:
                 self._kept[i] = ch
             out.append(fn(ch))
@@ -146,8 +159,8 @@ class LocalEngine:
 
     def info(self) -> dict:
         """What ran where (summary.json ``compute``)."""
-        return {"engine": self.name, "persist": self.persist, "chunks": len(self.chunks),
-                "rounds": self.rounds}
+        return {"engine": self.name, "persist": "disk" if self.spill else self.persist,
+                "chunks": len(self.chunks), "rounds": self.rounds}
 
     def close(self) -> None:
         """Release the chunks and whatever the engine started."""
@@ -167,6 +180,8 @@ class DaskEngine:
         Worker processes of the LocalCluster (one thread each).
     persist : bool
         Keep each chunk's maps on its worker between rounds (else made again each round).
+    spill : bool
+        Keep them in a file on the worker's local disk, mapped (memory: the block bounds).
     timeout_s : float
         How long to try to reach the scheduler [s] before a one-line :class:`EngineError`.
     """
@@ -174,9 +189,10 @@ class DaskEngine:
     name = "dask"
 
     def __init__(self, scheduler: str | None = None, workers: int = 2, persist: bool = True,
-                 timeout_s: float = 10.0) -> None:
+                 timeout_s: float = 10.0, spill: bool = False) -> None:
         self.scheduler, self.workers = scheduler, int(workers)
-        self.persist, self.timeout_s = bool(persist), float(timeout_s)
+        self.persist, self.timeout_s = bool(persist) or bool(spill), float(timeout_s)
+        self.spill = bool(spill)
         self.client: Any = None
         self.cluster: Any = None
         self._source: Any = None                    # the source as a cluster future
@@ -220,7 +236,8 @@ class DaskEngine:
         self._source = self.client.submit(_identity, source, pure=False)
         self._futures = []
         if self.persist:
-            self._futures = [self.client.submit(_make_chunk, self._source, idx, pure=False)
+            self._futures = [self.client.submit(_make_chunk, self._source, idx, self.spill,
+                                                pure=False)
                              for idx in self.chunks]
 
     def _wait(self, futures: list[Any]) -> None:
@@ -290,7 +307,8 @@ class DaskEngine:
 
     def info(self) -> dict:
         """What ran where (summary.json ``compute``)."""
-        out = {"engine": self.name, "persist": self.persist, "chunks": len(self.chunks),
+        out = {"engine": self.name, "persist": "disk" if self.spill else self.persist,
+               "chunks": len(self.chunks),
                "rounds": self.rounds, "scheduler": self.scheduler or "LocalCluster"}
         if self.client is not None:
             try:
@@ -317,11 +335,14 @@ class DaskEngine:
 
 
 def make_engine(name: str = "local", *, scheduler: str | None = None, workers: int = 2,
-                persist: bool | None = None, timeout_s: float = 10.0) -> Engine:
+                persist: bool | str | None = None, timeout_s: float = 10.0) -> Engine:
     """An engine by name (:data:`ENGINES`); ``persist`` None = the engine's default
-    (local: False, memory bounded by one chunk; dask: True)."""
+    (local: False, memory bounded by one chunk; dask: True), ``"disk"`` = kept in a mapped
+    file on the local disk of the process that made it (memory: its block bounds)."""
+    spill = persist == "disk"
     if name == "local":
-        return LocalEngine(persist=bool(persist))
+        return LocalEngine(persist=bool(persist), spill=spill)
     if name == "dask":
-        return DaskEngine(scheduler, workers, True if persist is None else persist, timeout_s)
+        return DaskEngine(scheduler, workers, True if persist is None else bool(persist),
+                          timeout_s, spill=spill)
     raise EngineError(f"unknown engine {name!r} (use one of: {', '.join(ENGINES)})")

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tolsynth.compute.bounds import pruned_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
@@ -82,7 +83,8 @@ class ScanPart:
 @dataclass
 class CheckPart:
     """:func:`check` of one chunk: per probe the max ratio ``max_ratio`` (n_probes,), where
-    (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated``; ``epochs``
+    (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated`` (counted
+    exactly when rows above it are asked for, top > 0; else among the rows evaluated); ``epochs``
     the maps at the argmax epochs and the most violated ones; ``n_rows`` rows checked."""
 
     max_ratio: np.ndarray
@@ -183,7 +185,7 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         Epochs per flight on the stride grid (:meth:`FlightSource.stride_counts`).
     """
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
-    s1 = rows.sigma()[0]
+    s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
     linear = bool(rows.linear.any())
     ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
               else probe_ratio(rows, p) for p in probes]      # per-flight maxima exact
@@ -231,7 +233,9 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
     t = np.asarray(chunk.mapset.t)
     for i, p in enumerate(probes):
         top = tops[i]
-        if p[0] == "box" and not rows.linear.any():
+        if chunk.bounds is not None:        # exact where it matters, most blocks skipped
+            r = pruned_ratio(rows, chunk.bounds, p, 1.0 + tol if top else np.inf)
+        elif p[0] == "box" and not rows.linear.any():
             r = _box_ratio_pruned(rows, p[1], 1.0 + tol if top else np.inf)
         else:
             r = probe_ratio(rows, p)

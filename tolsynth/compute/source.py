@@ -10,8 +10,9 @@ validation and the same one-line errors as a local run.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from tolsynth.core.maps import Maps, MapSet, compute_maps_many, select_epochs
 from tolsynth.core.trajectory import Trajectory
 from tolsynth.errors import ProblemError
 from tolsynth.synth.requirements import Requirement, Rows, build_rows
+
+if TYPE_CHECKING:
+    from tolsynth.compute.bounds import BlockBounds
 
 __all__ = ["FlightSource", "Chunk", "flight_names", "chunk_indices"]
 
@@ -67,6 +71,9 @@ class Chunk:
     mapset: MapSet
     rows: Rows
     row_flight: np.ndarray
+    #: σ₁(G_k) of every row (K,), and the block bounds of the rows (None: not made).
+    s1: np.ndarray | None = None
+    bounds: BlockBounds | None = None
 
     @property
     def nbytes(self) -> int:
@@ -74,6 +81,66 @@ class Chunk:
         ms = self.mapset
         arrays = (ms.F, ms.V, ms.A, self.rows.G)
         return int(sum(a.nbytes for a in arrays if 0 not in a.strides))    # views: 0
+
+    @property
+    def resident_bytes(self) -> int:
+        """Bytes held in memory (arrays mapped from a spill file count 0)."""
+        ms, r = self.mapset, self.rows
+        arrays = (ms.t, ms.traj, ms.F, ms.V, ms.A, r.G, r.linear, r.epoch, r.block, r.tol,
+                  self.row_flight, self.s1)
+        held = sum(a.nbytes for a in arrays if a is not None and 0 not in a.strides
+                   and not isinstance(a, np.memmap))
+        return int(held + (self.bounds.nbytes if self.bounds is not None else 0))
+
+    def spill(self, directory: str | Path) -> Chunk:
+        """The same chunk with its per-epoch arrays in a file under ``directory``, mapped
+        read-only (the page cache holds what the blocks in use touch; the file is unlinked
+        at once where the OS allows it, so nothing is left behind even if the process dies).
+
+        Only the block bounds, the flight indices and the labels stay in memory.
+        """
+        ms, r = self.mapset, self.rows
+        named = {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
+                 "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
+                 "row_flight": self.row_flight, "s1": self.s1}
+        keep = {k: a for k, a in named.items() if a is not None and 0 not in a.strides}
+        mapped = _spill_arrays(keep, Path(directory))
+        get = {k: mapped.get(k, a) for k, a in named.items()}
+        ms2 = replace(ms, t=get["t"], traj=get["traj"], F=get["F"], V=get["V"], A=get["A"])
+        r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"], r.labels,
+                  r.units, r.kinds)
+        return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds)
+
+
+def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, np.ndarray]:
+    """Write ``arrays`` into one new file under ``directory`` and map them back read-only."""
+    import os
+    import tempfile
+
+    directory.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix="tolsynth-chunk-", suffix=".bin", dir=directory)
+    layout, offset = {}, 0
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            for key, a in arrays.items():
+                a = np.ascontiguousarray(a)
+                layout[key] = (offset, a.dtype, a.shape)
+                fh.write(a.tobytes(order="C"))
+                offset += a.nbytes
+                pad = (-offset) % 64                     # every array 64-byte aligned
+                fh.write(b"\0" * pad)
+                offset += pad
+        out = {key: (np.memmap(name, dtype=dt, mode="r", offset=off, shape=shape)
+                     if int(np.prod(shape)) else np.zeros(shape, dt))
+               for key, (off, dt, shape) in layout.items()}
+    finally:
+        try:
+            os.unlink(name)                 # the mapping keeps the data until it is closed
+        except OSError:  # pragma: no cover - an open file cannot be removed: remove it at exit
+            import atexit
+
+            atexit.register(lambda: Path(name).unlink(missing_ok=True))
+    return out
 
 
 @dataclass(frozen=True)
@@ -148,7 +215,11 @@ class FlightSource:
         flights = np.asarray(flights, np.int64)
         ms = _stack(self.maps(flights), self.horizon_s)
         rows = build_rows(ms, list(self.reqs))
-        return Chunk(flights, ms, rows, flights[np.asarray(ms.traj)[rows.epoch]])
+        row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
+        from tolsynth.compute.bounds import block_bounds
+
+        s1 = rows.sigma()[0]
+        return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1))
 
     def stride_counts(self, mapset: MapSet) -> np.ndarray:
         """Epochs per flight of ``mapset`` on the stride grid (what a local run solves on)."""

@@ -1,0 +1,129 @@
+"""Block bounds of a chunk's rows: exact probe ratios without touching most rows.
+
+A chunk's rows ``||G_k κ|| ≤ 1`` are cut into *blocks* of at most :data:`BLOCK` consecutive
+rows of one flight and one requirement block. Per block b the element-wise maximum
+``Ĝ_b = max_k |G_k|`` (2, m) and the largest σ₁ are kept (≈ 5 bytes per row). Each gives an
+upper bound of a probe's ratio on every row of the block:
+
+* box |κ| ≤ h: max_{|κ|≤h} ||G_k κ|| ≤ ||(|g_k1|·h, |g_k2|·h)|| ≤ ||Ĝ_b h||;
+* point κ: ||G_k κ|| ≤ the box bound with h = |κ|;
+* ball of radius r, σ₁: r σ₁(G_k) ≤ r max_b σ₁ (attained: the block maximum is exact);
+* ellipsoid X = B Bᵀ: σ₁(G_k B)² ≤ tr(G_k X G_kᵀ) ≤ Σ_r |g_kr| |X| |g_kr|ᵀ
+  ≤ Σ_r ĝ_br |X| ĝ_brᵀ (element-wise majorants of non-negative quadratic forms).
+
+:func:`pruned_ratio` evaluates the exact ratio only on the blocks whose bound reaches
+``min(floor, M)``, M the exact maximum found so far (blocks in descending order of bound,
+in two vectorised passes): every row that can exceed ``floor`` and the row of the exact
+maximum are evaluated exactly, the others are reported as 0 (their true ratio is below
+every ratio that matters). The result is therefore the same as evaluating every row, for
+the maximum, its row and every row above ``floor``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tolsynth.synth.requirements import Rows
+
+__all__ = ["BLOCK", "BlockBounds", "block_bounds", "pruned_ratio"]
+
+#: Rows per block (at most; a block never spans two flights or two requirement blocks).
+BLOCK = 64
+
+
+@dataclass(frozen=True)
+class BlockBounds:
+    """``start`` (nb + 1,) first row of each block and K at the end; ``gabs`` (nb, 2, m)
+    element-wise max |G_k| over the block; ``s1`` (nb,) largest σ₁(G_k) of the block."""
+
+    start: np.ndarray
+    gabs: np.ndarray
+    s1: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of blocks."""
+        return int(self.s1.shape[0])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held."""
+        return int(self.start.nbytes + self.gabs.nbytes + self.s1.nbytes)
+
+    def rows_of(self, blocks: np.ndarray) -> np.ndarray:
+        """Row indices (ascending) of the given blocks."""
+        blocks = np.sort(np.asarray(blocks, np.int64))
+        if len(blocks) == 0:
+            return np.zeros(0, np.int64)
+        a, b = self.start[blocks], self.start[blocks + 1]
+        n = b - a
+        offs = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        return np.repeat(a, n) + offs
+
+    def bound(self, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
+        """Upper bound (nb,) of the probe's ratio on every row of each block."""
+        kind, val = probe
+        if kind == "sigma":
+            return self.s1.copy()
+        if kind == "ball":
+            return self.s1 * float(val)
+        if kind in ("box", "point"):
+            h = np.abs(np.asarray(val, float))
+            return np.sqrt(np.einsum("brm,m->br", self.gabs, h) ** 2 @ np.ones(2))
+        if kind == "ellipsoid":
+            Xa = np.abs(np.asarray(val, float))
+            q = np.einsum("brm,mn,brn->b", self.gabs, Xa, self.gabs)
+            return np.sqrt(np.maximum(q, 0.0))
+        raise ValueError(f"unknown probe kind {kind!r}")
+
+
+def block_bounds(rows: Rows, row_flight: np.ndarray, s1: np.ndarray | None = None,
+                 size: int = BLOCK) -> BlockBounds:
+    """:class:`BlockBounds` of ``rows`` (``row_flight`` (K,) the flight of each row; ``s1``
+    (K,) σ₁ of each row if already known)."""
+    K = rows.K
+    if s1 is None:
+        s1 = rows.sigma()[0]
+    if K == 0:
+        return BlockBounds(np.zeros(1, np.int64), np.zeros((0, 2, rows.m)), np.zeros(0))
+    cut = np.r_[True, (row_flight[1:] != row_flight[:-1]) | (rows.block[1:] != rows.block[:-1])]
+    run = np.cumsum(cut) - 1                                 # run of (flight, block)
+    run_start = np.flatnonzero(cut)
+    pos = np.arange(K) - run_start[run]                      # position within the run
+    new = cut | (pos % size == 0)
+    start = np.r_[np.flatnonzero(new), K].astype(np.int64)
+    gabs = np.maximum.reduceat(np.abs(rows.G), start[:-1], axis=0)
+    return BlockBounds(start, gabs, np.maximum.reduceat(s1, start[:-1]))
+
+
+def _exact(rows: Rows, idx: np.ndarray, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
+    """Exact ratio of a probe on the rows ``idx``."""
+    from tolsynth.compute.reduce import probe_ratio
+
+    return probe_ratio(rows.take(idx), probe) if len(idx) else np.zeros(0)
+
+
+def pruned_ratio(rows: Rows, bounds: BlockBounds, probe: tuple[str, np.ndarray | None],
+                 floor: float = np.inf, first: int = 4) -> np.ndarray:
+    """Exact ratio (K,) of ``probe`` on every row that can be the maximum or exceed
+    ``floor``; 0 on the rows the block bounds rule out (module docstring).
+
+    ``first`` blocks of the largest bound are evaluated first for the running maximum.
+    """
+    out = np.zeros(rows.K)
+    if rows.K == 0:
+        return out
+    # inflated by the rounding of the formulas (m terms summed): never below a computed ratio
+    B = bounds.bound(probe) * (1.0 + 4.0 * rows.m * np.finfo(float).eps)
+    order = np.argsort(-B, kind="stable")
+    head = order[:max(1, int(first))]
+    idx = bounds.rows_of(head)
+    out[idx] = _exact(rows, idx, probe)
+    best = float(out[idx].max())
+    rest = order[len(head):]
+    need = rest[B[rest] >= min(floor, best)]
+    idx = bounds.rows_of(need)
+    out[idx] = _exact(rows, idx, probe)
+    return out
