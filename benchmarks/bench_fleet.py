@@ -53,36 +53,53 @@ def naive_loop_s(n_flights: int = 36, steps: int = 3600, m: int = 21) -> float:
     return time.perf_counter() - t0
 
 
+def _rss_anon(pid: int) -> int:
+    """Anonymous resident memory [bytes] of a process (RssAnon: not the file pages it maps,
+    which the kernel can drop at any time), 0 where /proc does not say."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("RssAnon:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
 class Sampler:
-    """Peak RSS [bytes] of a set of process trees, sampled in a thread."""
+    """Peak RSS [bytes] of a set of process trees, sampled in a thread (``peak``; ``peak_anon``
+    the same for anonymous memory only)."""
 
     def __init__(self, pids: dict[str, int], period: float = 0.2) -> None:
         self.pids, self.period = pids, period
         self.peak = {k: 0 for k in pids} | {"total": 0}
+        self.peak_anon = {k: 0 for k in pids} | {"total": 0}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     @staticmethod
-    def _tree_rss(pid: int) -> int:
+    def _tree_rss(pid: int) -> tuple[int, int]:
         try:
             p = psutil.Process(pid)
             procs = [p] + p.children(recursive=True)
         except psutil.Error:
-            return 0
-        total = 0
+            return 0, 0
+        total = anon = 0
         for q in procs:
             try:
                 total += q.memory_info().rss
+                anon += _rss_anon(q.pid)
             except psutil.Error:
                 pass
-        return total
+        return total, anon
 
     def _run(self) -> None:
         while not self._stop.is_set():
             now = {k: self._tree_rss(pid) for k, pid in self.pids.items()}
-            for k, v in now.items():
-                self.peak[k] = max(self.peak[k], v)
-            self.peak["total"] = max(self.peak["total"], sum(now.values()))
+            for peak, i in ((self.peak, 0), (self.peak_anon, 1)):
+                for k, v in now.items():
+                    peak[k] = max(peak[k], v[i])
+                peak["total"] = max(peak["total"], sum(v[i] for v in now.values()))
             time.sleep(self.period)
 
     def __enter__(self) -> Sampler:
@@ -156,7 +173,8 @@ def solve(problem: Path, out: Path, env: dict, cluster_pids: dict[str, int]) -> 
     if proc.returncode != 0:
         raise RuntimeError(f"solve failed ({proc.returncode}): {stderr.strip()[-500:]}")
     summary = json.loads((out / "summary.json").read_text())
-    return {"wall_s": wall, "peak_rss_bytes": smp.peak, "timings": summary["timings"],
+    return {"wall_s": wall, "peak_rss_bytes": smp.peak, "peak_rss_anon_bytes": smp.peak_anon,
+            "timings": summary["timings"],
             "compute": summary["compute"], "ball_radius": summary["ball"]["radius"],
             "box_uniform_scale": summary["box_uniform"]["objective_value"],
             "worst_case_m": summary["worst_case"]["max_error_m"],

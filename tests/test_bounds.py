@@ -124,3 +124,5 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     h = 1.1 * r * np.ones(chunk.rows.m)
     probes = [("box", h), ("ball", np.array(r))]
     _same(check(chunk, probes, 20), check(spilled, probes, 20))
+    spilled.release()                                          # pages dropped, data kept
+    _same(check(chunk, probes, 20), check(spilled, probes, 20))

@@ -89,12 +89,16 @@ def _make_chunk(source: FlightSource, flights: np.ndarray, spill: bool = False) 
 
 def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per_flight: int,
                 all_epochs: bool) -> ScanPart:
-    return scan(chunk, probes, per_flight, all_epochs, source.stride_counts(chunk.mapset))
+    part = scan(chunk, probes, per_flight, all_epochs, source.stride_counts(chunk.mapset))
+    chunk.release()
+    return part
 
 
 def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int], tol: float
                  ) -> CheckPart:
-    return check(chunk, probes, top, tol)
+    part = check(chunk, probes, top, tol)
+    chunk.release()
+    return part
 
 
 def _scan_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
@@ -150,7 +154,7 @@ class LocalEngine:
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
               ) -> list[CheckPart]:
         """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order."""
-        return self._each(lambda ch: check(ch, probes, top, tol))
+        return self._each(lambda ch: _check_chunk(ch, probes, top, tol))
 
     def maps(self, flights: Sequence[int]) -> list[Maps]:
         """Full maps (all outputs) of a few flights."""

@@ -92,6 +92,18 @@ class Chunk:
                    and not isinstance(a, np.memmap))
         return int(held + (self.bounds.nbytes if self.bounds is not None else 0))
 
+    def release(self) -> None:
+        """Drop the pages of the mapped arrays from this process (they stay in the page cache
+        and are read again when touched); nothing for a chunk in memory."""
+        import mmap
+
+        ms, r = self.mapset, self.rows
+        for a in (ms.t, ms.traj, ms.F, ms.V, ms.A, r.G, r.linear, r.epoch, r.block, r.tol,
+                  self.row_flight, self.s1):
+            mm = getattr(a, "_mmap", None)
+            if isinstance(a, np.memmap) and mm is not None and hasattr(mm, "madvise"):
+                mm.madvise(mmap.MADV_DONTNEED)
+
     def spill(self, directory: str | Path) -> Chunk:
         """The same chunk with its per-epoch arrays in a file under ``directory``, mapped
         read-only (the page cache holds what the blocks in use touch; the file is unlinked
