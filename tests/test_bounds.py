@@ -66,6 +66,12 @@ def test_bounds_are_upper_bounds_and_pruning_is_exact(seed, K, m, scale, linear)
             np.testing.assert_allclose(got[above], exact[above], rtol=rtol, atol=0)
             evaluated = got != 0.0
             np.testing.assert_allclose(got[evaluated], exact[evaluated], rtol=rtol, atol=0)
+        # grouped by flight: every flight's maximum exact
+        block_flight = flights[bb.start[:-1]]
+        got = pruned_ratio(rows, bb, probe, np.inf, group=block_flight)
+        for f in np.unique(flights):
+            sel = flights == f
+            assert got[sel].max() == pytest.approx(exact[sel].max(), rel=rtol, abs=0)
 
 
 def test_blocks_break_at_flights_and_requirement_blocks() -> None:

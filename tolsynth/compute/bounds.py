@@ -106,24 +106,42 @@ def _exact(rows: Rows, idx: np.ndarray, probe: tuple[str, np.ndarray | None]) ->
 
 
 def pruned_ratio(rows: Rows, bounds: BlockBounds, probe: tuple[str, np.ndarray | None],
-                 floor: float = np.inf, first: int = 4) -> np.ndarray:
+                 floor: float = np.inf, first: int = 4, group: np.ndarray | None = None
+                 ) -> np.ndarray:
     """Exact ratio (K,) of ``probe`` on every row that can be the maximum or exceed
     ``floor``; 0 on the rows the block bounds rule out (module docstring).
 
     ``first`` blocks of the largest bound are evaluated first for the running maximum.
+    ``group`` (nb,) a group id per block (e.g. its flight): then the maximum of every group
+    is exact (the block of each group's largest bound first, then every block of the group
+    whose bound reaches the group's maximum so far or ``floor``).
     """
     out = np.zeros(rows.K)
     if rows.K == 0:
         return out
     # inflated by the rounding of the formulas (m terms summed): never below a computed ratio
     B = bounds.bound(probe) * (1.0 + 4.0 * rows.m * np.finfo(float).eps)
-    order = np.argsort(-B, kind="stable")
-    head = order[:max(1, int(first))]
-    idx = bounds.rows_of(head)
-    out[idx] = _exact(rows, idx, probe)
-    best = float(out[idx].max())
-    rest = order[len(head):]
-    need = rest[B[rest] >= min(floor, best)]
+    if group is None:
+        order = np.argsort(-B, kind="stable")
+        head, rest = order[:max(1, int(first))], order[max(1, int(first)):]
+        idx = bounds.rows_of(head)
+        out[idx] = _exact(rows, idx, probe)
+        need = rest[B[rest] >= min(floor, float(out[idx].max()))]
+    else:
+        group = np.asarray(group)
+        order = np.lexsort((-B, group))                   # by group, largest bound first
+        g = group[order]
+        lead = np.r_[True, g[1:] != g[:-1]]
+        head, rest = np.sort(order[lead]), order[~lead]
+        idx = bounds.rows_of(head)                        # ascending: block after block
+        out[idx] = _exact(rows, idx, probe)
+        n = bounds.start[head + 1] - bounds.start[head]
+        head_max = np.maximum.reduceat(out[idx], np.r_[0, np.cumsum(n)[:-1]])
+        _, inv = np.unique(group, return_inverse=True)
+        best = np.full(inv.max() + 1, -np.inf)
+        np.maximum.at(best, inv[head], head_max)
+        need = rest[B[rest] >= np.minimum(floor, best[inv[rest]])]
     idx = bounds.rows_of(need)
     out[idx] = _exact(rows, idx, probe)
     return out
+
