@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tolsynth.compute.bounds import pruned_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
@@ -86,14 +87,15 @@ class ScanPart:
 @dataclass
 class CheckPart:
     """:func:`check` of one chunk: per probe the max ratio ``max_ratio`` (n_probes,), where
-    (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated``; ``epochs``
-    the maps at the argmax epochs, the most violated ones and the near ones; ``n_rows``
-    rows checked. For box and ball probes, ``near`` (flight, t) of the epochs whose ratio
-    exceeds 1/(1 + near margin) (at most ``near_max``, the largest) and ``rest_max``
-    (n_probes,) an upper bound of the ratio on every other row of the chunk (−inf: none;
-    NaN: not a box or ball probe), ``rest_col`` per probe the largest single-parameter
-    row norms max_k ||G_k e_j|| (m,) over those rows — what certifies a slightly larger
-    box without another pass (:func:`rest_bound`)."""
+    (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated`` (counted
+    exactly when rows above it are asked for, top > 0; else among the rows evaluated);
+    ``epochs`` the maps at the argmax epochs, the most violated ones and the near ones;
+    ``n_rows`` rows checked. For box and ball probes, ``near`` (flight, t) of the epochs
+    whose ratio exceeds 1/(1 + near margin) (at most ``near_max``, the largest) and
+    ``rest_max`` (n_probes,) an upper bound of the ratio on every other row of the chunk
+    (−inf: none; NaN: not a box or ball probe), ``rest_col`` per probe an upper bound of
+    the single-parameter row norms max_k ||G_k e_j|| (m,) over those rows — what certifies
+    a slightly larger box without another pass (:func:`rest_bound`)."""
 
     max_ratio: np.ndarray
     arg_flight: np.ndarray
@@ -275,7 +277,7 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         Epochs per flight on the stride grid (:meth:`FlightSource.stride_counts`).
     """
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
-    s1 = rows.sigma()[0]
+    s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
     linear = bool(rows.linear.any())
     ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
               else probe_ratio(rows, p) for p in probes]      # per-flight maxima exact
@@ -351,11 +353,12 @@ def rest_bound(old: Probe, new: Probe, rest_max: float, rest_col: np.ndarray) ->
 
 
 def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int,
-          col_rows: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+          col_rows: np.ndarray | None, col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Epochs whose largest ratio exceeds 1/(1 + margin) (at most n_max, the largest), an
     upper bound of the ratio on every row at the other epochs (``bound`` (K,): an upper
     bound of each row's ratio where ``r`` is not exact) and their largest single-parameter
-    row norms (m,) (``col_rows`` (K, m) those of every row, ``col`` (m,) their maximum)."""
+    row norms (m,) (``col_rows`` (K, m) those of every row, or None: ``col`` (m,) an upper
+    bound of them on every row)."""
     ep = rows.epoch
     rb = np.maximum(r, bound)
     worst = np.full(int(ep.max()) + 1 if len(ep) else 0, -np.inf)
@@ -372,7 +375,8 @@ def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: in
     rest = rest[ep]
     if not rest.any():
         return keep, -np.inf, np.zeros(rows.m)
-    return keep, float(np.max(rb[rest])), np.max(col_rows[rest], axis=0)
+    return keep, float(np.max(rb[rest])), (col if col_rows is None
+                                           else np.max(col_rows[rest], axis=0))
 
 
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
@@ -405,17 +409,26 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
     for i, p in enumerate(probes):
         top = tops[i]
         want_near = bool(top) and p[0] in ("box", "ball") and rows.K > 0
+        floor = 1.0 / (1.0 + near) if want_near else 1.0 + tol if top else np.inf
         bound = np.zeros(rows.K)
-        if p[0] == "box" and not rows.linear.any():
+        if chunk.bounds is not None:        # exact where it matters, most blocks skipped
+            r = pruned_ratio(rows, chunk.bounds, p, floor)
+            if want_near:                   # rows not evaluated: their block's bound
+                bb = chunk.bounds
+                bound = np.where(r == 0.0, np.repeat(bb.bound(p), np.diff(bb.start))
+                                 * (1.0 + 4.0 * rows.m * np.finfo(float).eps), 0.0)
+        elif p[0] == "box" and not rows.linear.any():
             if want_near:          # pruned rows: ratio ≤ b_k (the pruning bound)
-                r, bound = _box_ratio_pruned(rows, p[1], 1.0 / (1.0 + near),
-                                             with_bound=True)
+                r, bound = _box_ratio_pruned(rows, p[1], floor, with_bound=True)
             else:
-                r = _box_ratio_pruned(rows, p[1], 1.0 + tol if top else np.inf)
+                r = _box_ratio_pruned(rows, p[1], floor)
         else:
             r = probe_ratio(rows, p)
         if want_near:
-            if col_rows is None:
+            if col is None and chunk.bounds is not None:    # block majorants: no row read
+                g = chunk.bounds.gabs
+                col = np.sqrt(np.max(np.einsum("brj,brj->bj", g, g), axis=0))
+            elif col is None:
                 col_rows = np.sqrt(np.einsum("krj,krj->kj", rows.G, rows.G))
                 col = col_rows.max(axis=0)
             ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col_rows, col)
