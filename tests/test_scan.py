@@ -177,3 +177,43 @@ def test_resolve_certified_from_the_check(tmp_path, monkeypatch) -> None:
     exact = rows.box_ratio(hn)[0].max()                # independent: every epoch
     assert exact <= 1.0 + GUARANTEE_TOL
     assert bn["all_epochs_check"]["max_violation"] == pytest.approx(exact - 1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("with_bounds", [True, False])
+def test_rest_bound_holds_on_every_other_row(with_bounds) -> None:
+    """check()'s near epochs and rest bound, with and without the block bounds: for boxes
+    h' near h (grown on some axes, shrunk on others) and a larger ball, the bound of
+    :func:`rest_bound` is at least the exact ratio (brute force) on every row outside the
+    near epochs, and the near epochs are every epoch above 1/(1 + margin)."""
+    import dataclasses
+
+    from tolsynth.compute.reduce import NEAR_MARGIN, check, rest_bound
+
+    src, ms, rows = _all_rows()
+    ch = src.chunk(range(src.n))
+    if not with_bounds:
+        ch = dataclasses.replace(ch, bounds=None)
+    col = np.sqrt(np.einsum("krj,krj->kj", ch.rows.G, ch.rows.G)).max(axis=0)
+    h = 0.6 / (col * ch.rows.m)                          # a box with ratios ≈ 0.5–1
+    h *= 1.0 / ch.rows.box_ratio(h)[0].max() * 1.005      # max ratio 1.005
+    r_all = 1.0 / ch.rows.sigma()[0].max() * 1.003
+    probes = [("box", h), ("ball", r_all)]
+    part = check(ch, probes, 200, GUARANTEE_TOL)
+    rng = np.random.default_rng(5)
+    key = np.c_[np.asarray(ch.row_flight, float), np.asarray(ch.mapset.t)[ch.rows.epoch]]
+    for i, (kind, _) in enumerate(probes):
+        near = set(zip(part.near[i][0].tolist(), part.near[i][1].tolist(), strict=True))
+        in_near = np.array([(int(f), float(t)) in near for f, t in key])
+        exact_old = (ch.rows.box_ratio(h)[0] if kind == "box"
+                     else ch.rows.sigma()[0] * r_all)
+        assert np.all(in_near | (exact_old <= 1.0 / (1.0 + NEAR_MARGIN)))
+        assert 0 < in_near.sum() < len(in_near)
+        for _ in range(4):
+            if kind == "box":
+                new = ("box", h * rng.uniform(0.97, 1.02, size=h.shape))
+                exact = ch.rows.box_ratio(new[1])[0]
+            else:
+                new = ("ball", r_all * rng.uniform(0.97, 1.02))
+                exact = ch.rows.sigma()[0] * new[1]
+            b = rest_bound(probes[i], new, part.rest_max[i], part.rest_col[i])
+            assert exact[~in_near].max() <= b * (1.0 + 1e-12)
