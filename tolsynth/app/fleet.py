@@ -15,6 +15,9 @@ The maps of all flights are never held in this process. The engine
    tolerance (the most violated, local maxima in time) and every result's binding epoch
    join S, and the violated results are solved again on the larger S; repeat until no
    epoch anywhere is violated. A result is *guaranteed* only after this all-epoch check.
+   A re-solved box or ball is certified from the check that found its violation when it
+   can be (the check's near epochs exactly, every other row by
+   :func:`tolsynth.compute.reduce.rest_bound`), else by another pass.
 
 Because S contains the binding epoch of every quantity that decides an answer, the answer
 is the exact one over all epochs: the ball (closed form max σ₁, per-flight radii), the
@@ -326,9 +329,10 @@ class FleetRun:
     def _certify_from_check(self, result: Any, rec: _NearRecord, data: FleetData,
                             st: dict) -> bool:
         """True (and ``st`` updated) when the check of the previous result certifies
-        ``result`` on every epoch: max(exact ratio on the near epochs, c · rest bound)
-        ≤ 1 + GUARANTEE_TOL, the bound of every chunk's other rows by
-        :func:`~tolsynth.compute.reduce.rest_bound`."""
+        ``result`` on every epoch: max(exact ratio on the near epochs, bound on every
+        chunk's other rows by :func:`~tolsynth.compute.reduce.rest_bound`) ≤ 1 +
+        GUARANTEE_TOL. Where the near epochs hold the maximum, the recorded violation is
+        exact; else it is that upper bound."""
         new = result_probe(result)
         c = scaled_bound(rec.probe, new)
         rest = max((rest_bound(rec.probe, new, r, col) for r, col in rec.rest),
@@ -343,7 +347,7 @@ class FleetRun:
                                   self.source.horizon_s)
             exact = float(np.max(probe_ratio(build_rows(ms, data.reqs_all), new)))
         worst = max(exact, rest)
-        if worst - 1.0 > GUARANTEE_TOL:
+        if not np.isfinite(worst) or worst - 1.0 > GUARANTEE_TOL:
             return False
         st["max_violation"] = worst - 1.0
         st["certified_from_check"] = {"near_epochs": len(rec.cands), "scale": c,

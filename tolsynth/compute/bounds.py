@@ -27,7 +27,7 @@ import numpy as np
 
 from tolsynth.synth.requirements import Rows
 
-__all__ = ["BLOCK", "BlockBounds", "block_bounds", "pruned_ratio"]
+__all__ = ["BLOCK", "BlockBounds", "block_bounds", "pruned_ratio", "probe_ratio"]
 
 #: Rows per block (at most; a block never spans two flights or two requirement blocks).
 BLOCK = 64
@@ -98,10 +98,25 @@ def block_bounds(rows: Rows, row_flight: np.ndarray, s1: np.ndarray | None = Non
     return BlockBounds(start, gabs, np.maximum.reduceat(s1, start[:-1]))
 
 
+def probe_ratio(rows: Rows, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
+    """Exact ratio (K,) of a probe on every row (the formulas of :mod:`tolsynth.synth.checks`;
+    here, below :mod:`tolsynth.compute.reduce`, which re-exports it: no import cycle)."""
+    kind, val = probe
+    if kind == "sigma":
+        return rows.sigma()[0]
+    if kind == "ball":
+        return rows.sigma()[0] * float(val)
+    if kind == "box":
+        return rows.box_ratio(np.asarray(val, float), with_vertex=False)[0]
+    if kind == "ellipsoid":
+        return rows.ellipsoid_ratio(np.asarray(val, float))
+    if kind == "point":
+        return rows.point_ratio(np.asarray(val, float))
+    raise ValueError(f"unknown probe kind {kind!r}")
+
+
 def _exact(rows: Rows, idx: np.ndarray, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
     """Exact ratio of a probe on the rows ``idx``."""
-    from tolsynth.compute.reduce import probe_ratio
-
     return probe_ratio(rows.take(idx), probe) if len(idx) else np.zeros(0)
 
 

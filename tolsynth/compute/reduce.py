@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tolsynth.compute.bounds import pruned_ratio
+from tolsynth.compute.bounds import probe_ratio, pruned_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
@@ -107,22 +107,6 @@ class CheckPart:
     near: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     rest_max: np.ndarray | None = None
     rest_col: list[np.ndarray] = field(default_factory=list)
-
-
-def probe_ratio(rows: Rows, probe: Probe) -> np.ndarray:
-    """Exact ratio (K,) of a probe on every row (the formulas of :mod:`tolsynth.synth.checks`)."""
-    kind, val = probe
-    if kind == "sigma":
-        return rows.sigma()[0]
-    if kind == "ball":
-        return rows.sigma()[0] * float(val)
-    if kind == "box":
-        return rows.box_ratio(np.asarray(val, float), with_vertex=False)[0]
-    if kind == "ellipsoid":
-        return rows.ellipsoid_ratio(np.asarray(val, float))
-    if kind == "point":
-        return rows.point_ratio(np.asarray(val, float))
-    raise ValueError(f"unknown probe kind {kind!r}")
 
 
 def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
