@@ -193,7 +193,7 @@ def _residuals(R: np.ndarray, Q: np.ndarray) -> np.ndarray:
 
 
 def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL,
-              pool_step: int = 16) -> np.ndarray:
+              pool_step: int = 16, col: np.ndarray | None = None) -> np.ndarray:
     """Rows (indices into G (K, r, m)) to add to ``have`` so that the chosen rows span what
     all K rows span.
 
@@ -215,6 +215,8 @@ def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL,
         Relative residual counted as spanned.
     pool_step : int
         Stride of the first, cheap pass.
+    col : ndarray (K, m), optional
+        ||G_k e_j||² of every row, if already computed.
 
     Returns
     -------
@@ -224,11 +226,15 @@ def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL,
     K, r, m = G.shape
     if K == 0:
         return np.zeros(0, np.int64)
-    cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
-    R = G / np.where(cn > 0, cn, 1.0)                          # scaled columns
+    col = np.einsum("krj,krj->kj", G, G) if col is None else col
+    cn = np.sqrt(np.max(col, axis=0))
+    cn = np.where(cn > 0, cn, 1.0)
     have = np.unique(np.asarray(have, np.int64))
-    Q = _extend_basis(np.zeros((0, m)), R[have].reshape(-1, m), rtol)
+    Q = _extend_basis(np.zeros((0, m)), (G[have] / cn).reshape(-1, m), rtol)
     added: list[int] = []
+    if Q.shape[0] == m:                     # spans R^m already: nothing can be added
+        return np.asarray(added, np.int64)
+    R = G / cn                                                 # scaled columns
     for pool in (np.arange(0, K, max(1, int(pool_step))), np.arange(K)):
         while Q.shape[0] < m:
             res = _residuals(R[pool], Q)
@@ -277,7 +283,7 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         # and rows until the candidates span every direction of κ the chunk's rows span
         # (else a first solve on them may leave a direction free: an unbounded ellipsoid)
         rix = np.flatnonzero(np.isin(rows.epoch, np.concatenate(picked)))
-        picked.append(rows.epoch[span_rows(rows.G, rix)])
+        picked.append(rows.epoch[span_rows(rows.G, rix, col=col)])
         epochs = np.concatenate(picked)
     ms = chunk.mapset
     n_ep = np.bincount(np.asarray(ms.traj), minlength=len(fl))
