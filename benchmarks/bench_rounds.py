@@ -16,7 +16,11 @@ another pass over every epoch (the driver before); ``from_check`` — by the che
 found its violation (near epochs exactly, every other row by the scaling bound,
 :func:`tolsynth.compute.reduce.rest_bound`), another pass only when that bound fails.
 
+``--recompute``: ``persist = false``, every pass (scan, each check) makes the maps again
+(what a pass costs when the maps do not stay in memory).
+
     python benchmarks/bench_rounds.py [--flights 200] [--seed 1] [--values 1 2 4 8]
+                                      [--recompute] [--name rounds]
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ class _Clock:
         return cm()
 
 
-def problem(n: int, per_flight: int, seed: int = 1):
+def problem(n: int, per_flight: int, seed: int = 1, persist: bool = True):
     """The demo problem on n synthetic 1-h flights, streamed on the local engine."""
     from tolsynth.app.problem import DEMO, Problem
 
@@ -58,7 +62,8 @@ def problem(n: int, per_flight: int, seed: int = 1):
     d["trajectories"] = {"synthetic": {"count": n, "seed": seed, "duration_s": 3600.0,
                                        "dt_s": 1.0}}
     d["output"] = {"plots": False, "report": False, "verify": False}
-    d["compute"] = {"engine": "local", "persist": True, "candidates_per_flight": per_flight}
+    d["compute"] = {"engine": "local", "persist": persist,
+                    "candidates_per_flight": per_flight}
     return Problem.from_dict(d, source="<bench_rounds>")
 
 
@@ -84,13 +89,15 @@ def main() -> None:
     ap.add_argument("--values", type=int, nargs="+", default=[1, 2, 4, 8])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--modes", nargs="+", default=["pass", "from_check"])
+    ap.add_argument("--recompute", action="store_true",
+                    help="persist = false: every pass makes the maps again")
     ap.add_argument("--name", default="rounds")
     args = ap.parse_args()
 
     from tolsynth.app.fleet import FleetRun
     from tolsynth.app.tasks import plan_tasks
 
-    prob = problem(args.flights, args.values[0], args.seed)
+    prob = problem(args.flights, args.values[0], args.seed, not args.recompute)
     first = FleetRun.from_problem(prob)
     engine = first.engine
     clock = _Clock()
@@ -98,9 +105,9 @@ def main() -> None:
     first.load(clock, True)                      # the maps of every chunk, made once
     maps_s = time.perf_counter() - t0
     engine.open = lambda *a, **k: None          # keep the persisted chunks from now on
-    warm = FleetRun(prob, engine, first.source, first.chunk_flights, args.values[0], 0)
-    warm.solve(warm.load(_Clock(), True), plan_tasks(prob), _Clock(), True)   # imports,
-    # solver set-up: not charged to the first value
+    if not args.recompute:     # imports, solver set-up: not charged to the first value
+        warm = FleetRun(prob, engine, first.source, first.chunk_flights, args.values[0], 0)
+        warm.solve(warm.load(_Clock(), True), plan_tasks(prob), _Clock(), True)
     rows = []
     certify = FleetRun._certify_from_check
     for per_flight, mode in [(v, m) for v in args.values for m in args.modes]:
@@ -108,7 +115,7 @@ def main() -> None:
         # earlier driver); "from_check": certified from the check that found the violation
         FleetRun._certify_from_check = (certify if mode == "from_check"
                                         else lambda *a, **k: False)
-        p = problem(args.flights, per_flight, args.seed)
+        p = problem(args.flights, per_flight, args.seed, not args.recompute)
         run = FleetRun(p, engine, first.source, first.chunk_flights, per_flight,
                        p.compute.memory_epochs)
         clock = _Clock()
@@ -121,7 +128,8 @@ def main() -> None:
         total = time.perf_counter() - t0
         check_rounds = engine.rounds - r0 - 1
         tm = clock.timings
-        row = {"flights": args.flights, "seed": args.seed, "candidates_per_flight": per_flight,
+        row = {"flights": args.flights, "seed": args.seed, "persist": not args.recompute,
+               "candidates_per_flight": per_flight,
                "mode": mode,
                "candidate_epochs": len(run.cands), "epochs": run.n_epochs,
                "check_rounds": check_rounds,
