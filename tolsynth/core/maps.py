@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -352,34 +354,27 @@ def _matrices(kin: dict[str, np.ndarray], equations: str,
     return _matrices_paper(kin, equations)
 
 
-def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
-    """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
-    leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
-    column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
-    c, v, u, w, g, k1, k2 = (kin[k] for k in ("c", "v", "u", "w", "g", "k1", "k2"))
-    a = np.zeros(g.shape + (7, 7))
-    a[..., 0, 2] = 1.0
-    a[..., 0, 6] = v[..., 1]
-    a[..., 1, 3] = 1.0
-    a[..., 1, 6] = -v[..., 0]
-    a[..., 2, 5] = -g
-    a[..., 2, 3] = 2.0 * u[..., 2]
-    a[..., 3, 4] = g
-    a[..., 3, 2] = -2.0 * u[..., 2]
-    a[..., 4, 3] = -k2
-    a[..., 4, 0] = -u[..., 2] * k1
-    a[..., 4, 5] = w[..., 2]
-    a[..., 4, 6] = -u[..., 1]
-    a[..., 5, 2] = k1
-    a[..., 5, 1] = -u[..., 2] * k2
-    a[..., 5, 4] = -w[..., 2]
-    a[..., 5, 6] = u[..., 0]
-    a[..., 6, 0] = w[..., 0] * k1
-    a[..., 6, 1] = w[..., 1] * k2
-    a[..., 6, 4] = w[..., 1]
-    a[..., 6, 5] = -w[..., 0]
+def _paper_entries(kin: dict[str, np.ndarray]) -> dict[tuple[int, int], np.ndarray | float]:
+    """The non-zero entries A[i, j] of the paper's equations (1.2) (any leading shape of
+    ``kin``): the one definition behind :func:`_matrices_paper` and the structured steps
+    of :func:`_paper_transitions` (20 of the 49 entries; the unit couplings as floats)."""
+    v, u, w, g, k1, k2 = (kin[k] for k in ("v", "u", "w", "g", "k1", "k2"))
+    return {
+        (0, 2): 1.0, (0, 6): v[..., 1], (1, 3): 1.0, (1, 6): -v[..., 0],
+        (2, 5): -g, (2, 3): 2.0 * u[..., 2], (3, 4): g, (3, 2): -2.0 * u[..., 2],
+        (4, 3): -k2, (4, 0): -u[..., 2] * k1, (4, 5): w[..., 2], (4, 6): -u[..., 1],
+        (5, 2): k1, (5, 1): -u[..., 2] * k2, (5, 4): -w[..., 2], (5, 6): u[..., 0],
+        (6, 0): w[..., 0] * k1, (6, 1): w[..., 1] * k2, (6, 4): w[..., 1], (6, 5): -w[..., 0],
+    }
+
+
+def _paper_forcing_channels(kin: dict[str, np.ndarray], equations: str,
+                            out: np.ndarray | None = None) -> np.ndarray:
+    """The sensor-channel forcing S (…, 7, 6) of the paper's equations (written into
+    ``out`` if given, which must be zero outside the rows 2–6)."""
+    c, v = kin["c"], kin["v"]
     sign = 1.0 if equations == "paper" else -1.0  # misprint E2
-    s = np.zeros(g.shape + (7, 6))
+    s = np.zeros(c.shape[:-2] + (7, 6)) if out is None else out
     # accelerometer channels: Δf = C' Δf_z enters δV̇₁, δV̇₂
     s[..., 2, 0:3] = c[..., 0, :]
     s[..., 3, 0:3] = c[..., 1, :]
@@ -387,7 +382,18 @@ def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndar
     s[..., 4:7, 3:6] = -c
     s[..., 2, 3:6] = sign * v[..., 1, None] * c[..., 2, :]
     s[..., 3, 3:6] = -sign * v[..., 0, None] * c[..., 2, :]
-    return a, s
+    return s
+
+
+def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
+    """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
+    leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
+    column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
+    g = kin["g"]
+    a = np.zeros(g.shape + (7, 7))
+    for (i, j), val in _paper_entries(kin).items():
+        a[..., i, j] = val
+    return a, _paper_forcing_channels(kin, equations)
 
 
 def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray) -> np.ndarray:
@@ -545,6 +551,56 @@ def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndar
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
 
+#: Pattern of the non-zero entries of A of the paper's equations (:func:`_paper_entries`).
+PAPER_PATTERN = ((0, 2), (0, 6), (1, 3), (1, 6), (2, 3), (2, 5), (3, 2), (3, 4),
+                 (4, 0), (4, 3), (4, 5), (4, 6), (5, 1), (5, 2), (5, 4), (5, 6),
+                 (6, 0), (6, 1), (6, 4), (6, 5))
+
+
+def _pattern_product(a: np.ndarray, b: np.ndarray,
+                     pattern: Sequence[tuple[int, int]]) -> np.ndarray:
+    """a @ b (…, n, p) for a batch of matrices a (…, n, n) whose non-zeros lie in
+    ``pattern``, b (…, n, p): row i is Σ_k a[i, k] b[k, :] over the non-zero a[i, k] only
+    (k ascending) — elementwise over the whole batch instead of one tiny matrix product
+    per batch element (the batched ``@`` of 7 × 7 matrices costs ~1 µs per matrix)."""
+    out = np.zeros(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (a.shape[-2], b.shape[-1]))
+    tmp = np.empty(out.shape[:-2] + (b.shape[-1],))
+    for i, k in sorted(pattern):
+        np.multiply(a[..., i, k, None], b[..., k, :], out=tmp)
+        out[..., i, :] += tmp
+    return out
+
+
+def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                       step: str, equations: str) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_i (L, …, 7, 7), Gd_i (L, …, 7, m)) of the paper's equations: the
+    values of :func:`_discrete` on :func:`_matrices_paper` — Euler bit-identical, Heun to
+    the rounding of its products A₁A₀, A₁S₀ — built from the 20 non-zero entries of A
+    (:data:`PAPER_PATTERN`) with few temporaries: Euler M = I + h A written entry by entry,
+    Heun's products by :func:`_pattern_product`. ``part`` holds L + 1 epochs."""
+    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    h = dt[..., None, None]
+    if step == "euler":
+        first = {key: val[:-1] for key, val in part.items()}
+        mc = np.zeros(dt.shape + (7, 7))
+        diag = np.arange(7)
+        mc[..., diag, diag] = 1.0
+        for (i, j), val in _paper_entries(first).items():
+            np.multiply(val, dt, out=mc[..., i, j])
+        hs = _paper_forcing_channels(first, equations)
+        hs *= h
+        return mc, _forcing(hs, channel, signal[:-1])
+    if step != "heun":
+        raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
+    a, s = _matrices_paper(part, equations)
+    a0, a1, s0 = a[:-1], a[1:], s[:-1]
+    m = np.eye(7) + 0.5 * h * (a0 + a1) + 0.5 * h**2 * _pattern_product(a1, a0, PAPER_PATTERN)
+    p0 = 0.5 * h * (s0 + h * _pattern_product(a1, s0, PAPER_PATTERN))
+    gd = _forcing(p0, channel, signal[:-1])
+    gd += _forcing(0.5 * h * s[1:], channel, signal[1:])
+    return m, gd
+
+
 def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
                           channel: np.ndarray) -> np.ndarray:
     """Signals (L, …, m) of the gyro parameters integrated over each interval, so that
@@ -698,40 +754,74 @@ def compute_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
 def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
                         ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Kinematics of all trajectories, (n_max, K, ...), padded by repeating the last epoch;
-    and the steps dt (n_max − 1, K), zero on padding (so M = I, Gd = 0 there)."""
-    kins, dt = _kinematics_each(trajs, equations)
-    return _stack_epochs(kins, 0, dt.shape[0] + 1), dt
+    and the steps dt (n_max − 1, K), zero on padding (so M = I, Gd = 0 there).
 
-
-def _kinematics_each(trajs: Sequence[Trajectory], equations: str
-                     ) -> tuple[list[dict[str, np.ndarray]], np.ndarray]:
-    """Kinematics of each trajectory (a list of dicts, n_k leading) and the steps dt
-    (n_max − 1, K), zero on padding."""
+    Each trajectory's kinematics are written into the stack as soon as they are computed
+    (two threads) and then dropped, so the stack is never held twice; a chunk of epochs of
+    it is a contiguous view (no copy per chunk of the recursion)."""
     n_max = max(t.n for t in trajs)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        kins = list(pool.map(lambda t: _kinematics(t, equations), trajs))
     dt = np.zeros((n_max - 1, len(trajs)))
     for k, t in enumerate(trajs):
         dt[: t.n - 1, k] = np.diff(t.time)
-    return kins, dt
+    out: dict[str, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def pack(k: int) -> None:
+        kin = _kinematics(trajs[k], equations)
+        with lock:
+            if not out:
+                for key, x in kin.items():
+                    out[key] = np.empty((n_max, len(trajs)) + x.shape[1:])
+        for key, x in kin.items():
+            arr, n = out[key], x.shape[0]
+            arr[:n, k] = x
+            if n < n_max:
+                arr[n:, k] = x[-1]
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(pack, range(len(trajs))))
+    return out, dt
 
 
-def _stack_epochs(kins: list[dict[str, np.ndarray]], lo: int, hi: int
-                  ) -> dict[str, np.ndarray]:
-    """Epochs lo … hi − 1 of every trajectory's kinematics stacked (hi − lo, K, ...), a
-    trajectory shorter than hi padded by repeating its last epoch — built per chunk of the
-    recursion (in its builder threads), so the stack of all epochs is never held."""
-    out = {}
-    for key in kins[0]:
-        arr = np.empty((hi - lo, len(kins)) + kins[0][key].shape[1:])
-        for k, kin in enumerate(kins):
-            x = kin[key]
-            a = min(max(x.shape[0] - lo, 0), hi - lo)      # epochs this trajectory has
-            arr[:a, k] = x[lo:lo + a]
-            if a < hi - lo:
-                arr[a:, k] = x[-1]
-        out[key] = arr
-    return out
+try:                                    # NumPy ≥ 2
+    from numpy._core.multiarray import _set_madvise_hugepage
+except ImportError:                     # pragma: no cover - NumPy 1.x
+    try:
+        from numpy.core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        _set_madvise_hugepage = None
+_PAGES_LOCK = threading.Lock()
+_PAGES_STATE: dict[str, object] = {"users": 0, "previous": None}
+
+
+@contextmanager
+def _small_pages() -> Iterator[None]:
+    """NumPy's transparent-huge-page advice off while the maps are built (restored after;
+    reference-counted for concurrent calls). The maps' arrays are written once, right
+    after they are allocated, so their first touch is what costs: measured on the 2-core
+    VM of benchmarks/bench_maps.py, faulting in 462 MiB of ``states`` took 1.2–4.4 s with
+    huge pages and 0.22–0.29 s with 4 KiB pages, and the whole 10 Hz paper/Euler run
+    (40 flights × 1 h) went from 9.4–10.0 s to 3.9–5.3 s with the transitions built
+    serially. Results are unaffected (only the kernel's page size of the buffers)."""
+    if _set_madvise_hugepage is None:
+        yield
+        return
+    with _PAGES_LOCK:
+        if _PAGES_STATE["users"] == 0:
+            _PAGES_STATE["previous"] = _set_madvise_hugepage(False)
+        _PAGES_STATE["users"] += 1
+    try:
+        yield
+    finally:
+        with _PAGES_LOCK:
+            _PAGES_STATE["users"] -= 1
+            if _PAGES_STATE["users"] == 0:
+                _set_madvise_hugepage(bool(_PAGES_STATE["previous"]))
+
+
+#: Threads that build the transitions of the next chunks while the recursion runs over the
+#: current one (0: build them in the calling thread; the results do not depend on it).
+BUILDER_THREADS = 2
 
 
 def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str = "ground",
@@ -755,6 +845,15 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
     ``outputs='position'`` keeps only Δr (2/7 of the memory), ``'all'`` keeps y entirely.
     """
+    with _small_pages():
+        return _compute_maps_many(trajs, model, alignment, step, equations, chunk, progress,
+                                  outputs, omit_terms)
+
+
+def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str,
+                       step: str | None, equations: str, chunk: int, progress: bool,
+                       outputs: str, omit_terms: Sequence[str]) -> list[Maps]:
+    """The body of :func:`compute_maps_many` (under :func:`_small_pages`)."""
     equations, step, omit = _validate_options(alignment, step, equations, omit_terms)
     if not trajs:
         raise InputError("no trajectories given")
@@ -762,7 +861,7 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         raise InputError(f"unknown outputs '{outputs}' (use 'all' or 'position')")
     k_traj, m = len(trajs), model.m
     y = np.stack([initial_state(t, model, alignment, equations) for t in trajs])  # (K,7,m)
-    kins, dt = _kinematics_each(trajs, equations)
+    kin, dt = _stacked_kinematics(trajs, equations)
     n_max = dt.shape[0] + 1
     rows = 7 if outputs == "all" else 2
     states = np.empty((n_max, k_traj, rows, m))    # outputs (rows kept) per epoch, trajectory
@@ -770,9 +869,8 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     if plain:
         states[0] = y[:, :rows]
     else:
-        np.matmul(_output_transform({key: val[0] for key, val in
-                                     _stack_epochs(kins, 0, 1).items()}, equations, rows),
-                  y, out=states[0])
+        np.matmul(_output_transform({key: val[0] for key, val in kin.items()}, equations,
+                                    rows), y, out=states[0])
     buf = np.empty_like(y)
     bar = None
     if progress:
@@ -780,11 +878,13 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         bar = _progress(n_max - 1, "maps", unit="epochs")
     def transitions(start: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         stop = min(n_max - 1, start + chunk)
-        part = _stack_epochs(kins, start, stop + 1)
+        part = {key: val[start:stop + 1] for key, val in kin.items()}
         out = None if plain else _output_transform({key: val[1:] for key, val in part.items()},
                                                    equations, rows)
         if step == "increments":
             return (*_discrete_increments(part, model, dt[start:stop], omit), out)
+        if equations != "complete":
+            return (*_paper_transitions(part, model, dt[start:stop], step, equations), out)
         a, s = _matrices(part, equations, omit)
         channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
         return (*_discrete(a, s, channel, signal, dt[start:stop], step), out)
@@ -792,20 +892,23 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     # the transitions of the next chunks are built in other threads (NumPy releases the
     # GIL in the array work) while this one runs the recursion over the current chunk
     starts = list(range(0, n_max - 1, chunk))
-    ahead = 2          # chunks built ahead: the increments step costs more than the loop
-    with ThreadPoolExecutor(max_workers=ahead) as pool:
+    ahead = BUILDER_THREADS    # chunks built ahead (0: built in this thread, serially)
+    with ThreadPoolExecutor(max_workers=max(ahead, 1)) as pool:
         pending = [pool.submit(transitions, st) for st in starts[:ahead]]
         for j, start in enumerate(starts):
-            mc, gc, tc = pending.pop(0).result()
-            if j + ahead < len(starts):
+            mc, gc, tc = pending.pop(0).result() if ahead else transitions(start)
+            if ahead and j + ahead < len(starts):
                 pending.append(pool.submit(transitions, starts[j + ahead]))
+            # y_{i+1} = M_i y_i + Gd_i written over Gd_i: two NumPy calls per epoch, and
+            # the chunk's states are y = gc afterwards (outputs taken in one batched call)
             for i in range(mc.shape[0]):
                 np.matmul(mc[i], y, out=buf)
-                np.add(buf, gc[i], out=y)
-                if tc is None:
-                    states[start + i + 1] = y[:, :rows]
-                else:
-                    np.matmul(tc[i], y, out=states[start + i + 1])  # = _to_outputs(y)
+                y = np.add(buf, gc[i], out=gc[i])
+            rows_out = states[start + 1:start + 1 + mc.shape[0]]
+            if tc is None:
+                rows_out[...] = gc[:, :, :rows]
+            else:
+                np.matmul(tc, gc, out=rows_out)                       # = _to_outputs(y)
             if bar is not None:
                 bar.update(mc.shape[0])
     if bar is not None:
