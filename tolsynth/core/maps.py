@@ -396,11 +396,39 @@ def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndar
     return a, _paper_forcing_channels(kin, equations)
 
 
-def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray) -> np.ndarray:
-    """G (..., 7, m) = S[:, channel] · signal."""
-    out = np.take(s, channel, axis=-1)
-    out *= signal[..., None, :]
-    return out
+def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
+             out: np.ndarray | None = None, jac: np.ndarray | None = None) -> np.ndarray:
+    """G (..., 7, m) = S[:, channel] · signal, formed as S J with the sensor Jacobian
+    J (..., 6, m) (one non-zero, signal_k, in row channel_k of column k): the batched
+    product of the small matrices is exact here (every sum has one non-zero term, for
+    finite S) and costs about half of the gather ``np.take(S, channel, axis=-1)``.
+    ``jac``: a work array for J that is zero outside the positions (channel_k, k) (they
+    are overwritten here, so it can be reused for the same channels); ``out``: G's array."""
+    shape = signal.shape[:-1] + (s.shape[-1], signal.shape[-1])
+    if jac is None:
+        jac = np.zeros(shape)
+    jac[..., channel, np.arange(signal.shape[-1])] = signal
+    return np.matmul(s, jac, out=out)
+
+
+class _Workspace:
+    """Work arrays of the transition builders, one set per thread, reused from chunk to
+    chunk (allocating fresh ones per chunk costs their first-touch page faults every
+    time); dropped with the workspace at the end of :func:`compute_maps_many`."""
+
+    def __init__(self) -> None:
+        self._sets: dict[int, dict[str, np.ndarray]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """A work array of ``shape`` (a view of the first rows of a reused one). ``zeroed``:
+        zero when first allocated — for callers that overwrite the same positions each
+        time and rely on zeros elsewhere (:func:`_forcing`'s ``jac``)."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if arr is None or arr.shape[1:] != shape[1:] or arr.shape[0] < shape[0]:
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[: shape[0]]
 
 
 def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "complete"
@@ -551,54 +579,52 @@ def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndar
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
 
-#: Pattern of the non-zero entries of A of the paper's equations (:func:`_paper_entries`).
-PAPER_PATTERN = ((0, 2), (0, 6), (1, 3), (1, 6), (2, 3), (2, 5), (3, 2), (3, 4),
-                 (4, 0), (4, 3), (4, 5), (4, 6), (5, 1), (5, 2), (5, 4), (5, 6),
-                 (6, 0), (6, 1), (6, 4), (6, 5))
-
-
-def _pattern_product(a: np.ndarray, b: np.ndarray,
-                     pattern: Sequence[tuple[int, int]]) -> np.ndarray:
-    """a @ b (…, n, p) for a batch of matrices a (…, n, n) whose non-zeros lie in
-    ``pattern``, b (…, n, p): row i is Σ_k a[i, k] b[k, :] over the non-zero a[i, k] only
-    (k ascending) — elementwise over the whole batch instead of one tiny matrix product
-    per batch element (the batched ``@`` of 7 × 7 matrices costs ~1 µs per matrix)."""
-    out = np.zeros(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (a.shape[-2], b.shape[-1]))
-    tmp = np.empty(out.shape[:-2] + (b.shape[-1],))
-    for i, k in sorted(pattern):
-        np.multiply(a[..., i, k, None], b[..., k, :], out=tmp)
-        out[..., i, :] += tmp
-    return out
-
-
 def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
-                       step: str, equations: str) -> tuple[np.ndarray, np.ndarray]:
+                       step: str, equations: str, out: tuple[np.ndarray, np.ndarray] | None = None,
+                       work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Transitions (M_i (L, …, 7, 7), Gd_i (L, …, 7, m)) of the paper's equations: the
-    values of :func:`_discrete` on :func:`_matrices_paper` — Euler bit-identical, Heun to
-    the rounding of its products A₁A₀, A₁S₀ — built from the 20 non-zero entries of A
-    (:data:`PAPER_PATTERN`) with few temporaries: Euler M = I + h A written entry by entry,
-    Heun's products by :func:`_pattern_product`. ``part`` holds L + 1 epochs."""
+    values of :func:`_discrete` on :func:`_matrices_paper`, bit-identical, with few
+    temporaries: Euler M = I + h A written from the 20 non-zero entries of A
+    (:func:`_paper_entries`), the forcing of both steps by :func:`_forcing`'s product.
+    ``part`` holds L + 1 epochs; ``out`` (M, Gd) arrays to fill, ``work`` reused work
+    arrays (:class:`_Workspace`)."""
+    work = _Workspace() if work is None else work
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    lead, m = dt.shape, model.m
+    mc, gd = out if out is not None else (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+    jac = work.get("jac", lead + (6, m), zeroed=True)
     h = dt[..., None, None]
     if step == "euler":
         first = {key: val[:-1] for key, val in part.items()}
-        mc = np.zeros(dt.shape + (7, 7))
+        mc.fill(0.0)
         diag = np.arange(7)
         mc[..., diag, diag] = 1.0
         for (i, j), val in _paper_entries(first).items():
             np.multiply(val, dt, out=mc[..., i, j])
-        hs = _paper_forcing_channels(first, equations)
+        hs = work.get("hs", lead + (7, 6))
+        hs.fill(0.0)
+        _paper_forcing_channels(first, equations, out=hs)
         hs *= h
-        return mc, _forcing(hs, channel, signal[:-1])
+        return mc, _forcing(hs, channel, signal[:-1], out=gd, jac=jac)
     if step != "heun":
         raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
     a, s = _matrices_paper(part, equations)
     a0, a1, s0 = a[:-1], a[1:], s[:-1]
-    m = np.eye(7) + 0.5 * h * (a0 + a1) + 0.5 * h**2 * _pattern_product(a1, a0, PAPER_PATTERN)
-    p0 = 0.5 * h * (s0 + h * _pattern_product(a1, s0, PAPER_PATTERN))
-    gd = _forcing(p0, channel, signal[:-1])
-    gd += _forcing(0.5 * h * s[1:], channel, signal[1:])
-    return m, gd
+    hh = 0.5 * h
+    prod = np.matmul(a1, a0, out=work.get("prod", lead + (7, 7)))
+    prod *= 0.5 * h**2
+    np.add(a0, a1, out=mc)
+    mc *= hh
+    mc += np.eye(7)              # = I + h(A₀ + A₁)/2 + h² A₁A₀/2 in _discrete's order
+    mc += prod
+    p0 = np.matmul(a1, s0, out=work.get("p0", lead + (7, 6)))
+    p0 *= h
+    p0 += s0
+    p0 *= hh                     # = h/2 (S₀ + h A₁S₀)
+    _forcing(p0, channel, signal[:-1], out=gd, jac=jac)
+    q1 = np.multiply(hh, s[1:], out=work.get("q1", lead + (7, 6)))
+    gd += _forcing(q1, channel, signal[1:], out=work.get("gd1", lead + (7, m)), jac=jac)
+    return mc, gd
 
 
 def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
