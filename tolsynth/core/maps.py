@@ -397,18 +397,16 @@ def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndar
 
 
 def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
-             out: np.ndarray | None = None, jac: np.ndarray | None = None) -> np.ndarray:
-    """G (..., 7, m) = S[:, channel] · signal, formed as S J with the sensor Jacobian
-    J (..., 6, m) (one non-zero, signal_k, in row channel_k of column k): the batched
-    product of the small matrices is exact here (every sum has one non-zero term, for
-    finite S) and costs about half of the gather ``np.take(S, channel, axis=-1)``.
-    ``jac``: a work array for J that is zero outside the positions (channel_k, k) (they
-    are overwritten here, so it can be reused for the same channels); ``out``: G's array."""
-    shape = signal.shape[:-1] + (s.shape[-1], signal.shape[-1])
-    if jac is None:
-        jac = np.zeros(shape)
-    jac[..., channel, np.arange(signal.shape[-1])] = signal
-    return np.matmul(s, jac, out=out)
+             out: np.ndarray | None = None) -> np.ndarray:
+    """G (..., 7, m) = S[:, channel] · signal: the columns of S picked by the product with
+    the 0/1 matrix E (6, m) (E[channel_k, k] = 1; exact, for finite S: each sum has one
+    non-zero term), then scaled by the signals — the values of
+    ``np.take(S, channel, axis=-1) * signal``, in less than half its time. ``out``: G's
+    array."""
+    pick = np.zeros((s.shape[-1], signal.shape[-1]))
+    pick[channel, np.arange(signal.shape[-1])] = 1.0
+    out = np.matmul(s, pick, out=out)
+    return np.multiply(out, signal[..., None, :], out=out)
 
 
 class _Workspace:
@@ -422,7 +420,7 @@ class _Workspace:
     def get(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
         """A work array of ``shape`` (a view of the first rows of a reused one). ``zeroed``:
         zero when first allocated — for callers that overwrite the same positions each
-        time and rely on zeros elsewhere (:func:`_forcing`'s ``jac``)."""
+        time and rely on zeros elsewhere."""
         bufs = self._sets.setdefault(threading.get_ident(), {})
         arr = bufs.get(name)
         if arr is None or arr.shape[1:] != shape[1:] or arr.shape[0] < shape[0]:
@@ -592,7 +590,6 @@ def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
     lead, m = dt.shape, model.m
     mc, gd = out if out is not None else (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
-    jac = work.get("jac", lead + (6, m), zeroed=True)
     h = dt[..., None, None]
     if step == "euler":
         first = {key: val[:-1] for key, val in part.items()}
@@ -605,7 +602,7 @@ def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
         hs.fill(0.0)
         _paper_forcing_channels(first, equations, out=hs)
         hs *= h
-        return mc, _forcing(hs, channel, signal[:-1], out=gd, jac=jac)
+        return mc, _forcing(hs, channel, signal[:-1], out=gd)
     if step != "heun":
         raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
     a, s = _matrices_paper(part, equations)
@@ -621,9 +618,9 @@ def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
     p0 *= h
     p0 += s0
     p0 *= hh                     # = h/2 (S₀ + h A₁S₀)
-    _forcing(p0, channel, signal[:-1], out=gd, jac=jac)
+    _forcing(p0, channel, signal[:-1], out=gd)
     q1 = np.multiply(hh, s[1:], out=work.get("q1", lead + (7, 6)))
-    gd += _forcing(q1, channel, signal[1:], out=work.get("gd1", lead + (7, m)), jac=jac)
+    gd += _forcing(q1, channel, signal[1:], out=work.get("gd1", lead + (7, m)))
     return mc, gd
 
 
@@ -646,7 +643,8 @@ def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np
 
 
 def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
-                         omit: frozenset[str]) -> tuple[np.ndarray, np.ndarray]:
+                         omit: frozenset[str], out: tuple[np.ndarray, np.ndarray] | None = None,
+                         work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Transitions (M_k, Gd_k) of the complete model over the intervals of ``part`` (L + 1
     epochs, any trailing trajectory axes; ``dt`` (L, …)), integrating strapdown increments
     as :func:`tolsynth.ins.fly` does.
@@ -717,8 +715,12 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
             gd[k] += chan[2, ch] * sig[2, k]
     # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
     # does not wait for it)
-    return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
-            np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    if out is None:
+        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
+                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    out[0][...] = np.swapaxes(m_t, -1, -2)
+    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
+    return out
 
 
 def _invert_upper_dominant(a: np.ndarray) -> np.ndarray:
@@ -809,6 +811,44 @@ def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
     return out, dt
 
 
+def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
+                       ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Kinematics of all trajectories, trajectory-major (K, n_max, ...), padded by repeating
+    the last epoch, and the steps dt (n_max − 1, K), zero on padding. Each trajectory's
+    kinematics are copied into the pack (one contiguous block per key) as soon as they are
+    computed (two threads) and dropped; :func:`_epoch_chunk` turns epochs of it into the
+    epoch-major arrays of a chunk."""
+    n_max = max(t.n for t in trajs)
+    dt = np.zeros((n_max - 1, len(trajs)))
+    for k, t in enumerate(trajs):
+        dt[: t.n - 1, k] = np.diff(t.time)
+    out: dict[str, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def pack(k: int) -> None:
+        kin = _kinematics(trajs[k], equations)
+        with lock:
+            if not out:
+                for key, x in kin.items():
+                    out[key] = np.empty((len(trajs), n_max) + x.shape[1:])
+        for key, x in kin.items():
+            arr, n = out[key], x.shape[0]
+            arr[k, :n] = x
+            if n < n_max:
+                arr[k, n:] = x[-1]
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(pack, range(len(trajs))))
+    return out, dt
+
+
+def _epoch_chunk(packed: dict[str, np.ndarray], lo: int, hi: int) -> dict[str, np.ndarray]:
+    """Epochs lo … hi − 1 of :func:`_packed_kinematics`, epoch-major (hi − lo, K, ...) and
+    contiguous: one transposing copy per key."""
+    return {key: np.ascontiguousarray(np.swapaxes(val[:, lo:hi], 0, 1))
+            for key, val in packed.items()}
+
+
 try:                                    # NumPy ≥ 2
     from numpy._core.multiarray import _set_madvise_hugepage
 except ImportError:                     # pragma: no cover - NumPy 1.x
@@ -887,7 +927,7 @@ def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment
         raise InputError(f"unknown outputs '{outputs}' (use 'all' or 'position')")
     k_traj, m = len(trajs), model.m
     y = np.stack([initial_state(t, model, alignment, equations) for t in trajs])  # (K,7,m)
-    kin, dt = _stacked_kinematics(trajs, equations)
+    kin, dt = _packed_kinematics(trajs, equations)
     n_max = dt.shape[0] + 1
     rows = 7 if outputs == "all" else 2
     states = np.empty((n_max, k_traj, rows, m))    # outputs (rows kept) per epoch, trajectory
@@ -895,22 +935,35 @@ def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment
     if plain:
         states[0] = y[:, :rows]
     else:
-        np.matmul(_output_transform({key: val[0] for key, val in kin.items()}, equations,
+        np.matmul(_output_transform({key: val[:, 0] for key, val in kin.items()}, equations,
                                     rows), y, out=states[0])
     buf = np.empty_like(y)
     bar = None
     if progress:
         from tolsynth.progress import progress as _progress
         bar = _progress(n_max - 1, "maps", unit="epochs")
-    def transitions(start: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ahead = BUILDER_THREADS    # chunks built ahead (0: built in this thread, serially)
+    work = _Workspace()
+    # the chunks' (M, Gd) arrays, reused in turn: chunk j fills slot j mod (ahead + 2) — the
+    # chunk in the recursion, the ``ahead`` ones being built and the previous one (whose
+    # last Gd row holds the state y the next chunk starts from) are always distinct slots
+    slots: list[tuple[np.ndarray, np.ndarray] | None] = [None] * (ahead + 2)
+
+    def transitions(j: int, start: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         stop = min(n_max - 1, start + chunk)
-        part = {key: val[start:stop + 1] for key, val in kin.items()}
+        part = _epoch_chunk(kin, start, stop + 1)
         out = None if plain else _output_transform({key: val[1:] for key, val in part.items()},
                                                    equations, rows)
+        if slots[j % len(slots)] is None:
+            lead = (min(chunk, n_max - 1), k_traj)
+            slots[j % len(slots)] = (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+        buf_m, buf_g = slots[j % len(slots)]
+        bufs = (buf_m[: stop - start], buf_g[: stop - start])
         if step == "increments":
-            return (*_discrete_increments(part, model, dt[start:stop], omit), out)
+            return (*_discrete_increments(part, model, dt[start:stop], omit, bufs, work), out)
         if equations != "complete":
-            return (*_paper_transitions(part, model, dt[start:stop], step, equations), out)
+            return (*_paper_transitions(part, model, dt[start:stop], step, equations, bufs,
+                                        work), out)
         a, s = _matrices(part, equations, omit)
         channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
         return (*_discrete(a, s, channel, signal, dt[start:stop], step), out)
@@ -918,13 +971,12 @@ def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment
     # the transitions of the next chunks are built in other threads (NumPy releases the
     # GIL in the array work) while this one runs the recursion over the current chunk
     starts = list(range(0, n_max - 1, chunk))
-    ahead = BUILDER_THREADS    # chunks built ahead (0: built in this thread, serially)
     with ThreadPoolExecutor(max_workers=max(ahead, 1)) as pool:
-        pending = [pool.submit(transitions, st) for st in starts[:ahead]]
+        pending = [pool.submit(transitions, j, st) for j, st in enumerate(starts[:ahead])]
         for j, start in enumerate(starts):
-            mc, gc, tc = pending.pop(0).result() if ahead else transitions(start)
+            mc, gc, tc = pending.pop(0).result() if ahead else transitions(j, start)
             if ahead and j + ahead < len(starts):
-                pending.append(pool.submit(transitions, starts[j + ahead]))
+                pending.append(pool.submit(transitions, j + ahead, starts[j + ahead]))
             # y_{i+1} = M_i y_i + Gd_i written over Gd_i: two NumPy calls per epoch, and
             # the chunk's states are y = gc afterwards (outputs taken in one batched call)
             for i in range(mc.shape[0]):
