@@ -892,7 +892,7 @@ BUILDER_THREADS = 2
 
 def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str = "ground",
                       step: str | None = None, equations: str = "complete",
-                      chunk: int = 256, progress: bool = False, outputs: str = "all",
+                      chunk: int = 64, progress: bool = False, outputs: str = "all",
                       omit_terms: Sequence[str] = ()) -> list[Maps]:
     """Per-epoch maps F_i (paper 2.5), velocity and attitude maps for many trajectories.
 
@@ -910,6 +910,12 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     :func:`_discrete_increments`); ``'heun'``, the second-order trapezoidal transition
     M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
     ``outputs='position'`` keeps only Δr (2/7 of the memory), ``'all'`` keeps y entirely.
+    ``chunk``: epochs per block of transitions (results do not depend on it; 64 keeps the
+    builders' temporaries small enough for the allocator to reuse them — at 10 Hz, 40 × 1 h,
+    the increments step had 1.7 M page faults and 3.3 s of system time at 256, 0.25 M and
+    0.6 s at 64). The transitions are built in :data:`BUILDER_THREADS` threads ahead of the
+    recursion, into reused buffers (:func:`_paper_transitions`, :func:`_discrete_increments`),
+    with NumPy's huge-page advice off (:func:`_small_pages`).
     """
     with _small_pages():
         return _compute_maps_many(trajs, model, alignment, step, equations, chunk, progress,
