@@ -428,6 +428,17 @@ class _Workspace:
             bufs[name] = arr
         return arr[: shape[0]]
 
+    def get_last(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """As :meth:`get` for arrays whose batch is last: ``shape`` = (…, L, K) with the
+        number of epochs L second to last (a view of the first L of a reused one)."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if (arr is None or arr.shape[:-2] != shape[:-2] or arr.shape[-1] != shape[-1]
+                or arr.shape[-2] < shape[-2]):
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[..., : shape[-2], :]
+
 
 def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "complete"
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -697,7 +708,10 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     gyro = [np.ascontiguousarray(np.moveaxis(x, (-2, -1), (0, 1))) for x in
             (cone_h * (to_nav @ attitude.skew(w[1:])),
              -cone_h * (to_nav @ attitude.skew(w[:-1])), -to_nav)]          # (3, 3, L, …)
-    chan = np.zeros((3, 6, 7) + dt.shape)                                     # (slot, ch, row)
+    work = _Workspace() if work is None else work
+    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
+    # channels) stay zero in the reused array
+    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
     for slot in range(3):
         for ch in range(3):
             if slot < 2:
@@ -705,9 +719,11 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
             chan[slot, ch + 3] = (inv[:, 4] * gyro[slot][0, ch] + inv[:, 5] * gyro[slot][1, ch]
                                   + inv[:, 6] * gyro[slot][2, ch])
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
-    sig = np.ascontiguousarray(np.moveaxis(np.stack(
-        [signal[:-1], signal[1:], _gyro_interval_signal(part, model, dt, channel)]), -1, 1))
-    gd = np.empty((model.m, 7) + dt.shape)                          # (m, 7, L, …)
+    sig = work.get_last("sig", (3, model.m) + dt.shape)             # (slot, m, L, …)
+    for slot, x in enumerate((signal[:-1], signal[1:],
+                              _gyro_interval_signal(part, model, dt, channel))):
+        sig[slot] = np.moveaxis(x, -1, 0)
+    gd = work.get_last("gd", (model.m, 7) + dt.shape)               # (m, 7, L, …)
     for k, ch in enumerate(channel):
         np.multiply(chan[0, ch], sig[0, k], out=gd[k])
         gd[k] += chan[1, ch] * sig[1, k]
