@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -352,34 +354,27 @@ def _matrices(kin: dict[str, np.ndarray], equations: str,
     return _matrices_paper(kin, equations)
 
 
-def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
-    """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
-    leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
-    column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
-    c, v, u, w, g, k1, k2 = (kin[k] for k in ("c", "v", "u", "w", "g", "k1", "k2"))
-    a = np.zeros(g.shape + (7, 7))
-    a[..., 0, 2] = 1.0
-    a[..., 0, 6] = v[..., 1]
-    a[..., 1, 3] = 1.0
-    a[..., 1, 6] = -v[..., 0]
-    a[..., 2, 5] = -g
-    a[..., 2, 3] = 2.0 * u[..., 2]
-    a[..., 3, 4] = g
-    a[..., 3, 2] = -2.0 * u[..., 2]
-    a[..., 4, 3] = -k2
-    a[..., 4, 0] = -u[..., 2] * k1
-    a[..., 4, 5] = w[..., 2]
-    a[..., 4, 6] = -u[..., 1]
-    a[..., 5, 2] = k1
-    a[..., 5, 1] = -u[..., 2] * k2
-    a[..., 5, 4] = -w[..., 2]
-    a[..., 5, 6] = u[..., 0]
-    a[..., 6, 0] = w[..., 0] * k1
-    a[..., 6, 1] = w[..., 1] * k2
-    a[..., 6, 4] = w[..., 1]
-    a[..., 6, 5] = -w[..., 0]
+def _paper_entries(kin: dict[str, np.ndarray]) -> dict[tuple[int, int], np.ndarray | float]:
+    """The non-zero entries A[i, j] of the paper's equations (1.2) (any leading shape of
+    ``kin``): the one definition behind :func:`_matrices_paper` and the structured steps
+    of :func:`_paper_transitions` (20 of the 49 entries; the unit couplings as floats)."""
+    v, u, w, g, k1, k2 = (kin[k] for k in ("v", "u", "w", "g", "k1", "k2"))
+    return {
+        (0, 2): 1.0, (0, 6): v[..., 1], (1, 3): 1.0, (1, 6): -v[..., 0],
+        (2, 5): -g, (2, 3): 2.0 * u[..., 2], (3, 4): g, (3, 2): -2.0 * u[..., 2],
+        (4, 3): -k2, (4, 0): -u[..., 2] * k1, (4, 5): w[..., 2], (4, 6): -u[..., 1],
+        (5, 2): k1, (5, 1): -u[..., 2] * k2, (5, 4): -w[..., 2], (5, 6): u[..., 0],
+        (6, 0): w[..., 0] * k1, (6, 1): w[..., 1] * k2, (6, 4): w[..., 1], (6, 5): -w[..., 0],
+    }
+
+
+def _paper_forcing_channels(kin: dict[str, np.ndarray], equations: str,
+                            out: np.ndarray | None = None) -> np.ndarray:
+    """The sensor-channel forcing S (…, 7, 6) of the paper's equations (written into
+    ``out`` if given, which must be zero outside the rows 2–6)."""
+    c, v = kin["c"], kin["v"]
     sign = 1.0 if equations == "paper" else -1.0  # misprint E2
-    s = np.zeros(g.shape + (7, 6))
+    s = np.zeros(c.shape[:-2] + (7, 6)) if out is None else out
     # accelerometer channels: Δf = C' Δf_z enters δV̇₁, δV̇₂
     s[..., 2, 0:3] = c[..., 0, :]
     s[..., 3, 0:3] = c[..., 1, :]
@@ -387,14 +382,62 @@ def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndar
     s[..., 4:7, 3:6] = -c
     s[..., 2, 3:6] = sign * v[..., 1, None] * c[..., 2, :]
     s[..., 3, 3:6] = -sign * v[..., 0, None] * c[..., 2, :]
-    return a, s
+    return s
 
 
-def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray) -> np.ndarray:
-    """G (..., 7, m) = S[:, channel] · signal."""
-    out = np.take(s, channel, axis=-1)
-    out *= signal[..., None, :]
-    return out
+def _matrices_paper(kin: dict[str, np.ndarray], equations: str) -> tuple[np.ndarray, np.ndarray]:
+    """A (..., 7, 7) and the sensor-channel forcing S (..., 7, 6) from kinematics with any
+    leading shape: ẏ = A y + S (Δf_z, ν_z). G = S J with the sparse sensor Jacobian J, so
+    column k of G is S[:, channel_k] · signal_k (:func:`_sensor_columns`)."""
+    g = kin["g"]
+    a = np.zeros(g.shape + (7, 7))
+    for (i, j), val in _paper_entries(kin).items():
+        a[..., i, j] = val
+    return a, _paper_forcing_channels(kin, equations)
+
+
+def _forcing(s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+    """G (..., 7, m) = S[:, channel] · signal: the columns of S picked by the product with
+    the 0/1 matrix E (6, m) (E[channel_k, k] = 1; exact, for finite S: each sum has one
+    non-zero term), then scaled by the signals — the values of
+    ``np.take(S, channel, axis=-1) * signal``, in less than half its time. ``out``: G's
+    array."""
+    pick = np.zeros((s.shape[-1], signal.shape[-1]))
+    pick[channel, np.arange(signal.shape[-1])] = 1.0
+    out = np.matmul(s, pick, out=out)
+    return np.multiply(out, signal[..., None, :], out=out)
+
+
+class _Workspace:
+    """Work arrays of the transition builders, one set per thread, reused from chunk to
+    chunk (allocating fresh ones per chunk costs their first-touch page faults every
+    time); dropped with the workspace at the end of :func:`compute_maps_many`."""
+
+    def __init__(self) -> None:
+        self._sets: dict[int, dict[str, np.ndarray]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """A work array of ``shape`` (a view of the first rows of a reused one). ``zeroed``:
+        zero when first allocated — for callers that overwrite the same positions each
+        time and rely on zeros elsewhere."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if arr is None or arr.shape[1:] != shape[1:] or arr.shape[0] < shape[0]:
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[: shape[0]]
+
+    def get_last(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """As :meth:`get` for arrays whose batch is last: ``shape`` = (…, L, K) with the
+        number of epochs L second to last (a view of the first L of a reused one)."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if (arr is None or arr.shape[:-2] != shape[:-2] or arr.shape[-1] != shape[-1]
+                or arr.shape[-2] < shape[-2]):
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[..., : shape[-2], :]
 
 
 def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "complete"
@@ -545,6 +588,53 @@ def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndar
     raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
 
 
+def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                       step: str, equations: str, out: tuple[np.ndarray, np.ndarray] | None = None,
+                       work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_i (L, …, 7, 7), Gd_i (L, …, 7, m)) of the paper's equations: the
+    values of :func:`_discrete` on :func:`_matrices_paper`, bit-identical, with few
+    temporaries: Euler M = I + h A written from the 20 non-zero entries of A
+    (:func:`_paper_entries`), the forcing of both steps by :func:`_forcing`'s product.
+    ``part`` holds L + 1 epochs; ``out`` (M, Gd) arrays to fill, ``work`` reused work
+    arrays (:class:`_Workspace`)."""
+    work = _Workspace() if work is None else work
+    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    lead, m = dt.shape, model.m
+    mc, gd = out if out is not None else (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+    h = dt[..., None, None]
+    if step == "euler":
+        first = {key: val[:-1] for key, val in part.items()}
+        mc.fill(0.0)
+        diag = np.arange(7)
+        mc[..., diag, diag] = 1.0
+        for (i, j), val in _paper_entries(first).items():
+            np.multiply(val, dt, out=mc[..., i, j])
+        hs = work.get("hs", lead + (7, 6))
+        hs.fill(0.0)
+        _paper_forcing_channels(first, equations, out=hs)
+        hs *= h
+        return mc, _forcing(hs, channel, signal[:-1], out=gd)
+    if step != "heun":
+        raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
+    a, s = _matrices_paper(part, equations)
+    a0, a1, s0 = a[:-1], a[1:], s[:-1]
+    hh = 0.5 * h
+    prod = np.matmul(a1, a0, out=work.get("prod", lead + (7, 7)))
+    prod *= 0.5 * h**2
+    np.add(a0, a1, out=mc)
+    mc *= hh
+    mc += np.eye(7)              # = I + h(A₀ + A₁)/2 + h² A₁A₀/2 in _discrete's order
+    mc += prod
+    p0 = np.matmul(a1, s0, out=work.get("p0", lead + (7, 6)))
+    p0 *= h
+    p0 += s0
+    p0 *= hh                     # = h/2 (S₀ + h A₁S₀)
+    _forcing(p0, channel, signal[:-1], out=gd)
+    q1 = np.multiply(hh, s[1:], out=work.get("q1", lead + (7, 6)))
+    gd += _forcing(q1, channel, signal[1:], out=work.get("gd1", lead + (7, m)))
+    return mc, gd
+
+
 def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
                           channel: np.ndarray) -> np.ndarray:
     """Signals (L, …, m) of the gyro parameters integrated over each interval, so that
@@ -564,7 +654,8 @@ def _gyro_interval_signal(part: dict[str, np.ndarray], model: ErrorModel, dt: np
 
 
 def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
-                         omit: frozenset[str]) -> tuple[np.ndarray, np.ndarray]:
+                         omit: frozenset[str], out: tuple[np.ndarray, np.ndarray] | None = None,
+                         work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Transitions (M_k, Gd_k) of the complete model over the intervals of ``part`` (L + 1
     epochs, any trailing trajectory axes; ``dt`` (L, …)), integrating strapdown increments
     as :func:`tolsynth.ins.fly` does.
@@ -617,7 +708,10 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     gyro = [np.ascontiguousarray(np.moveaxis(x, (-2, -1), (0, 1))) for x in
             (cone_h * (to_nav @ attitude.skew(w[1:])),
              -cone_h * (to_nav @ attitude.skew(w[:-1])), -to_nav)]          # (3, 3, L, …)
-    chan = np.zeros((3, 6, 7) + dt.shape)                                     # (slot, ch, row)
+    work = _Workspace() if work is None else work
+    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
+    # channels) stay zero in the reused array
+    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
     for slot in range(3):
         for ch in range(3):
             if slot < 2:
@@ -625,9 +719,11 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
             chan[slot, ch + 3] = (inv[:, 4] * gyro[slot][0, ch] + inv[:, 5] * gyro[slot][1, ch]
                                   + inv[:, 6] * gyro[slot][2, ch])
     channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
-    sig = np.ascontiguousarray(np.moveaxis(np.stack(
-        [signal[:-1], signal[1:], _gyro_interval_signal(part, model, dt, channel)]), -1, 1))
-    gd = np.empty((model.m, 7) + dt.shape)                          # (m, 7, L, …)
+    sig = work.get_last("sig", (3, model.m) + dt.shape)             # (slot, m, L, …)
+    for slot, x in enumerate((signal[:-1], signal[1:],
+                              _gyro_interval_signal(part, model, dt, channel))):
+        sig[slot] = np.moveaxis(x, -1, 0)
+    gd = work.get_last("gd", (model.m, 7) + dt.shape)               # (m, 7, L, …)
     for k, ch in enumerate(channel):
         np.multiply(chan[0, ch], sig[0, k], out=gd[k])
         gd[k] += chan[1, ch] * sig[1, k]
@@ -635,8 +731,12 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
             gd[k] += chan[2, ch] * sig[2, k]
     # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
     # does not wait for it)
-    return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
-            np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    if out is None:
+        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
+                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    out[0][...] = np.swapaxes(m_t, -1, -2)
+    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
+    return out
 
 
 def _invert_upper_dominant(a: np.ndarray) -> np.ndarray:
@@ -698,45 +798,117 @@ def compute_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
 def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
                         ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Kinematics of all trajectories, (n_max, K, ...), padded by repeating the last epoch;
-    and the steps dt (n_max − 1, K), zero on padding (so M = I, Gd = 0 there)."""
-    kins, dt = _kinematics_each(trajs, equations)
-    return _stack_epochs(kins, 0, dt.shape[0] + 1), dt
+    and the steps dt (n_max − 1, K), zero on padding (so M = I, Gd = 0 there).
 
-
-def _kinematics_each(trajs: Sequence[Trajectory], equations: str
-                     ) -> tuple[list[dict[str, np.ndarray]], np.ndarray]:
-    """Kinematics of each trajectory (a list of dicts, n_k leading) and the steps dt
-    (n_max − 1, K), zero on padding."""
+    Each trajectory's kinematics are written into the stack as soon as they are computed
+    (two threads) and then dropped, so the stack is never held twice; a chunk of epochs of
+    it is a contiguous view (no copy per chunk of the recursion)."""
     n_max = max(t.n for t in trajs)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        kins = list(pool.map(lambda t: _kinematics(t, equations), trajs))
     dt = np.zeros((n_max - 1, len(trajs)))
     for k, t in enumerate(trajs):
         dt[: t.n - 1, k] = np.diff(t.time)
-    return kins, dt
+    out: dict[str, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def pack(k: int) -> None:
+        kin = _kinematics(trajs[k], equations)
+        with lock:
+            if not out:
+                for key, x in kin.items():
+                    out[key] = np.empty((n_max, len(trajs)) + x.shape[1:])
+        for key, x in kin.items():
+            arr, n = out[key], x.shape[0]
+            arr[:n, k] = x
+            if n < n_max:
+                arr[n:, k] = x[-1]
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(pack, range(len(trajs))))
+    return out, dt
 
 
-def _stack_epochs(kins: list[dict[str, np.ndarray]], lo: int, hi: int
-                  ) -> dict[str, np.ndarray]:
-    """Epochs lo … hi − 1 of every trajectory's kinematics stacked (hi − lo, K, ...), a
-    trajectory shorter than hi padded by repeating its last epoch — built per chunk of the
-    recursion (in its builder threads), so the stack of all epochs is never held."""
-    out = {}
-    for key in kins[0]:
-        arr = np.empty((hi - lo, len(kins)) + kins[0][key].shape[1:])
-        for k, kin in enumerate(kins):
-            x = kin[key]
-            a = min(max(x.shape[0] - lo, 0), hi - lo)      # epochs this trajectory has
-            arr[:a, k] = x[lo:lo + a]
-            if a < hi - lo:
-                arr[a:, k] = x[-1]
-        out[key] = arr
-    return out
+def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
+                       ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Kinematics of all trajectories, trajectory-major (K, n_max, ...), padded by repeating
+    the last epoch, and the steps dt (n_max − 1, K), zero on padding. Each trajectory's
+    kinematics are copied into the pack (one contiguous block per key) as soon as they are
+    computed (two threads) and dropped; :func:`_epoch_chunk` turns epochs of it into the
+    epoch-major arrays of a chunk."""
+    n_max = max(t.n for t in trajs)
+    dt = np.zeros((n_max - 1, len(trajs)))
+    for k, t in enumerate(trajs):
+        dt[: t.n - 1, k] = np.diff(t.time)
+    out: dict[str, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def pack(k: int) -> None:
+        kin = _kinematics(trajs[k], equations)
+        with lock:
+            if not out:
+                for key, x in kin.items():
+                    out[key] = np.empty((len(trajs), n_max) + x.shape[1:])
+        for key, x in kin.items():
+            arr, n = out[key], x.shape[0]
+            arr[k, :n] = x
+            if n < n_max:
+                arr[k, n:] = x[-1]
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(pack, range(len(trajs))))
+    return out, dt
+
+
+def _epoch_chunk(packed: dict[str, np.ndarray], lo: int, hi: int) -> dict[str, np.ndarray]:
+    """Epochs lo … hi − 1 of :func:`_packed_kinematics`, epoch-major (hi − lo, K, ...) and
+    contiguous: one transposing copy per key."""
+    return {key: np.ascontiguousarray(np.swapaxes(val[:, lo:hi], 0, 1))
+            for key, val in packed.items()}
+
+
+try:                                    # NumPy ≥ 2
+    from numpy._core.multiarray import _set_madvise_hugepage
+except ImportError:                     # pragma: no cover - NumPy 1.x
+    try:
+        from numpy.core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        _set_madvise_hugepage = None
+_PAGES_LOCK = threading.Lock()
+_PAGES_STATE: dict[str, object] = {"users": 0, "previous": None}
+
+
+@contextmanager
+def _small_pages() -> Iterator[None]:
+    """NumPy's transparent-huge-page advice off while the maps are built (restored after;
+    reference-counted for concurrent calls). The maps' arrays are written once, right
+    after they are allocated, so their first touch is what costs: measured on the 2-core
+    VM of benchmarks/bench_maps.py, faulting in 462 MiB of ``states`` took 1.2–4.4 s with
+    huge pages and 0.22–0.29 s with 4 KiB pages, and the whole 10 Hz paper/Euler run
+    (40 flights × 1 h) went from 9.4–10.0 s to 3.9–5.3 s with the transitions built
+    serially. Results are unaffected (only the kernel's page size of the buffers)."""
+    if _set_madvise_hugepage is None:
+        yield
+        return
+    with _PAGES_LOCK:
+        if _PAGES_STATE["users"] == 0:
+            _PAGES_STATE["previous"] = _set_madvise_hugepage(False)
+        _PAGES_STATE["users"] += 1
+    try:
+        yield
+    finally:
+        with _PAGES_LOCK:
+            _PAGES_STATE["users"] -= 1
+            if _PAGES_STATE["users"] == 0:
+                _set_madvise_hugepage(bool(_PAGES_STATE["previous"]))
+
+
+#: Threads that build the transitions of the next chunks while the recursion runs over the
+#: current one (0: build them in the calling thread; the results do not depend on it).
+BUILDER_THREADS = 2
 
 
 def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str = "ground",
                       step: str | None = None, equations: str = "complete",
-                      chunk: int = 256, progress: bool = False, outputs: str = "all",
+                      chunk: int = 64, progress: bool = False, outputs: str = "all",
                       omit_terms: Sequence[str] = ()) -> list[Maps]:
     """Per-epoch maps F_i (paper 2.5), velocity and attitude maps for many trajectories.
 
@@ -754,7 +926,22 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     :func:`_discrete_increments`); ``'heun'``, the second-order trapezoidal transition
     M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
     ``outputs='position'`` keeps only Δr (2/7 of the memory), ``'all'`` keeps y entirely.
+    ``chunk``: epochs per block of transitions (results do not depend on it; 64 keeps the
+    builders' temporaries small enough for the allocator to reuse them — at 10 Hz, 40 × 1 h,
+    the increments step had 1.7 M page faults and 3.3 s of system time at 256, 0.25 M and
+    0.6 s at 64). The transitions are built in :data:`BUILDER_THREADS` threads ahead of the
+    recursion, into reused buffers (:func:`_paper_transitions`, :func:`_discrete_increments`),
+    with NumPy's huge-page advice off (:func:`_small_pages`).
     """
+    with _small_pages():
+        return _compute_maps_many(trajs, model, alignment, step, equations, chunk, progress,
+                                  outputs, omit_terms)
+
+
+def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str,
+                       step: str | None, equations: str, chunk: int, progress: bool,
+                       outputs: str, omit_terms: Sequence[str]) -> list[Maps]:
+    """The body of :func:`compute_maps_many` (under :func:`_small_pages`)."""
     equations, step, omit = _validate_options(alignment, step, equations, omit_terms)
     if not trajs:
         raise InputError("no trajectories given")
@@ -762,7 +949,7 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         raise InputError(f"unknown outputs '{outputs}' (use 'all' or 'position')")
     k_traj, m = len(trajs), model.m
     y = np.stack([initial_state(t, model, alignment, equations) for t in trajs])  # (K,7,m)
-    kins, dt = _kinematics_each(trajs, equations)
+    kin, dt = _packed_kinematics(trajs, equations)
     n_max = dt.shape[0] + 1
     rows = 7 if outputs == "all" else 2
     states = np.empty((n_max, k_traj, rows, m))    # outputs (rows kept) per epoch, trajectory
@@ -770,21 +957,35 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     if plain:
         states[0] = y[:, :rows]
     else:
-        np.matmul(_output_transform({key: val[0] for key, val in
-                                     _stack_epochs(kins, 0, 1).items()}, equations, rows),
-                  y, out=states[0])
+        np.matmul(_output_transform({key: val[:, 0] for key, val in kin.items()}, equations,
+                                    rows), y, out=states[0])
     buf = np.empty_like(y)
     bar = None
     if progress:
         from tolsynth.progress import progress as _progress
         bar = _progress(n_max - 1, "maps", unit="epochs")
-    def transitions(start: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ahead = BUILDER_THREADS    # chunks built ahead (0: built in this thread, serially)
+    work = _Workspace()
+    # the chunks' (M, Gd) arrays, reused in turn: chunk j fills slot j mod (ahead + 2) — the
+    # chunk in the recursion, the ``ahead`` ones being built and the previous one (whose
+    # last Gd row holds the state y the next chunk starts from) are always distinct slots
+    slots: list[tuple[np.ndarray, np.ndarray] | None] = [None] * (ahead + 2)
+
+    def transitions(j: int, start: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         stop = min(n_max - 1, start + chunk)
-        part = _stack_epochs(kins, start, stop + 1)
+        part = _epoch_chunk(kin, start, stop + 1)
         out = None if plain else _output_transform({key: val[1:] for key, val in part.items()},
                                                    equations, rows)
+        if slots[j % len(slots)] is None:
+            lead = (min(chunk, n_max - 1), k_traj)
+            slots[j % len(slots)] = (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+        buf_m, buf_g = slots[j % len(slots)]
+        bufs = (buf_m[: stop - start], buf_g[: stop - start])
         if step == "increments":
-            return (*_discrete_increments(part, model, dt[start:stop], omit), out)
+            return (*_discrete_increments(part, model, dt[start:stop], omit, bufs, work), out)
+        if equations != "complete":
+            return (*_paper_transitions(part, model, dt[start:stop], step, equations, bufs,
+                                        work), out)
         a, s = _matrices(part, equations, omit)
         channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
         return (*_discrete(a, s, channel, signal, dt[start:stop], step), out)
@@ -792,20 +993,22 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     # the transitions of the next chunks are built in other threads (NumPy releases the
     # GIL in the array work) while this one runs the recursion over the current chunk
     starts = list(range(0, n_max - 1, chunk))
-    ahead = 2          # chunks built ahead: the increments step costs more than the loop
-    with ThreadPoolExecutor(max_workers=ahead) as pool:
-        pending = [pool.submit(transitions, st) for st in starts[:ahead]]
+    with ThreadPoolExecutor(max_workers=max(ahead, 1)) as pool:
+        pending = [pool.submit(transitions, j, st) for j, st in enumerate(starts[:ahead])]
         for j, start in enumerate(starts):
-            mc, gc, tc = pending.pop(0).result()
-            if j + ahead < len(starts):
-                pending.append(pool.submit(transitions, starts[j + ahead]))
+            mc, gc, tc = pending.pop(0).result() if ahead else transitions(j, start)
+            if ahead and j + ahead < len(starts):
+                pending.append(pool.submit(transitions, j + ahead, starts[j + ahead]))
+            # y_{i+1} = M_i y_i + Gd_i written over Gd_i: two NumPy calls per epoch, and
+            # the chunk's states are y = gc afterwards (outputs taken in one batched call)
             for i in range(mc.shape[0]):
                 np.matmul(mc[i], y, out=buf)
-                np.add(buf, gc[i], out=y)
-                if tc is None:
-                    states[start + i + 1] = y[:, :rows]
-                else:
-                    np.matmul(tc[i], y, out=states[start + i + 1])  # = _to_outputs(y)
+                y = np.add(buf, gc[i], out=gc[i])
+            rows_out = states[start + 1:start + 1 + mc.shape[0]]
+            if tc is None:
+                rows_out[...] = gc[:, :, :rows]
+            else:
+                np.matmul(tc, gc, out=rows_out)                       # = _to_outputs(y)
             if bar is not None:
                 bar.update(mc.shape[0])
     if bar is not None:
