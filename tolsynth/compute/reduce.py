@@ -269,8 +269,12 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
     s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
     linear = bool(rows.linear.any())
-    ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
-              else probe_ratio(rows, p) for p in probes]      # per-flight maxima exact
+    if chunk.bounds is not None:        # per-flight maxima exact, most blocks skipped
+        block_flight = rf[chunk.bounds.start[:-1]]
+        ratios = [pruned_ratio(rows, chunk.bounds, p, group=block_flight) for p in probes]
+    else:
+        ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
+                  else probe_ratio(rows, p) for p in probes]  # per-flight maxima exact
     if all_epochs:
         epochs = np.arange(len(chunk.mapset))
     else:
