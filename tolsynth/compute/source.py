@@ -98,11 +98,14 @@ class Chunk:
         import mmap
 
         ms, r = self.mapset, self.rows
+        seen = set()
         for a in (ms.t, ms.traj, ms.F, ms.V, ms.A, r.G, r.linear, r.epoch, r.block, r.tol,
                   self.row_flight, self.s1):
             mm = getattr(a, "_mmap", None)
-            if isinstance(a, np.memmap) and mm is not None and hasattr(mm, "madvise"):
-                mm.madvise(mmap.MADV_DONTNEED)
+            if isinstance(a, np.memmap) and mm is not None and id(mm) not in seen:
+                seen.add(id(mm))
+                if hasattr(mm, "madvise"):
+                    mm.madvise(mmap.MADV_DONTNEED)
 
     def spill(self, directory: str | Path) -> Chunk:
         """The same chunk with its per-epoch arrays in a file under ``directory``, mapped
@@ -142,7 +145,10 @@ def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, n
                 pad = (-offset) % 64                     # every array 64-byte aligned
                 fh.write(b"\0" * pad)
                 offset += pad
-        out = {key: (np.memmap(name, dtype=dt, mode="r", offset=off, shape=shape)
+        # one mapping of the whole file (one entry in the process's map table, whatever the
+        # number of arrays), every array a read-only view of it
+        base = np.memmap(name, dtype=np.uint8, mode="r") if offset else None
+        out = {key: (base[off:off + int(np.prod(shape)) * dt.itemsize].view(dt).reshape(shape)
                      if int(np.prod(shape)) else np.zeros(shape, dt))
                for key, (off, dt, shape) in layout.items()}
     finally:
