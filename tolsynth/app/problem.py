@@ -1052,6 +1052,9 @@ def _file_duration(path: Path) -> float | None:
     the one registry of :mod:`tolsynth.core.readers`), only the ``time_s`` column."""
     from tolsynth.core.trajectory import read_trajectory_frame
 
+    quick = _csv_duration(path)
+    if quick is not None:
+        return quick
     try:
         import pandas as pd
 
@@ -1065,6 +1068,47 @@ def _file_duration(path: Path) -> float | None:
         return float(col.iloc[-1] - col.iloc[0])
     except Exception:  # the trajectory reader reports bad files precisely later
         return None
+
+
+def _csv_duration(path: Path, tail_bytes: int = 65536) -> float | None:
+    """Duration [s] of a plain (not gzipped) contract CSV from its header, first and last
+    data lines only — what the full read gives (last − first ``time_s``) on any file whose
+    lines are plain comma-separated numbers; None (read it fully) for anything else: another
+    format, gzip, quotes, blank or short lines, a cell that is not a finite number."""
+    from tolsynth.core import readers
+
+    try:
+        if readers.find("trajectory", path).name != "csv" or readers.split_suffix(path)[1]:
+            return None
+        with open(path, "rb") as fh:
+            head = fh.read(tail_bytes)
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(0, size - tail_bytes))
+            tail = fh.read()
+    except (OSError, LookupError):
+        return None
+    if b'"' in head or b'"' in tail:
+        return None
+    try:
+        lines = head.decode("utf-8-sig").splitlines()
+        last = tail.decode("utf-8").rstrip("\r\n").splitlines()
+    except UnicodeDecodeError:
+        return None
+    if len(lines) < 2 or not last:
+        return None
+    cols = [c.strip() for c in lines[0].split(",")]
+    if cols.count("time_s") != 1 or not all(ln.strip() for ln in lines[1:2] + last[-1:]):
+        return None
+    k = cols.index("time_s")
+    try:
+        first_row, last_row = lines[1].split(","), last[-1].split(",")
+        if len(first_row) != len(cols) or len(last_row) != len(cols):
+            return None
+        t0, t1 = float(first_row[k]), float(last_row[k])
+    except ValueError:
+        return None
+    return t1 - t0 if math.isfinite(t0) and math.isfinite(t1) else None
 
 
 def _suggest(name: str, choices: tuple[str, ...]) -> str:
