@@ -273,16 +273,83 @@ def _small_rotation(theta: np.ndarray) -> np.ndarray:
     return np.eye(3) + (1.0 - t2 / 6.0) * k + (0.5 - t2 / 24.0) * (k @ k)
 
 
-def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,
-                    dw: np.ndarray, model: ErrorModel, zb: np.ndarray,
-                    noise: SensorNoise | None = None
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The increments mechanisation (module docstring) for K runs; returns per-epoch
-    (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3)). ``noise``: random sensor
-    errors held over each interval (zero-order hold), added to the accelerometer errors at
-    both ends of the interval and to the measured body increment (∫ = Δt n_k, with the
-    change of the coning term (Δt²/12)(ω'_k × n_k + n_k × ω'_{k+1}))."""
-    n = traj.n
+@dataclass(eq=False)
+class _IncrementInputs:
+    """Inputs of the increments loop for K runs (:func:`_increments_inputs`), stacked per
+    epoch with a run axis: the trajectory's own arrays have a run axis of length 1 (one
+    trajectory, broadcast over its runs) or K (runs of several trajectories of the same
+    number of epochs, :func:`fly_many`); the per-run ones always K.
+
+    ``dt`` (n−1, ·) s; ``h``, ``vu`` (n, ·) aided altitude [m] and vertical velocity [m/s];
+    ``c_true`` (n, ·, 3, 3); ``dvf`` (n−1, ·, 3) true velocity increments; ``cor_t``,
+    ``rate_t`` (n, ·, 2) and ``dpos_t`` (n−1, ·, 2) the smooth terms and position increments
+    along the true trajectory; ``e_body`` (n−1, K, 3, 3) computed body increments; ``df_n``
+    (n, K, 3) accelerometer errors; ``acc_k`` (n−1, K, 3) accelerometer noise or None;
+    ``lat0``, ``lon0`` (K,), ``vh0`` (K, 2), ``c0`` (K, 3, 3) the initial state."""
+
+    dt: np.ndarray
+    h: np.ndarray
+    vu: np.ndarray
+    c_true: np.ndarray
+    dvf: np.ndarray
+    cor_t: np.ndarray
+    rate_t: np.ndarray
+    dpos_t: np.ndarray
+    e_body: np.ndarray
+    df_n: np.ndarray
+    acc_k: np.ndarray | None
+    lat0: np.ndarray
+    lon0: np.ndarray
+    vh0: np.ndarray
+    c0: np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list[_IncrementInputs]) -> _IncrementInputs:
+        """The runs of several trajectories (same number of epochs) in one batch."""
+        if len(parts) == 1:
+            return parts[0]
+        per_run = {"e_body", "df_n", "acc_k", "lat0", "lon0", "vh0", "c0"}
+        counts = [p.c0.shape[0] for p in parts]
+        out = {}
+        for name in _IncrementInputs.__dataclass_fields__:
+            vals = [getattr(p, name) for p in parts]
+            if name == "acc_k" and any(v is None for v in vals):
+                if not all(v is None for v in vals):
+                    raise ValueError("fly_many: noise for some trajectories only")
+                out[name] = None
+                continue
+            axis = 0 if name in ("lat0", "lon0", "vh0", "c0") else 1
+            if name not in per_run:           # trajectory arrays: one copy per run
+                vals = [np.repeat(v, k, axis=1) for v, k in zip(vals, counts, strict=True)]
+            out[name] = np.concatenate(vals, axis=axis)
+        return _IncrementInputs(**out)
+
+
+def _state_terms(lat_: np.ndarray, vh_: np.ndarray, h: np.ndarray, vu: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """u + Ω, horizontal (2u + Ω) × V (g_vec is vertical), (R_N + h, R_M + h) and
+    (dφ/dt, dλ/dt) for K runs (h, vu broadcast against lat_ (K,))."""
+    w_in, u, radii = _nav_rates(lat_, vh_[:, 0], vh_[:, 1], h)
+    v3 = np.empty((lat_.shape[0], 3))
+    v3[:, :2] = vh_
+    v3[:, 2] = np.reshape(vu, (-1,))
+    cor = attitude.cross(w_in + u, v3)[:, :2]
+    return w_in, cor, radii, _pos_rates(lat_, vh_, radii)
+
+
+def _pos_rates(lat_: np.ndarray, vh_: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(dφ/dt, dλ/dt) (K, 2)."""
+    out = np.empty(vh_.shape[:1] + (2,))
+    out[:, 0] = vh_[:, 1] / radii[:, 1]
+    out[:, 1] = vh_[:, 0] / (radii[:, 0] * np.cos(lat_))
+    return out
+
+
+def _increments_inputs(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,
+                       dw: np.ndarray, model: ErrorModel, zb: np.ndarray,
+                       noise: SensorNoise | None = None) -> _IncrementInputs:
+    """Everything the increments loop needs for the K runs of one trajectory, all epochs at
+    once (see :func:`_fly_increments`)."""
     dt_all = np.diff(traj.time)
     dphi, dvf = _true_increments(traj, c_true)
     # Measured body increments (K, n−1, 3): rotation vector of the corrupted rate ω' = ω + ν_z.
@@ -307,39 +374,56 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
     e_body = attitude.rotvec_to_matrix(np.swapaxes(dphi_c, 0, 1))
     df_n = np.swapaxes(df, 0, 1)                                   # (n, K, 3)
     h_all, vu_all = traj.alt, traj.v_enu[:, 2]
-
-    lat, lon, vh, c, out_lat, out_lon, out_vh, out_c = _start(traj, c0)
-
-    def pos_rates(lat_, vh_, radii):
-        """(dφ/dt, dλ/dt) (…, 2)."""
-        out = np.empty(vh_.shape[:1] + (2,))
-        out[:, 0] = vh_[:, 1] / radii[:, 1]
-        out[:, 1] = vh_[:, 0] / (radii[:, 0] * np.cos(lat_))
-        return out
-
-    def state_terms(lat_, vh_, h, vu):
-        """u + Ω, horizontal (2u + Ω) × V (g_vec is vertical), (R_N + h, R_M + h) and
-        (dφ/dt, dλ/dt)."""
-        w_in, u, radii = _nav_rates(lat_, vh_[:, 0], vh_[:, 1], h)
-        v3 = np.empty((lat_.shape[0], 3))
-        v3[:, :2] = vh_
-        v3[:, 2] = np.reshape(vu, (-1,))
-        cor = attitude.cross(w_in + u, v3)[:, :2]
-        return w_in, cor, radii, pos_rates(lat_, vh_, radii)
-
     # the same smooth terms along the TRUE trajectory: the computed ones enter as
     # differences from them, so that the exact true increments carry the motion
-    _, cor_t, _, rate_t = state_terms(traj.lat, traj.v_enu[:, :2], h_all, vu_all)
+    _, cor_t, _, rate_t = _state_terms(traj.lat, traj.v_enu[:, :2], h_all, vu_all)
     dpos_t = np.stack([np.diff(traj.lat), np.diff(traj.lon)], axis=1)
     dpos_t[:, 1] = np.mod(dpos_t[:, 1] + np.pi, 2.0 * np.pi) - np.pi
+    k_runs = c0.shape[0]
+    return _IncrementInputs(
+        dt=dt_all[:, None], h=h_all[:, None], vu=vu_all[:, None], c_true=c_true[:, None],
+        dvf=dvf[:, None], cor_t=cor_t[:, None], rate_t=rate_t[:, None],
+        dpos_t=dpos_t[:, None], e_body=e_body, df_n=df_n, acc_k=acc_k,
+        lat0=np.full(k_runs, traj.lat[0]), lon0=np.full(k_runs, traj.lon[0]),
+        vh0=np.broadcast_to(traj.v_enu[0, :2], (k_runs, 2)).copy(), c0=c0)
 
-    w0, cor0, _, rate0 = state_terms(lat, vh, h_all[0], vu_all[0])
+
+def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np.ndarray,
+                    dw: np.ndarray, model: ErrorModel, zb: np.ndarray,
+                    noise: SensorNoise | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The increments mechanisation (module docstring) for K runs; returns per-epoch
+    (lat (n, K), lon (n, K), V_EN (n, K, 2), C (n, K, 3, 3)). ``noise``: random sensor
+    errors held over each interval (zero-order hold), added to the accelerometer errors at
+    both ends of the interval and to the measured body increment (∫ = Δt n_k, with the
+    change of the coning term (Δt²/12)(ω'_k × n_k + n_k × ω'_{k+1}))."""
+    return _increments_loop(_increments_inputs(traj, c_true, c0, df, dw, model, zb, noise))
+
+
+def _increments_loop(p: _IncrementInputs
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The epoch loop of the increments scheme on :class:`_IncrementInputs` (K runs, of one
+    trajectory or several): per-epoch (lat (n, K), lon (n, K), V_EN (n, K, 2),
+    C (n, K, 3, 3))."""
+    n, k_runs = p.df_n.shape[0], p.c0.shape[0]
+    lat, lon, vh, c = p.lat0, p.lon0, p.vh0, p.c0
+    out_lat = np.empty((n, k_runs))
+    out_lon = np.empty((n, k_runs))
+    out_vh = np.empty((n, k_runs, 2))
+    out_c = np.empty((n, k_runs, 3, 3))
+    out_lat[0], out_lon[0], out_vh[0], out_c[0] = lat, lon, vh, c
+    c_true, dvf, cor_t, rate_t, dpos_t = p.c_true, p.dvf, p.cor_t, p.rate_t, p.dpos_t
+    ct_t = np.swapaxes(c_true, -1, -2)
+    dvf_col = dvf[..., None]                                 # (n−1, ·, 3, 1)
+    df_n, acc_k, e_body = p.df_n, p.acc_k, p.e_body
+
+    w0, cor0, _, rate0 = _state_terms(lat, vh, p.h[0], p.vu[0])
     for i in range(n - 1):
-        dt = dt_all[i]
-        h1, vu1, ct1 = h_all[i + 1], vu_all[i + 1], c_true[i + 1]
+        dt = p.dt[i][:, None]                                # (·, 1)
+        h1, vu1, ct1 = p.h[i + 1], p.vu[i + 1], ct_t[i + 1]
         pos0 = np.empty((lat.shape[0], 2))
         pos0[:, 0], pos0[:, 1] = lat, lon
-        r0 = c @ c_true[i].T                                 # R_err(t_k) = C_c C_trueᵀ
+        r0 = c @ ct_t[i]                                     # R_err(t_k) = C_c C_trueᵀ
         df0_i = df_n[i] if acc_k is None else df_n[i] + acc_k[i]
         df1_i = df_n[i + 1] if acc_k is None else df_n[i + 1] + acc_k[i]
         cdf0 = np.einsum("kij,kj->ki", c, df0_i)
@@ -347,23 +431,23 @@ def _fly_increments(traj: Trajectory, c_true: np.ndarray, c0: np.ndarray, df: np
         dcor0 = cor0 - cor_t[i]
         drate0 = rate0 - rate_t[i]
         # predictor: the computed − true smooth terms held constant over the interval
-        vh1 = (vh + (r0 @ dvf[i])[:, :2] + dt * cdf0[:, :2]
+        vh1 = (vh + (r0 @ dvf_col[i])[:, :2, 0] + dt * cdf0[:, :2]
                - 0.5 * dt * (cor_t[i] + cor_t[i + 1]) - dt * dcor0)
         pos1 = pos0 + dpos_t[i] + dt * drate0
         # corrector(s): trapezoid / midpoint, implicit in the state at t_{k+1}
         for _ in range(_CORRECTOR_PASSES):
-            w1, cor1, radii1, _ = state_terms(pos1[:, 0], vh1, h1, vu1)
-            c1 = _small_rotation(-_frame_increment(w0, w1, dt)) @ cb
-            r_mid = 0.5 * (r0 + c1 @ ct1.T)
+            w1, cor1, radii1, _ = _state_terms(pos1[:, 0], vh1, h1, vu1)
+            c1 = _small_rotation(-_frame_increment(w0, w1, p.dt[i])) @ cb
+            r_mid = 0.5 * (r0 + c1 @ ct1)
             r_mid = 1.5 * r_mid - 0.5 * (r_mid @ np.swapaxes(r_mid, -1, -2) @ r_mid)
             cdf1 = np.einsum("kij,kj->ki", c1, df1_i)
-            vh1 = (vh + (r_mid @ dvf[i])[:, :2]
+            vh1 = (vh + (r_mid @ dvf_col[i])[:, :2, 0]
                    + 0.5 * dt * (cdf0[:, :2] + cdf1[:, :2] - cor0 - cor1))
-            rate1 = pos_rates(pos1[:, 0], vh1, radii1)
+            rate1 = _pos_rates(pos1[:, 0], vh1, radii1)
             pos1 = pos0 + dpos_t[i] + 0.5 * dt * (drate0 + rate1 - rate_t[i + 1])
         lat, lon, vh = pos1[:, 0], pos1[:, 1], vh1
         c = 1.5 * c1 - 0.5 * (c1 @ np.swapaxes(c1, -1, -2) @ c1)
-        w0, cor0, _, rate0 = state_terms(lat, vh, h1, vu1)
+        w0, cor0, _, rate0 = _state_terms(lat, vh, h1, vu1)
         out_lat[i + 1], out_lon[i + 1], out_vh[i + 1], out_c[i + 1] = lat, lon, vh, c
     return out_lat, out_lon, out_vh, out_c
 
@@ -458,8 +542,61 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
         raise InputError(f"substeps must be a positive integer, got {substeps}")
     substeps = int(substeps)
     zb = _as_batch(model, z)
+    c_true, c0, df, dw, f_m, w_m = _setup(traj, model, zb, alignment, noise, interp)
+    if interp == "increments":
+        out_lat, out_lon, out_vh, out_c = _fly_increments(traj, c_true, c0, df, dw, model, zb,
+                                                          noise)
+    else:
+        out_lat, out_lon, out_vh, out_c = _fly_rk4(traj, c0, f_m, w_m, substeps, interp)
+    return _finish(traj, model, zb, out_lat, out_lon, out_vh, out_c, c_true,
+                   {"alignment": alignment, "substeps": substeps, "interp": interp})
+
+
+def fly_many(trajs: list[Trajectory], model: ErrorModel, zs: list[np.ndarray],
+             alignment: str = "ground") -> list[FlightResult]:
+    """:func:`fly` (increments scheme, no noise) of several trajectories, each with its own
+    batch of constant instrument errors z, in ONE epoch loop per number of epochs.
+
+    ``zs[t]`` SI, shape (m,) or (K_t, m), the runs of ``trajs[t]``. The trajectories of the
+    same number of epochs n are integrated together (their K_1 + K_2 + … runs stacked: the
+    Python loop over epochs, which dominates the cost of a few runs, is paid once instead of
+    once per trajectory); every run sees only its own trajectory's increments, so each
+    result equals ``fly(trajs[t], model, zs[t], alignment)`` exactly (same operations per
+    run; tests/test_ins.py). Returns one :class:`FlightResult` per trajectory, in order.
+    """
+    if alignment not in ALIGNMENTS:
+        raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
+    if len(zs) != len(trajs):
+        raise ValueError(f"fly_many: {len(trajs)} trajectories but {len(zs)} error batches")
+    zbs = [_as_batch(model, z) for z in zs]
+    setups = [_setup(t, model, zb, alignment, None, "increments")
+              for t, zb in zip(trajs, zbs, strict=True)]
+    by_n: dict[int, list[int]] = {}
+    for k, t in enumerate(trajs):
+        by_n.setdefault(t.n, []).append(k)
+    results: list[FlightResult | None] = [None] * len(trajs)
+    opts = {"alignment": alignment, "substeps": 1, "interp": "increments"}
+    for idx in by_n.values():
+        parts = []
+        for k in idx:
+            c_true, c0, df, dw, _, _ = setups[k]
+            parts.append(_increments_inputs(trajs[k], c_true, c0, df, dw, model, zbs[k]))
+        out = _increments_loop(_IncrementInputs.concatenate(parts))
+        start = 0
+        for k in idx:
+            sl = slice(start, start + zbs[k].shape[0])
+            start = sl.stop
+            results[k] = _finish(trajs[k], model, zbs[k], out[0][:, sl], out[1][:, sl],
+                                 out[2][:, sl], out[3][:, sl], setups[k][0], dict(opts))
+    return [r for r in results if r is not None]
+
+
+def _setup(traj: Trajectory, model: ErrorModel, zb: np.ndarray, alignment: str,
+           noise: SensorNoise | None, interp: str) -> tuple[np.ndarray, ...]:
+    """Sensor errors along the trajectory on the true f, ω (K, n, 3) each, the measured
+    f', ω', the true attitude and the initial computed attitude (alignment, initial-attitude
+    parameters): (c_true, c0, df, dw, f_m, w_m)."""
     k_runs, n = zb.shape[0], traj.n
-    # Sensor errors along the trajectory on the true f, ω: (K, n, 3) each.
     df, dw = model.sensor_errors(zb, traj.f_body, traj.omega_body)
     f_m = traj.f_body[None] + df
     w_m = traj.omega_body[None] + dw
@@ -477,20 +614,20 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
     init = model.initial_attitude_columns() @ zb.T          # (3, K) rotation in ENU (= model at 0)
     if np.any(init):
         c0 = np.einsum("kij,kjl->kil", attitude.rotvec_to_matrix(-init.T), c0)
+    return c_true, c0, df, dw, f_m, w_m
 
-    if interp == "increments":
-        out_lat, out_lon, out_vh, out_c = _fly_increments(traj, c_true, c0, df, dw, model, zb,
-                                                          noise)
-    else:
-        out_lat, out_lon, out_vh, out_c = _fly_rk4(traj, c0, f_m, w_m, substeps, interp)
 
+def _finish(traj: Trajectory, model: ErrorModel, zb: np.ndarray, out_lat: np.ndarray,
+            out_lon: np.ndarray, out_vh: np.ndarray, out_c: np.ndarray, c_true: np.ndarray,
+            options: dict) -> FlightResult:
+    """The per-epoch states (n, K, …) of the loop as a :class:`FlightResult`."""
+    k_runs, n = zb.shape[0], traj.n
     lat_k = out_lat.T.copy()
     lon_k = out_lon.T.copy()
     v_enu = np.concatenate([np.swapaxes(out_vh, 0, 1),
                             np.broadcast_to(traj.v_enu[None, :, 2:3], (k_runs, n, 1))], axis=-1)
     c_k = np.swapaxes(out_c, 0, 1).copy()
-    return _result(traj, model, zb, lat_k, lon_k, v_enu, c_k, c_true,
-                   {"alignment": alignment, "substeps": substeps, "interp": interp})
+    return _result(traj, model, zb, lat_k, lon_k, v_enu, c_k, c_true, options)
 
 
 def _check_noise(noise: SensorNoise, k_runs: int, n: int, interp: str) -> None:

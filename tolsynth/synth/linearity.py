@@ -106,6 +106,13 @@ def nonlinear_ratios(traj: Trajectory, model: ErrorModel, kappas: np.ndarray, re
     kappas = np.atleast_2d(np.asarray(kappas, float))
     z = kappas / model.scale
     res = ins.fly(cut, model, np.vstack([z, np.zeros(model.m)]), alignment=alignment)
+    return _flown_ratios(res, cut, req, horizon_s)
+
+
+def _flown_ratios(res: Any, cut: Trajectory, req: Reqs, horizon_s: float | None
+                  ) -> dict[str, np.ndarray]:
+    """:func:`nonlinear_ratios` of a flown batch ``res`` (:class:`tolsynth.sim.ins.
+    FlightResult` of P points and the error-free run last) on the trajectory ``cut``."""
     errs = np.concatenate([res.pos_err, res.vel_err, res.att_err], axis=-1)   # (P+1, n, 7)
     errs = errs[:-1] - errs[-1:]
     unit = ErrorModel(["Gamma_11"])              # dimensionless scale 1: F = the error itself
@@ -145,9 +152,18 @@ def fly_points_curves(points: list[ExtremePoint], trajs: list[Trajectory], model
     ins_err = np.full(len(points), np.nan)
     curves: list[np.ndarray] = [np.zeros(0)] * len(points)
     drift = [float("nan")] * len(points)
-    for k, idx in by_traj.items():
-        out = nonlinear_ratios(trajs[k], model, np.stack([points[i].kappa for i in idx]),
-                               req, alignment, horizon_s)
+    # every trajectory's batch (its points and the error-free run) in one INS epoch loop
+    # (:func:`tolsynth.sim.ins.fly_many`: each result equals its own flight exactly)
+    from tolsynth.sim import ins
+
+    keys = list(by_traj)
+    cuts = [trajs[k].until(horizon_s) if horizon_s is not None else trajs[k] for k in keys]
+    zs = [np.vstack([np.stack([points[i].kappa for i in by_traj[k]]) / model.scale,
+                     np.zeros(model.m)]) for k in keys]
+    flown = ins.fly_many(cuts, model, zs, alignment=alignment) if keys else []
+    for k, cut, res in zip(keys, cuts, flown, strict=True):
+        idx = by_traj[k]
+        out = _flown_ratios(res, cut, req, horizon_s)
         ins_ratio[idx], ins_err[idx] = out["ins_ratio"], out["ins_max_error_m"]
         for j, i in enumerate(idx):
             curves[i], drift[i] = out["circular_error_m"][j], out["zero_run_max_m"]
