@@ -42,17 +42,26 @@ def test_curves_equal_a_separate_flight() -> None:
 
 
 def test_solve_flies_each_trajectory_once(tmp_path, monkeypatch) -> None:
-    """One INS batch per trajectory of the extreme points; the worst combinations (ball
-    tangent point, spec vertex) are not flown again, and their curves' maxima equal the
-    extreme-point records of the same points."""
+    """One INS batch per trajectory of the extreme points, all of them in one epoch loop
+    (:func:`ins.fly_many`); the worst combinations (ball tangent point, spec vertex) are not
+    flown again, and their curves' maxima equal the extreme-point records of the same
+    points."""
     calls: list[int] = []
-    real = ins.fly
+    loops: list[int] = []
+    real, real_many = ins.fly, ins.fly_many
 
     def counting(traj, model, z, *a, **kw):
         calls.append(np.atleast_2d(z).shape[0])
+        loops.append(1)
         return real(traj, model, z, *a, **kw)
 
+    def counting_many(trajs, model, zs, *a, **kw):
+        calls.extend(np.atleast_2d(z).shape[0] for z in zs)
+        loops.append(len({t.n for t in trajs}))
+        return real_many(trajs, model, zs, *a, **kw)
+
     monkeypatch.setattr(ins, "fly", counting)
+    monkeypatch.setattr(ins, "fly_many", counting_many)
     prob = Problem.from_dict({
         "title": "reuse",
         "trajectories": {"synthetic": {"count": 3, "seed": 5, "duration_s": 900.0}},
@@ -67,6 +76,7 @@ def test_solve_flies_each_trajectory_once(tmp_path, monkeypatch) -> None:
     ext = s["verify"]["extreme_points"]
     trajs = {p["trajectory"] for chk in ext.values() for p in chk["points"]}
     assert len(calls) == len(trajs)                    # one flight per trajectory, no more
+    assert sum(loops) == 1                             # same length: one epoch loop for all
     ball_plus = ext["ball"]["points"][0]
     wc_plus = ext["worst_case"]["points"][0]
     assert s["verify"]["ball tangent point"]["ins_max_m"] == ball_plus["ins_max_error_m"]

@@ -74,8 +74,7 @@ def extreme_points(result: Any, mapset: MapSet, req: Reqs) -> list[ExtremePoint]
     elif kind == "worst_case":
         pts = [("worst combination", result.combination_kappa)]
     elif kind == "box":
-        vals, verts = rows.box_ratio(result.halfwidth_kappa)
-        pts = [("binding vertex", verts[int(np.argmax(vals))])]
+        pts = [("binding vertex", rows.box_argmax(result.halfwidth_kappa)[2])]
     elif kind == "ellipsoid":
         for j, (a, u) in enumerate(zip(result.semi_axes, result.axes.T, strict=True)):
             pts.append((f"semi-axis {j + 1}", a * u))

@@ -95,6 +95,38 @@ class Rows:
         """||G_k κ|| per row (K,) for one point κ (m,)."""
         return np.linalg.norm(self.G @ np.asarray(kappa, float), axis=1)
 
+    def sigma_max(self) -> np.ndarray:
+        """σ₁ (K,) of every G_k alone (closed form, the same numbers as :meth:`sigma`
+        without the singular vectors): √λ₁ of the 2×2 Gram matrix P = G Gᵀ."""
+        P = np.einsum("kim,kjm->kij", self.G, self.G)
+        return np.sqrt(np.maximum(largest_eigenvalue_2x2(P), 0.0))
+
+    def box_argmax(self, h: np.ndarray) -> tuple[int, float, np.ndarray]:
+        """The row of the largest exact box ratio max_{|κ|≤h} ||G_k κ||, its value and its
+        maximising vertex: the same answer as ``argmax`` of :meth:`box_ratio` over every
+        row, with the zonotope evaluated only on the rows an exact bound cannot rule out.
+
+        With a_r = Σ_j |G_krj| h_j (the largest |row r · κ| over the box, attained at a
+        vertex): max(a_1, a_2) ≤ max_{|κ|≤h} ||G_k κ|| ≤ √(a_1² + a_2²); a row whose upper
+        bound is below the largest lower bound (less a 1e-12 relative margin for round-off)
+        cannot be the maximum. The zonotope of a 2-D row is evaluated row by row
+        (row-independent arithmetic), in order, so the first maximising row is the one
+        ``argmax`` finds. 1-row blocks (``linear``) take their value from a matrix-vector
+        product whose last bit can depend on how many rows it sees: with any of them, every
+        row is evaluated as :meth:`box_ratio` does.
+        """
+        h = np.asarray(h, float)
+        if self.linear.any():
+            vals, verts = self.box_ratio(h)
+            k = int(np.argmax(vals))
+            return k, float(vals[k]), verts[k]
+        a = np.abs(self.G) @ h                                      # (K, 2)
+        lo, up = a.max(axis=1), np.sqrt(np.einsum("kr,kr->k", a, a))
+        cand = np.flatnonzero(up >= lo.max() * (1.0 - 1e-12))
+        vals, verts = self.take(cand).box_ratio(h)
+        k = int(np.argmax(vals))
+        return int(cand[k]), float(vals[k]), verts[k]
+
     def sigma(self) -> tuple[np.ndarray, np.ndarray]:
         """σ₁ (K,) and the first right singular vector v₁ (K, m) of every G_k (closed form).
 
