@@ -655,11 +655,46 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet,
                      [p.display_unit for p in model.params], fac, rows,
                      np.asarray(ms_all.traj)[rows.epoch], np.asarray(ms_all.t)[rows.epoch],
                      tuple(ms_all.names), [engineering_label(p) for p in model.params])
+    return _draw_all(pi, curves)
+
+
+#: The figures a forked child draws while this process draws the others (about half the
+#: drawing time each; :mod:`tolsynth.app.forkjobs`).
+_CHILD_DRAWS = ("_plot_projection", "_plot_sources")
+
+
+def _draw_all(pi: _PlotInputs, curves: list[dict]) -> tuple[dict[str, str], dict[str, str]]:
+    """Every figure of :func:`_make_plots`, in a fixed order; the independent figures are
+    drawn by two processes at once where that is safe (:func:`tolsynth.app.forkjobs.
+    split_run`), the same files, names and captions either way."""
+    from tolsynth.app.forkjobs import split_run
+    from tolsynth.viz import plots  # noqa: F401 - matplotlib imported once, before a fork
+
+    order = (_plot_error_vs_time, _plot_cylinders, _plot_projection, _plot_radii,
+             _plot_sources, _plot_tolerances)
+
+    def run(names: list[str]) -> dict[str, list[dict[str, str]]]:
+        done = {}
+        for draw in order:
+            if draw.__name__ in names:
+                before = set(pi.captions)
+                figs = draw(pi, curves) if draw is _plot_error_vs_time else draw(pi)
+                done[draw.__name__] = [figs, {k: v for k, v in pi.captions.items()
+                                              if k not in before}]
+        return done
+
+    child = [d.__name__ for d in order if d.__name__ in _CHILD_DRAWS]
+    mine = [d.__name__ for d in order if d.__name__ not in _CHILD_DRAWS]
+    theirs, ours = split_run(lambda: run(child), lambda: run(mine))
+    done = {**ours, **theirs}
     figs: dict[str, str] = {}
-    for draw in (_plot_error_vs_time, _plot_cylinders, _plot_projection, _plot_radii,
-                 _plot_sources, _plot_tolerances):
-        figs.update(draw(pi, curves) if draw is _plot_error_vs_time else draw(pi))
-    return figs, {k: v for k, v in pi.captions.items() if k in figs}
+    captions: dict[str, str] = {}
+    for draw in order:
+        f, c = done[draw.__name__]
+        figs.update(f)
+        captions.update(c)
+    pi.captions.update(captions)
+    return figs, {k: v for k, v in captions.items() if k in figs}
 
 
 def _radius_text(tol) -> str:
