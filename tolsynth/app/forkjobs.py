@@ -56,6 +56,17 @@ def split_run(child: Callable[[], Any], parent: Callable[[], R]) -> tuple[Any, R
     if not fork_safe():
         p = parent()
         return child(), p
+    from threadpoolctl import threadpool_limits
+
+    # two processes on the cores: one BLAS thread each (idle OpenBLAS threads spin-wait
+    # after every call and would take the other process's core: measured 3× the CPU time
+    # of the figures' small matrix products); the limit is inherited by the child
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _split_run(child, parent)
+
+
+def _split_run(child: Callable[[], Any], parent: Callable[[], R]) -> tuple[Any, R]:
+    """:func:`split_run` once the fork is known to be safe."""
     rfd, wfd = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
