@@ -91,14 +91,22 @@ def _split_run(child: Callable[[], Any], parent: Callable[[], R]) -> tuple[Any, 
         _kill(pid)
         os.close(rfd)
         raise
-    got = _collect(pid, rfd, max(MIN_WAIT_S, 20.0 * (time.perf_counter() - t0)))
+    reaped: list[bool] = []
+    try:
+        got = _collect(pid, rfd, max(MIN_WAIT_S, 20.0 * (time.perf_counter() - t0)), reaped)
+    except BaseException:                                # e.g. Ctrl-C while waiting
+        if not reaped:
+            _kill(pid)
+        raise
     if got is None:
         return child(), p
     return got["value"], p
 
 
-def _collect(pid: int, rfd: int, timeout_s: float) -> dict | None:
-    """The child's answer ({"value": …}) or None (failed, killed, too slow)."""
+def _collect(pid: int, rfd: int, timeout_s: float, reaped: list[bool]) -> dict | None:
+    """The child's answer ({"value": …}) or None (failed, killed, too slow); the child is
+    reaped either way (``reaped`` gets an entry once it is, so that its pid, free again, is
+    never signalled)."""
     chunks: list[bytes] = []
     deadline = time.monotonic() + timeout_s
     ok = False
@@ -116,8 +124,10 @@ def _collect(pid: int, rfd: int, timeout_s: float) -> dict | None:
         os.close(rfd)
     if not ok:
         _kill(pid)
+        reaped.append(True)
         return None
     _, status = os.waitpid(pid, 0)
+    reaped.append(True)
     if not os.WIFEXITED(status) or os.WEXITSTATUS(status) != 0:
         return None
     try:
