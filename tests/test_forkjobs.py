@@ -139,3 +139,11 @@ def test_solve_figures_identical_with_and_without_fork(tmp_path):
     assert len(a["figures"]) >= 4
     for name in a["figures"].values():
         assert (tmp_path / "fork" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes()
+    # the tables, written by this process while the child draws: the same files and records
+    csvs = sorted(p.name for p in (tmp_path / "fork").glob("*.csv"))
+    assert csvs == sorted(p.name for p in (tmp_path / "serial").glob("*.csv"))
+    assert "tolerances.csv" in csvs
+    for name in csvs:
+        assert (tmp_path / "fork" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes()
+    assert a["ranking"] == b["ranking"] and a["verdicts"] == b["verdicts"]
+    assert list(a["timings"]) == list(b["timings"]) and a["timings"]["tables"] > 0

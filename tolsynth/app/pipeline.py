@@ -507,17 +507,25 @@ def _write(ctx: _Context, data: _Data, results: dict[str, Any], curves: list[dic
     out, clock = ctx.out, ctx.clock
     summary["certificates"] = {n: r.certificate.to_dict() for n, r in results.items()
                                if getattr(r, "certificate", None) is not None}
-    with clock.step("tables"):
-        if results:
-            _write_answers(ctx, data, results, summary)
+    def tables() -> None:
+        with clock.step("tables"):
+            if results:
+                _write_answers(ctx, data, results, summary)
+
     figures: dict[str, str] = {}
     captions: dict[str, str] = {}
     if ctx.plots:
-        with clock.step("plots"):
-            figures, captions = _make_plots(ctx.problem, ctx.model, data.maps, data.mapset,
-                                            data.reqs, results, curves, out,
-                                            mapset_all=data.mapset_all,
-                                            reqs_all=data.reqs_all)
+        # the tables are written here while a forked child draws its figures (_draw_all);
+        # "plots" counts the figures' time without the tables'
+        t0, before = time.perf_counter(), clock.timings.get("tables", 0.0)
+        figures, captions = _make_plots(ctx.problem, ctx.model, data.maps, data.mapset,
+                                        data.reqs, results, curves, out,
+                                        mapset_all=data.mapset_all,
+                                        reqs_all=data.reqs_all, alongside=tables)
+        spent = time.perf_counter() - t0 - (clock.timings.get("tables", 0.0) - before)
+        clock.timings["plots"] = round(clock.timings.get("plots", 0.0) + spent, 4)
+    else:
+        tables()
     with clock.step("noise_tables"):
         figures.update(noisestage.write(data.noise, out, ctx.plots))
     summary["figures"] = figures
@@ -637,12 +645,14 @@ class _PlotInputs:
 
 def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet, reqs: Reqs,
                 results: dict, curves: list[dict], out: Path, *,
-                mapset_all: MapSet | None = None, reqs_all: Reqs | None = None
-                ) -> tuple[dict[str, str], dict[str, str]]:
+                mapset_all: MapSet | None = None, reqs_all: Reqs | None = None,
+                alongside: Any = None) -> tuple[dict[str, str], dict[str, str]]:
     """The PNG figures of a solve: ({figure name: file name}, {figure name: caption}).
 
     The per-flight errors and the section use the rows of every epoch (``mapset_all``,
-    ``reqs_all``; default the stride grid ``mapset``, ``reqs``), as the certificates do."""
+    ``reqs_all``; default the stride grid ``mapset``, ``reqs``), as the certificates do.
+    ``alongside``: other work of this process (a callable), done first, while the forked
+    child draws its figures (:func:`_draw_all`)."""
     from tolsynth.synth.figdata import engineering_label
     from tolsynth.synth.requirements import build_rows
 
@@ -655,7 +665,7 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet,
                      [p.display_unit for p in model.params], fac, rows,
                      np.asarray(ms_all.traj)[rows.epoch], np.asarray(ms_all.t)[rows.epoch],
                      tuple(ms_all.names), [engineering_label(p) for p in model.params])
-    return _draw_all(pi, curves)
+    return _draw_all(pi, curves, alongside)
 
 
 #: The figures a forked child draws while this process draws the others (about half the
@@ -663,10 +673,12 @@ def _make_plots(problem: Problem, model: ErrorModel, maps: list, mapset: MapSet,
 _CHILD_DRAWS = ("_plot_projection", "_plot_sources")
 
 
-def _draw_all(pi: _PlotInputs, curves: list[dict]) -> tuple[dict[str, str], dict[str, str]]:
+def _draw_all(pi: _PlotInputs, curves: list[dict], alongside: Any = None
+              ) -> tuple[dict[str, str], dict[str, str]]:
     """Every figure of :func:`_make_plots`, in a fixed order; the independent figures are
     drawn by two processes at once where that is safe (:func:`tolsynth.app.forkjobs.
-    split_run`), the same files, names and captions either way."""
+    split_run`), the same files, names and captions either way. ``alongside()`` runs in
+    this process before its own figures (serially: before every figure)."""
     from tolsynth.app.forkjobs import split_run
     from tolsynth.viz import plots  # noqa: F401 - matplotlib imported once, before a fork
 
@@ -685,7 +697,12 @@ def _draw_all(pi: _PlotInputs, curves: list[dict]) -> tuple[dict[str, str], dict
 
     child = [d.__name__ for d in order if d.__name__ in _CHILD_DRAWS]
     mine = [d.__name__ for d in order if d.__name__ not in _CHILD_DRAWS]
-    theirs, ours = split_run(lambda: run(child), lambda: run(mine))
+    def here() -> dict[str, list[dict[str, str]]]:
+        if alongside is not None:
+            alongside()
+        return run(mine)
+
+    theirs, ours = split_run(lambda: run(child), here)
     done = {**ours, **theirs}
     figs: dict[str, str] = {}
     captions: dict[str, str] = {}
