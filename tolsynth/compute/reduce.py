@@ -11,7 +11,9 @@ A *probe* is a quantity whose exact ratio error/tolerance is evaluated on every 
 :func:`scan` (once per solve) gives per-flight summaries and *candidate epochs* — the
 epochs a solver on a small subset needs to reproduce the exact answer: every flight's
 largest σ₁ and largest probe ratios (local maxima in time), the largest single-parameter
-row norms; :func:`check` (once per certification round) the exact max of each probe over
+row norms, and rows that complete their span (:func:`span_rows`: the candidates of a chunk
+constrain every direction of κ its rows constrain, so the union over chunks spans what all
+rows span and a first solve on it is bounded whenever the in-memory one is); :func:`check` (once per certification round) the exact max of each probe over
 the chunk and its most violated rows. Epochs travel as :class:`EpochMaps` (the maps at
 those epochs only: a few kB per flight).
 """
@@ -23,11 +25,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tolsynth.compute.bounds import pruned_ratio
+from tolsynth.compute.bounds import probe_ratio, pruned_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
-__all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check"]
+__all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check",
+           "span_rows", "SPAN_RTOL", "scaled_bound", "rest_bound", "NEAR_MARGIN",
+           "NEAR_MAX"]
 
 #: (kind, value): see the module docstring.
 Probe = tuple[str, "np.ndarray | None"]
@@ -84,8 +88,14 @@ class ScanPart:
 class CheckPart:
     """:func:`check` of one chunk: per probe the max ratio ``max_ratio`` (n_probes,), where
     (``arg_flight``, ``arg_t``), the number of rows above 1 + tol ``n_violated`` (counted
-    exactly when rows above it are asked for, top > 0; else among the rows evaluated); ``epochs``
-    the maps at the argmax epochs and the most violated ones; ``n_rows`` rows checked."""
+    exactly when rows above it are asked for, top > 0; else among the rows evaluated);
+    ``epochs`` the maps at the argmax epochs, the most violated ones and the near ones;
+    ``n_rows`` rows checked. For box and ball probes, ``near`` (flight, t) of the epochs
+    whose ratio exceeds 1/(1 + near margin) (at most ``near_max``, the largest) and
+    ``rest_max`` (n_probes,) an upper bound of the ratio on every other row of the chunk
+    (−inf: none; NaN: not a box or ball probe), ``rest_col`` per probe an upper bound of
+    the single-parameter row norms max_k ||G_k e_j|| (m,) over those rows — what certifies
+    a slightly larger box without another pass (:func:`rest_bound`)."""
 
     max_ratio: np.ndarray
     arg_flight: np.ndarray
@@ -94,26 +104,14 @@ class CheckPart:
     top: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     epochs: EpochMaps | None = None
     n_rows: int = 0
-
-
-def probe_ratio(rows: Rows, probe: Probe) -> np.ndarray:
-    """Exact ratio (K,) of a probe on every row (the formulas of :mod:`tolsynth.synth.checks`)."""
-    kind, val = probe
-    if kind == "sigma":
-        return rows.sigma()[0]
-    if kind == "ball":
-        return rows.sigma()[0] * float(val)
-    if kind == "box":
-        return rows.box_ratio(np.asarray(val, float), with_vertex=False)[0]
-    if kind == "ellipsoid":
-        return rows.ellipsoid_ratio(np.asarray(val, float))
-    if kind == "point":
-        return rows.point_ratio(np.asarray(val, float))
-    raise ValueError(f"unknown probe kind {kind!r}")
+    near: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    rest_max: np.ndarray | None = None
+    rest_col: list[np.ndarray] = field(default_factory=list)
 
 
 def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
-                      group: np.ndarray | None = None) -> np.ndarray:
+                      group: np.ndarray | None = None, with_bound: bool = False
+                      ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Exact box ratio on the rows that can reach max(ratio) (per ``group`` of rows, e.g.
     per flight, if given) or ``floor``; 0 elsewhere.
 
@@ -135,6 +133,10 @@ def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
     out = np.zeros(rows.K)
     if len(need):
         out[need] = rows.take(need).box_ratio(h, with_vertex=False)[0]
+    if with_bound:            # (ratio, an upper bound of the ratio where it was not evaluated)
+        bound = b.copy()
+        bound[need] = 0.0
+        return out, bound
     return out
 
 
@@ -167,6 +169,86 @@ def _flight_max(row_flight: np.ndarray, flights: np.ndarray, score: np.ndarray) 
     return out
 
 
+#: Relative size (in columns scaled to a largest row norm of 1) below which the part of a
+#: row outside the span of the chosen rows counts as spanned (:func:`span_rows`).
+SPAN_RTOL = 1e-9
+
+
+def _extend_basis(Q: np.ndarray, vectors: np.ndarray, rtol: float) -> np.ndarray:
+    """Q (q, m) orthonormal rows, extended by the parts of ``vectors`` outside their span
+    (Gram–Schmidt, twice for round-off) that are larger than ``rtol``."""
+    for v in vectors:
+        v = v - Q.T @ (Q @ v)
+        v = v - Q.T @ (Q @ v)
+        nv = float(np.linalg.norm(v))
+        if nv > rtol and Q.shape[0] < Q.shape[1]:
+            Q = np.vstack([Q, v / nv])
+    return Q
+
+
+def _residuals(R: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """||(I − QᵀQ) R_k||_F per row k of R (K, r, m)."""
+    E = R - (R @ Q.T) @ Q
+    return np.sqrt(np.einsum("krj,krj->k", E, E))
+
+
+def span_rows(G: np.ndarray, have: np.ndarray, rtol: float = SPAN_RTOL,
+              pool_step: int = 16, col: np.ndarray | None = None) -> np.ndarray:
+    """Rows (indices into G (K, r, m)) to add to ``have`` so that the chosen rows span what
+    all K rows span.
+
+    Greedy: columns are scaled by their single-parameter limits c_j = 1/max_k ||G_k e_j||
+    (so no parameter's units decide); the row whose part outside the span of the chosen
+    rows, ||(I − QᵀQ) G_k||_F, is largest joins them (Q: an orthonormal basis of the
+    chosen rows, grown by Gram–Schmidt), first among every ``pool_step``-th row, then among
+    all rows, until every row's part is at most ``rtol``. At most m rows are added; when
+    the K rows themselves leave a direction of κ free, so do the chosen ones (a solver on
+    them then refuses as a solver on all rows would).
+
+    Parameters
+    ----------
+    G : ndarray (K, r, m)
+        Normalised rows ||G_k κ|| ≤ 1.
+    have : ndarray of int
+        Rows already chosen.
+    rtol : float
+        Relative residual counted as spanned.
+    pool_step : int
+        Stride of the first, cheap pass.
+    col : ndarray (K, m), optional
+        ||G_k e_j||² of every row, if already computed.
+
+    Returns
+    -------
+    ndarray of int
+        The added rows, in the order chosen (empty when ``have`` spans already).
+    """
+    K, r, m = G.shape
+    if K == 0:
+        return np.zeros(0, np.int64)
+    col = np.einsum("krj,krj->kj", G, G) if col is None else col
+    cn = np.sqrt(np.max(col, axis=0))
+    cn = np.where(cn > 0, cn, 1.0)
+    have = np.unique(np.asarray(have, np.int64))
+    Q = _extend_basis(np.zeros((0, m)), (G[have] / cn).reshape(-1, m), rtol)
+    added: list[int] = []
+    if Q.shape[0] == m:                     # spans R^m already: nothing can be added
+        return np.asarray(added, np.int64)
+    R = G / cn                                                 # scaled columns
+    for pool in (np.arange(0, K, max(1, int(pool_step))), np.arange(K)):
+        while Q.shape[0] < m:
+            res = _residuals(R[pool], Q)
+            i = int(np.argmax(res))
+            if res[i] <= rtol:
+                break
+            q = Q.shape[0]
+            Q = _extend_basis(Q, R[pool[i]], rtol)
+            if Q.shape[0] == q:                  # nothing left above rtol (round-off)
+                break
+            added.append(int(pool[i]))
+    return np.asarray(added, np.int64)
+
+
 def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs: bool = False,
          stride_counts: np.ndarray | None = None) -> ScanPart:
     """Per-flight summaries and candidate epochs of a chunk (module docstring).
@@ -187,8 +269,12 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
     s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
     linear = bool(rows.linear.any())
-    ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
-              else probe_ratio(rows, p) for p in probes]      # per-flight maxima exact
+    if chunk.bounds is not None:        # per-flight maxima exact, most blocks skipped
+        block_flight = rf[chunk.bounds.start[:-1]]
+        ratios = [pruned_ratio(rows, chunk.bounds, p, group=block_flight) for p in probes]
+    else:
+        ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
+                  else probe_ratio(rows, p) for p in probes]  # per-flight maxima exact
     if all_epochs:
         epochs = np.arange(len(chunk.mapset))
     else:
@@ -196,8 +282,12 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         for score in [s1, *ratios]:
             cand = np.flatnonzero(_peaks(rows, rf, score) & (score > 0))
             picked.append(rows.epoch[_top_per_flight(rf, score, cand, per_flight)])
-        col = np.einsum("krj,krj->kj", rows.G, rows.G)
+        col = np.einsum("krj,krj->kj", rows.G, rows.G)       # ||G_k e_j||² (K, m)
         picked.append(rows.epoch[np.argmax(col, axis=0)])     # single-parameter limits
+        # and rows until the candidates span every direction of κ the chunk's rows span
+        # (else a first solve on them may leave a direction free: an unbounded ellipsoid)
+        rix = np.flatnonzero(np.isin(rows.epoch, np.concatenate(picked)))
+        picked.append(rows.epoch[span_rows(rows.G, rix, col=col)])
         epochs = np.concatenate(picked)
     ms = chunk.mapset
     n_ep = np.bincount(np.asarray(ms.traj), minlength=len(fl))
@@ -209,8 +299,83 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
                     rows.K, chunk.nbytes)
 
 
+#: A box or ball re-solved after a check may grow by up to this factor (relative) and still
+#: be certified from that check's near epochs and rest bound (:func:`scaled_bound`).
+NEAR_MARGIN = 0.02
+#: Near epochs kept per chunk and probe (the largest ratios; the others count in the bound).
+NEAR_MAX = 256
+
+
+def scaled_bound(old: Probe, new: Probe) -> float:
+    """c with ratio_k(new) ≤ c · ratio_k(old) on every row (inf when there is none).
+
+    A box |κ| ≤ h' lies inside the box c·h with c = max_j h'_j / h_j, and the box ratio
+    (the largest vertex norm of the zonotope G_k·box) is monotone in the half-widths and
+    homogeneous of degree 1; a ball's ratio r σ₁ is linear in r.
+    """
+    if old[0] != new[0] or old[0] not in ("box", "ball"):
+        return np.inf
+    if old[0] == "ball":
+        return float(new[1]) / float(old[1]) if float(old[1]) > 0 else np.inf
+    h, h2 = np.abs(np.asarray(old[1], float)), np.abs(np.asarray(new[1], float))
+    if np.any((h == 0) & (h2 > 0)):
+        return np.inf
+    pos = h > 0
+    return float(np.max(h2[pos] / h[pos])) if pos.any() else 0.0
+
+
+def rest_bound(old: Probe, new: Probe, rest_max: float, rest_col: np.ndarray) -> float:
+    """Upper bound of the ratio of ``new`` on rows where the ratio of ``old`` is at most
+    ``rest_max`` and the single-parameter row norms at most ``rest_col`` (m,).
+
+    The smaller of c · rest_max (:func:`scaled_bound`) and, for boxes, the Minkowski bound
+    rest_max + Σ_j max(h'_j − h_j, 0) · rest_col_j (box(h') ⊆ box(h) + box(δ), and the
+    ratio of the box δ on a row is at most Σ_j δ_j ||G_k e_j||). −inf when there is no such
+    row; inf when nothing bounds it.
+    """
+    if rest_max == -np.inf:
+        return -np.inf
+    if np.isnan(rest_max):
+        return np.inf
+    c = scaled_bound(old, new)
+    out = c * rest_max if np.isfinite(c) else np.inf
+    if old[0] == new[0] == "box" and rest_col is not None and len(rest_col):
+        d = np.maximum(np.abs(np.asarray(new[1], float)) - np.abs(np.asarray(old[1], float)),
+                       0.0)
+        out = min(out, rest_max + float(d @ np.asarray(rest_col, float)))
+    return float(out)
+
+
+def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int,
+          col_rows: np.ndarray | None, col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Epochs whose largest ratio exceeds 1/(1 + margin) (at most n_max, the largest), an
+    upper bound of the ratio on every row at the other epochs (``bound`` (K,): an upper
+    bound of each row's ratio where ``r`` is not exact) and their largest single-parameter
+    row norms (m,) (``col_rows`` (K, m) those of every row, or None: ``col`` (m,) an upper
+    bound of them on every row)."""
+    ep = rows.epoch
+    rb = np.maximum(r, bound)
+    worst = np.full(int(ep.max()) + 1 if len(ep) else 0, -np.inf)
+    if len(ep) < 2 or np.all(ep[1:] > ep[:-1]):
+        worst[ep] = rb                                   # one row per epoch (one block)
+    else:
+        np.maximum.at(worst, ep, rb)
+    cand = np.flatnonzero(worst > 1.0 / (1.0 + margin))
+    keep = cand[np.argsort(-worst[cand], kind="stable")][:n_max]
+    if len(keep) == 0:
+        return keep, float(rb.max()) if len(rb) else -np.inf, col
+    rest = np.ones(len(worst), bool)
+    rest[keep] = False
+    rest = rest[ep]
+    if not rest.any():
+        return keep, -np.inf, np.zeros(rows.m)
+    return keep, float(np.max(rb[rest])), (col if col_rows is None
+                                           else np.max(col_rows[rest], axis=0))
+
+
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
-          tol: float = 1e-9) -> CheckPart:
+          tol: float = 1e-9, near: float = NEAR_MARGIN, near_max: int = NEAR_MAX
+          ) -> CheckPart:
     """Exact max ratio of each probe over the chunk, where, and the most violated rows.
 
     Parameters
@@ -223,22 +388,52 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
         case, where "violated" is not a question).
     tol : float
         Relative violation above which a row counts as violated.
+    near, near_max : float, int
+        Box and ball probes checked with top > 0: the epochs with a ratio above
+        1/(1 + near) (at most near_max) and a bound on all other rows (:class:`CheckPart`).
     """
     rows, rf = chunk.rows, chunk.row_flight
     n = len(probes)
     tops = [int(top)] * n if np.isscalar(top) else [int(x) for x in top]
     out = CheckPart(np.zeros(n), np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
-                    n_rows=rows.K)
+                    n_rows=rows.K, rest_max=np.full(n, np.nan))
     epochs = []
     t = np.asarray(chunk.mapset.t)
+    col_rows = col = None
     for i, p in enumerate(probes):
         top = tops[i]
+        want_near = bool(top) and p[0] in ("box", "ball") and rows.K > 0
+        floor = 1.0 / (1.0 + near) if want_near else 1.0 + tol if top else np.inf
+        bound = np.zeros(rows.K)
         if chunk.bounds is not None:        # exact where it matters, most blocks skipped
-            r = pruned_ratio(rows, chunk.bounds, p, 1.0 + tol if top else np.inf)
+            r = pruned_ratio(rows, chunk.bounds, p, floor)
+            if want_near:                   # rows not evaluated: their block's bound
+                bb = chunk.bounds
+                bound = np.where(r == 0.0, np.repeat(bb.bound(p), np.diff(bb.start))
+                                 * (1.0 + 4.0 * rows.m * np.finfo(float).eps), 0.0)
         elif p[0] == "box" and not rows.linear.any():
-            r = _box_ratio_pruned(rows, p[1], 1.0 + tol if top else np.inf)
+            if want_near:          # pruned rows: ratio ≤ b_k (the pruning bound)
+                r, bound = _box_ratio_pruned(rows, p[1], floor, with_bound=True)
+            else:
+                r = _box_ratio_pruned(rows, p[1], floor)
         else:
             r = probe_ratio(rows, p)
+        if want_near:
+            if col is None and chunk.bounds is not None:    # block majorants: no row read
+                g = chunk.bounds.gabs
+                col = np.sqrt(np.max(np.einsum("brj,brj->bj", g, g), axis=0))
+            elif col is None:
+                col_rows = np.sqrt(np.einsum("krj,krj->kj", rows.G, rows.G))
+                col = col_rows.max(axis=0)
+            ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col_rows, col)
+            out.rest_col.append(c)
+            rf_ep = np.zeros(len(t), np.int64)
+            rf_ep[rows.epoch] = rf
+            out.near.append((rf_ep[ne], t[ne]))
+            epochs.append(ne)
+        else:
+            out.near.append((np.zeros(0, np.int64), np.zeros(0)))
+            out.rest_col.append(np.zeros(0))
         k = int(np.argmax(r))
         out.max_ratio[i], out.arg_flight[i] = r[k], rf[k]
         out.arg_t[i] = t[rows.epoch[k]]
