@@ -198,6 +198,8 @@ def main() -> None:
     ap.add_argument("--counts", type=int, nargs="+", default=[200, 1000])
     ap.add_argument("--persist-both", type=int, default=200,
                     help="flight count also solved with persist = false (0: none)")
+    ap.add_argument("--persist", choices=("memory", "disk"), default="memory",
+                    help="where the runs of --counts keep their chunks between rounds")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk", type=int, default=8)
     ap.add_argument("--work", type=Path, default=Path("/tmp/tolsynth_fleet"))
@@ -213,11 +215,12 @@ def main() -> None:
     try:
         pids = {"scheduler": procs[0].pid} | {f"worker_{i}": p.pid
                                               for i, p in enumerate(procs[1:])}
-        runs = [(n, True) for n in args.counts]
+        runs = [(n, True if args.persist == "memory" else "disk") for n in args.counts]
         if args.persist_both:
             runs.insert(1 if len(runs) > 1 else 0, (args.persist_both, False))
         for n, persist in runs:
-            prob = args.work / f"fleet_{n}_{'persist' if persist else 'recompute'}.toml"
+            mode = {True: "persist", False: "recompute"}.get(persist, persist)
+            prob = args.work / f"fleet_{n}_{mode}.toml"
             prob.parent.mkdir(parents=True, exist_ok=True)
             write_problem(prob, files[:n], {"engine": "dask", "scheduler": addr,
                                             "persist": persist, "chunk_flights": args.chunk})
