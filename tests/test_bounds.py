@@ -132,3 +132,12 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     _same(check(chunk, probes, 20), check(spilled, probes, 20))
     spilled.release()                                          # pages dropped, data kept
     _same(check(chunk, probes, 20), check(spilled, probes, 20))
+    # sent to another process (Dask moves data between workers): spilled again there
+    import pickle
+
+    moved = pickle.loads(pickle.dumps(spilled))
+    assert moved.spilled and moved.rows.G._mmap is not spilled.rows.G._mmap
+    _same(check(chunk, probes, 20), check(moved, probes, 20))
+    plain = pickle.loads(pickle.dumps(chunk))                  # in memory: stays in memory
+    assert not plain.spilled
+    _same(check(chunk, probes, 20), check(plain, probes, 20))

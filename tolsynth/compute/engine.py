@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, check, scan
-from tolsynth.compute.source import Chunk, FlightSource, chunk_indices
+from tolsynth.compute.source import Chunk, FlightSource, chunk_indices, spill_dir
 from tolsynth.core.maps import Maps
 from tolsynth.errors import EngineError
 
@@ -70,21 +70,9 @@ def _identity(x: Any) -> Any:
     return x
 
 
-def _spill_dir() -> str:
-    """Where this process spills chunks: a Dask worker's local directory, else the temp dir."""
-    import tempfile
-
-    try:
-        from distributed import get_worker
-
-        return get_worker().local_directory
-    except (ImportError, ValueError):
-        return tempfile.gettempdir()
-
-
 def _make_chunk(source: FlightSource, flights: np.ndarray, spill: bool = False) -> Chunk:
     chunk = source.chunk(flights)
-    return chunk.spill(_spill_dir()) if spill else chunk
+    return chunk.spill(spill_dir()) if spill else chunk
 
 
 def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per_flight: int,

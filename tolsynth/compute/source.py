@@ -25,7 +25,7 @@ from tolsynth.synth.requirements import Requirement, Rows, build_rows
 if TYPE_CHECKING:
     from tolsynth.compute.bounds import BlockBounds
 
-__all__ = ["FlightSource", "Chunk", "flight_names", "chunk_indices"]
+__all__ = ["FlightSource", "Chunk", "flight_names", "chunk_indices", "spill_dir"]
 
 
 def flight_names(files: Sequence[str | Path]) -> tuple[str, ...]:
@@ -92,6 +92,17 @@ class Chunk:
                    and not isinstance(a, np.memmap))
         return int(held + (self.bounds.nbytes if self.bounds is not None else 0))
 
+    @property
+    def spilled(self) -> bool:
+        """Whether the per-epoch arrays live in a mapped file (:meth:`spill`)."""
+        return isinstance(self.rows.G, np.memmap)
+
+    def __reduce__(self) -> tuple:
+        # a spilled chunk sent to another process (Dask moves data between workers) is
+        # spilled again there, to that process's local disk, instead of held in its memory
+        fields = (self.flights, self.mapset, self.rows, self.row_flight, self.s1, self.bounds)
+        return (_respilled if self.spilled else Chunk), fields
+
     def release(self) -> None:
         """Drop the pages of the mapped arrays from this process (they stay in the page cache
         and are read again when touched); nothing for a chunk in memory."""
@@ -125,6 +136,23 @@ class Chunk:
         r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"], r.labels,
                   r.units, r.kinds)
         return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds)
+
+
+def spill_dir() -> str:
+    """Where this process spills chunks: a Dask worker's local directory, else the temp dir."""
+    import tempfile
+
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError):
+        return tempfile.gettempdir()
+
+
+def _respilled(*fields: object) -> Chunk:
+    """A chunk received from another process, spilled to this one's local disk."""
+    return Chunk(*fields).spill(spill_dir())  # type: ignore[arg-type]
 
 
 def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, np.ndarray]:
