@@ -803,28 +803,7 @@ def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
     Each trajectory's kinematics are written into the stack as soon as they are computed
     (two threads) and then dropped, so the stack is never held twice; a chunk of epochs of
     it is a contiguous view (no copy per chunk of the recursion)."""
-    n_max = max(t.n for t in trajs)
-    dt = np.zeros((n_max - 1, len(trajs)))
-    for k, t in enumerate(trajs):
-        dt[: t.n - 1, k] = np.diff(t.time)
-    out: dict[str, np.ndarray] = {}
-    lock = threading.Lock()
-
-    def pack(k: int) -> None:
-        kin = _kinematics(trajs[k], equations)
-        with lock:
-            if not out:
-                for key, x in kin.items():
-                    out[key] = np.empty((n_max, len(trajs)) + x.shape[1:])
-        for key, x in kin.items():
-            arr, n = out[key], x.shape[0]
-            arr[:n, k] = x
-            if n < n_max:
-                arr[n:, k] = x[-1]
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        list(pool.map(pack, range(len(trajs))))
-    return out, dt
+    return _pack_kinematics(trajs, equations, trajectory_major=False)
 
 
 def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
@@ -834,8 +813,14 @@ def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
     kinematics are copied into the pack (one contiguous block per key) as soon as they are
     computed (two threads) and dropped; :func:`_epoch_chunk` turns epochs of it into the
     epoch-major arrays of a chunk."""
-    n_max = max(t.n for t in trajs)
-    dt = np.zeros((n_max - 1, len(trajs)))
+    return _pack_kinematics(trajs, equations, trajectory_major=True)
+
+
+def _pack_kinematics(trajs: Sequence[Trajectory], equations: str, trajectory_major: bool
+                     ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """:func:`_packed_kinematics` (``trajectory_major``) or :func:`_stacked_kinematics`."""
+    n_max, K = max(t.n for t in trajs), len(trajs)
+    dt = np.zeros((n_max - 1, K))
     for k, t in enumerate(trajs):
         dt[: t.n - 1, k] = np.diff(t.time)
     out: dict[str, np.ndarray] = {}
@@ -846,15 +831,17 @@ def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
         with lock:
             if not out:
                 for key, x in kin.items():
-                    out[key] = np.empty((len(trajs), n_max) + x.shape[1:])
+                    lead = (K, n_max) if trajectory_major else (n_max, K)
+                    out[key] = np.empty(lead + x.shape[1:])
         for key, x in kin.items():
             arr, n = out[key], x.shape[0]
-            arr[k, :n] = x
+            view = arr[k] if trajectory_major else arr[:, k]
+            view[:n] = x
             if n < n_max:
-                arr[k, n:] = x[-1]
+                view[n:] = x[-1]
 
     with ThreadPoolExecutor(max_workers=2) as pool:
-        list(pool.map(pack, range(len(trajs))))
+        list(pool.map(pack, range(K)))
     return out, dt
 
 
