@@ -258,14 +258,18 @@ class FlightSource:
 
     def chunk(self, flights: Sequence[int]) -> Chunk:
         """Maps and rows of a chunk of flights over every epoch up to the horizon."""
-        flights = np.asarray(flights, np.int64)
-        ms = _stack(self.maps(flights), self.horizon_s)
-        rows = build_rows(ms, list(self.reqs))
-        row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
         from tolsynth.compute.bounds import block_bounds
+        from tolsynth.core.maps import _small_pages
 
-        s1 = rows.sigma()[0]
-        return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1))
+        flights = np.asarray(flights, np.int64)
+        maps = self.maps(flights)
+        with _small_pages():              # fresh arrays written once: 4 KiB pages are cheaper
+            ms = _stack(maps, self.horizon_s)
+            del maps
+            rows = build_rows(ms, list(self.reqs))
+            row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
+            s1 = rows.sigma()[0]
+            return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1))
 
     def stride_counts(self, mapset: MapSet) -> np.ndarray:
         """Epochs per flight of ``mapset`` on the stride grid (what a local run solves on)."""

@@ -109,20 +109,25 @@ class MapSet:
     @classmethod
     def stack(cls, maps: Sequence[Maps], horizon_s: float | None = None,
               stride_s: float | None = None) -> MapSet:
-        """Stack per-trajectory maps, keeping epochs 0 < t <= horizon on a stride grid."""
-        ts, trs, fs, vs, as_ = [], [], [], [], []
-        for k, mp in enumerate(maps):
-            keep = select_epochs(mp.t, horizon_s, stride_s)
-            ts.append(mp.t[keep])
-            trs.append(np.full(int(keep.sum()), k))
-            fs.append(mp.F[keep])
-            full = mp.states.shape[1] == 7
-            vs.append(mp.V[keep] if full else np.full((int(keep.sum()), 2, mp.model.m), np.nan))
-            as_.append(mp.A[keep] if full else np.full((int(keep.sum()), 3, mp.model.m), np.nan))
-        return cls(np.concatenate(ts), np.concatenate(trs), np.concatenate(fs),
-                   np.concatenate(vs), np.concatenate(as_), maps[0].model,
-                   tuple(mp.trajectory for mp in maps), horizon_s,
-                   float(stride_s) if stride_s else None)
+        """Stack per-trajectory maps, keeping epochs 0 < t <= horizon on a stride grid.
+
+        Written in 4 KiB pages (:func:`_small_pages`: the first touch of fresh huge pages
+        cost 1.35 s against 0.21 s for the 152 MB of 36 flight-hours on the 2-core VM)."""
+        with _small_pages():
+            ts, trs, fs, vs, as_ = [], [], [], [], []
+            for k, mp in enumerate(maps):
+                keep = select_epochs(mp.t, horizon_s, stride_s)
+                n = int(keep.sum())
+                ts.append(mp.t[keep])
+                trs.append(np.full(n, k))
+                fs.append(mp.F[keep])
+                full = mp.states.shape[1] == 7
+                vs.append(mp.V[keep] if full else np.full((n, 2, mp.model.m), np.nan))
+                as_.append(mp.A[keep] if full else np.full((n, 3, mp.model.m), np.nan))
+            return cls(np.concatenate(ts), np.concatenate(trs), np.concatenate(fs),
+                       np.concatenate(vs), np.concatenate(as_), maps[0].model,
+                       tuple(mp.trajectory for mp in maps), horizon_s,
+                       float(stride_s) if stride_s else None)
 
 
 def select_epochs(t: np.ndarray, horizon_s: float | None = None,
