@@ -5,6 +5,7 @@ gives the same reductions and leaves no file behind."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tolsynth.compute.bounds import BLOCK, block_bounds, pruned_ratio
+from tolsynth.compute.bounds import BLOCK, BlockBounds, block_bounds, pruned_ratio
 from tolsynth.compute.reduce import check, probe_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows, concat_rows
@@ -64,7 +65,11 @@ def test_bounds_are_upper_bounds_and_pruning_is_exact(seed, K, m, scale, linear)
             assert got.max() == pytest.approx(exact[k], rel=rtol, abs=0)
             above = exact > floor * (1 + rtol)
             np.testing.assert_allclose(got[above], exact[above], rtol=rtol, atol=0)
-            evaluated = got != 0.0
+            got2, evaluated = pruned_ratio(rows, bb, probe, floor, first=1,
+                                           with_evaluated=True)
+            assert np.array_equal(got2, got) and np.all(got[~evaluated] == 0.0)
+            assert np.all(bound[which][~evaluated] < max(min(floor, exact.max()), 0) + 1e-300
+                          ) or not (~evaluated).any()
             np.testing.assert_allclose(got[evaluated], exact[evaluated], rtol=rtol, atol=0)
         # grouped by flight: every flight's maximum exact
         block_flight = flights[bb.start[:-1]]
@@ -108,7 +113,12 @@ def _same(a, b, top: int = 1) -> None:
 
 def test_check_with_bounds_equals_every_row_evaluated(chunk) -> None:
     """The chunk's block bounds change no bit of a check (boxes near and far from binding)."""
-    plain = Chunk(chunk.flights, chunk.mapset, chunk.rows, chunk.row_flight)
+    # the reference evaluates every row: bounds that rule nothing out
+    bb = chunk.bounds
+    big = 1e100                                   # finite: inf·0 would make NaN bounds
+    every = BlockBounds(bb.start, np.full_like(bb.gabs, big), np.full_like(bb.s1, big))
+    plain = dataclasses.replace(chunk, bounds=every)
+    assert np.all(pruned_ratio(chunk.rows, every, ("sigma", None)) == chunk.rows.sigma()[0])
     s1 = chunk.rows.sigma()[0]
     r = 1.0 / s1.max()                                         # the ball radius
     rng = np.random.default_rng(0)

@@ -63,20 +63,27 @@ class BlockBounds:
         return np.repeat(a, n) + offs
 
     def bound(self, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
-        """Upper bound (nb,) of the probe's ratio on every row of each block."""
+        """Upper bound (nb,) of the probe's ratio on every row of each block, inflated by
+        the rounding of the exact formulas (m terms summed: 4m·eps), so that it is never
+        below a computed ratio."""
         kind, val = probe
         if kind == "sigma":
-            return self.s1.copy()
-        if kind == "ball":
-            return self.s1 * float(val)
-        if kind in ("box", "point"):
+            b = self.s1.copy()
+        elif kind == "ball":
+            b = self.s1 * float(val)
+        elif kind in ("box", "point"):
             h = np.abs(np.asarray(val, float))
-            return np.sqrt(np.einsum("brm,m->br", self.gabs, h) ** 2 @ np.ones(2))
-        if kind == "ellipsoid":
+            b = np.linalg.norm(np.einsum("brm,m->br", self.gabs, h), axis=1)
+        elif kind == "ellipsoid":
             Xa = np.abs(np.asarray(val, float))
-            q = np.einsum("brm,mn,brn->b", self.gabs, Xa, self.gabs)
-            return np.sqrt(np.maximum(q, 0.0))
-        raise ValueError(f"unknown probe kind {kind!r}")
+            b = np.sqrt(np.maximum(np.einsum("brm,mn,brn->b", self.gabs, Xa, self.gabs), 0.0))
+        else:
+            raise ValueError(f"unknown probe kind {kind!r}")
+        return b * (1.0 + 4.0 * self.gabs.shape[2] * np.finfo(float).eps)
+
+    def row_bound(self, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
+        """:meth:`bound` repeated on every row of its block (K,)."""
+        return np.repeat(self.bound(probe), np.diff(self.start))
 
 
 def block_bounds(rows: Rows, row_flight: np.ndarray, s1: np.ndarray | None = None,
@@ -121,21 +128,21 @@ def _exact(rows: Rows, idx: np.ndarray, probe: tuple[str, np.ndarray | None]) ->
 
 
 def pruned_ratio(rows: Rows, bounds: BlockBounds, probe: tuple[str, np.ndarray | None],
-                 floor: float = np.inf, first: int = 4, group: np.ndarray | None = None
-                 ) -> np.ndarray:
+                 floor: float = np.inf, first: int = 4, group: np.ndarray | None = None,
+                 with_evaluated: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Exact ratio (K,) of ``probe`` on every row that can be the maximum or exceed
     ``floor``; 0 on the rows the block bounds rule out (module docstring).
 
     ``first`` blocks of the largest bound are evaluated first for the running maximum.
     ``group`` (nb,) a group id per block (e.g. its flight): then the maximum of every group
     is exact (the block of each group's largest bound first, then every block of the group
-    whose bound reaches the group's maximum so far or ``floor``).
+    whose bound reaches the group's maximum so far or ``floor``). ``with_evaluated``: also
+    the mask (K,) of the rows evaluated exactly.
     """
     out = np.zeros(rows.K)
     if rows.K == 0:
-        return out
-    # inflated by the rounding of the formulas (m terms summed): never below a computed ratio
-    B = bounds.bound(probe) * (1.0 + 4.0 * rows.m * np.finfo(float).eps)
+        return (out, np.zeros(0, bool)) if with_evaluated else out
+    B = bounds.bound(probe)
     if group is None:
         order = np.argsort(-B, kind="stable")
         head, rest = order[:max(1, int(first))], order[max(1, int(first)):]
@@ -158,5 +165,9 @@ def pruned_ratio(rows: Rows, bounds: BlockBounds, probe: tuple[str, np.ndarray |
         need = rest[B[rest] >= np.minimum(floor, best[inv[rest]])]
     idx = bounds.rows_of(need)
     out[idx] = _exact(rows, idx, probe)
-    return out
+    if not with_evaluated:
+        return out
+    evaluated = np.zeros(bounds.n, bool)
+    evaluated[head] = evaluated[need] = True
+    return out, np.repeat(evaluated, np.diff(bounds.start))
 

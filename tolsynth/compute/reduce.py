@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tolsynth.compute.bounds import probe_ratio, pruned_ratio
+from tolsynth.compute.bounds import BlockBounds, block_bounds, probe_ratio, pruned_ratio
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
@@ -109,35 +109,11 @@ class CheckPart:
     rest_col: list[np.ndarray] = field(default_factory=list)
 
 
-def _box_ratio_pruned(rows: Rows, h: np.ndarray, floor: float,
-                      group: np.ndarray | None = None, with_bound: bool = False
-                      ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Exact box ratio on the rows that can reach max(ratio) (per ``group`` of rows, e.g.
-    per flight, if given) or ``floor``; 0 elsewhere.
-
-    b_k = ||(|g_k1|·h, |g_k2|·h)|| bounds the zonotope's largest vertex norm from above and
-    b_k/√2 from below (each component alone is attained), so a row with b_k below
-    min(max_k b_k/√2, floor) can neither be the maximum nor exceed ``floor``: it is not
-    evaluated (its true ratio is below every ratio that matters, so 0 keeps the order of
-    the rows that do).
-    """
-    h = np.asarray(h, float)
-    b = np.linalg.norm(np.abs(rows.G) @ h, axis=1)
-    if group is None:
-        need = np.flatnonzero(b >= min(float(b.max()) / np.sqrt(2.0), floor))
-    else:                                     # the maximum of every group (flight) exact
-        _, inv = np.unique(group, return_inverse=True)
-        gmax = np.full(inv.max() + 1, -np.inf)
-        np.maximum.at(gmax, inv, b)
-        need = np.flatnonzero(b >= np.minimum(gmax[inv] / np.sqrt(2.0), floor))
-    out = np.zeros(rows.K)
-    if len(need):
-        out[need] = rows.take(need).box_ratio(h, with_vertex=False)[0]
-    if with_bound:            # (ratio, an upper bound of the ratio where it was not evaluated)
-        bound = b.copy()
-        bound[need] = 0.0
-        return out, bound
-    return out
+def chunk_bounds(chunk: Chunk) -> BlockBounds:
+    """The chunk's block bounds (made here for a chunk built without them)."""
+    if chunk.bounds is not None:
+        return chunk.bounds
+    return block_bounds(chunk.rows, chunk.row_flight, chunk.s1)
 
 
 def _peaks(rows: Rows, row_flight: np.ndarray, score: np.ndarray) -> np.ndarray:
@@ -268,13 +244,8 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
     """
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
     s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
-    linear = bool(rows.linear.any())
-    if chunk.bounds is not None:        # per-flight maxima exact, most blocks skipped
-        block_flight = rf[chunk.bounds.start[:-1]]
-        ratios = [pruned_ratio(rows, chunk.bounds, p, group=block_flight) for p in probes]
-    else:
-        ratios = [_box_ratio_pruned(rows, p[1], np.inf, rf) if p[0] == "box" and not linear
-                  else probe_ratio(rows, p) for p in probes]  # per-flight maxima exact
+    bb = chunk_bounds(chunk)            # per-flight maxima exact, most blocks skipped
+    ratios = [pruned_ratio(rows, bb, p, group=rf[bb.start[:-1]]) for p in probes]
     if all_epochs:
         epochs = np.arange(len(chunk.mapset))
     else:
@@ -347,12 +318,11 @@ def rest_bound(old: Probe, new: Probe, rest_max: float, rest_col: np.ndarray) ->
 
 
 def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: int,
-          col_rows: np.ndarray | None, col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+          col: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Epochs whose largest ratio exceeds 1/(1 + margin) (at most n_max, the largest), an
     upper bound of the ratio on every row at the other epochs (``bound`` (K,): an upper
-    bound of each row's ratio where ``r`` is not exact) and their largest single-parameter
-    row norms (m,) (``col_rows`` (K, m) those of every row, or None: ``col`` (m,) an upper
-    bound of them on every row)."""
+    bound of each row's ratio where ``r`` is not exact) and an upper bound of their
+    single-parameter row norms (m,) (``col``, one of every row)."""
     ep = rows.epoch
     rb = np.maximum(r, bound)
     worst = np.full(int(ep.max()) + 1 if len(ep) else 0, -np.inf)
@@ -369,8 +339,7 @@ def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: in
     rest = rest[ep]
     if not rest.any():
         return keep, -np.inf, np.zeros(rows.m)
-    return keep, float(np.max(rb[rest])), (col if col_rows is None
-                                           else np.max(col_rows[rest], axis=0))
+    return keep, float(np.max(rb[rest])), col
 
 
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
@@ -399,33 +368,19 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
                     n_rows=rows.K, rest_max=np.full(n, np.nan))
     epochs = []
     t = np.asarray(chunk.mapset.t)
-    col_rows = col = None
+    bb = chunk_bounds(chunk)
+    col = None
     for i, p in enumerate(probes):
         top = tops[i]
         want_near = bool(top) and p[0] in ("box", "ball") and rows.K > 0
         floor = 1.0 / (1.0 + near) if want_near else 1.0 + tol if top else np.inf
-        bound = np.zeros(rows.K)
-        if chunk.bounds is not None:        # exact where it matters, most blocks skipped
-            r = pruned_ratio(rows, chunk.bounds, p, floor)
-            if want_near:                   # rows not evaluated: their block's bound
-                bb = chunk.bounds
-                bound = np.where(r == 0.0, np.repeat(bb.bound(p), np.diff(bb.start))
-                                 * (1.0 + 4.0 * rows.m * np.finfo(float).eps), 0.0)
-        elif p[0] == "box" and not rows.linear.any():
-            if want_near:          # pruned rows: ratio ≤ b_k (the pruning bound)
-                r, bound = _box_ratio_pruned(rows, p[1], floor, with_bound=True)
-            else:
-                r = _box_ratio_pruned(rows, p[1], floor)
-        else:
-            r = probe_ratio(rows, p)
+        # exact where it matters, most blocks skipped
+        r, exact = pruned_ratio(rows, bb, p, floor, with_evaluated=True)
         if want_near:
-            if col is None and chunk.bounds is not None:    # block majorants: no row read
-                g = chunk.bounds.gabs
-                col = np.sqrt(np.max(np.einsum("brj,brj->bj", g, g), axis=0))
-            elif col is None:
-                col_rows = np.sqrt(np.einsum("krj,krj->kj", rows.G, rows.G))
-                col = col_rows.max(axis=0)
-            ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col_rows, col)
+            bound = np.where(exact, 0.0, bb.row_bound(p))     # not evaluated: block bound
+            if col is None:                                   # block majorants: no row read
+                col = np.sqrt(np.max(np.einsum("brj,brj->bj", bb.gabs, bb.gabs), axis=0))
+            ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col)
             out.rest_col.append(c)
             rf_ep = np.zeros(len(t), np.int64)
             rf_ep[rows.epoch] = rf

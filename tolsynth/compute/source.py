@@ -82,14 +82,18 @@ class Chunk:
         arrays = (ms.F, ms.V, ms.A, self.rows.G)
         return int(sum(a.nbytes for a in arrays if 0 not in a.strides))    # views: 0
 
+    def _epoch_arrays(self) -> dict[str, np.ndarray | None]:
+        """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out)."""
+        ms, r = self.mapset, self.rows
+        return {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
+                "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
+                "row_flight": self.row_flight, "s1": self.s1}
+
     @property
     def resident_bytes(self) -> int:
         """Bytes held in memory (arrays mapped from a spill file count 0)."""
-        ms, r = self.mapset, self.rows
-        arrays = (ms.t, ms.traj, ms.F, ms.V, ms.A, r.G, r.linear, r.epoch, r.block, r.tol,
-                  self.row_flight, self.s1)
-        held = sum(a.nbytes for a in arrays if a is not None and 0 not in a.strides
-                   and not isinstance(a, np.memmap))
+        held = sum(a.nbytes for a in self._epoch_arrays().values()
+                   if a is not None and 0 not in a.strides and not isinstance(a, np.memmap))
         return int(held + (self.bounds.nbytes if self.bounds is not None else 0))
 
     @property
@@ -108,10 +112,8 @@ class Chunk:
         and are read again when touched); nothing for a chunk in memory."""
         import mmap
 
-        ms, r = self.mapset, self.rows
         seen = set()
-        for a in (ms.t, ms.traj, ms.F, ms.V, ms.A, r.G, r.linear, r.epoch, r.block, r.tol,
-                  self.row_flight, self.s1):
+        for a in self._epoch_arrays().values():
             mm = getattr(a, "_mmap", None)
             if isinstance(a, np.memmap) and mm is not None and id(mm) not in seen:
                 seen.add(id(mm))
@@ -126,9 +128,7 @@ class Chunk:
         Only the block bounds, the flight indices and the labels stay in memory.
         """
         ms, r = self.mapset, self.rows
-        named = {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
-                 "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
-                 "row_flight": self.row_flight, "s1": self.s1}
+        named = self._epoch_arrays()
         keep = {k: a for k, a in named.items() if a is not None and 0 not in a.strides}
         mapped = _spill_arrays(keep, Path(directory))
         get = {k: mapped.get(k, a) for k, a in named.items()}
