@@ -54,8 +54,6 @@ def _problem(noise: dict, **tol) -> dict:
     ({"gyro_awr": "1 deg/sqrt(h)"}, {}, "[noise] gyro_awr: unknown key"),
     ({"gyro_arw": "0 deg/sqrt(h)"}, {}, "every noise value is zero"),
     ({"gyro_arw": "0.002 deg/sqrt(h)"}, {"confidence": 1.0}, "[tolerance] confidence: must be"),
-    ({"gyro_arw": "0.002 deg/sqrt(h)"}, {"confidence": 0.9, "velocity_mps": 5.0},
-     "[tolerance] confidence: applies to position tolerances only"),
 ])
 def test_bad_noise_values_refused_in_one_line(noise: dict, tol: dict, key: str) -> None:
     with pytest.raises(ProblemError) as exc:

@@ -1,13 +1,16 @@
 """The random-error part of ``tolsynth solve``, called from :mod:`tolsynth.app.pipeline`.
 
 * :func:`load` — covariance maps of the flights ([noise]) and, with ``[tolerance]
-  confidence = p``, the requirements against the reduced radius R_i − c_p √λ_max(P_i);
+  confidence = p``, every requirement (position, velocity, tilt, azimuth) against its
+  reduced tolerance R_i − r_i (r_i from the covariance of its own output,
+  :mod:`tolsynth.synth.confidence`);
 * :func:`answer_random_alone` / :func:`mark_not_met` — when the random part alone reaches
   R somewhere the solve still answers: the spec's worst case does not meet the tolerance,
   ball/boxes/tighten/ellipsoid are "no constant-error tolerance can meet this";
 * :func:`summarise` — summary.json ``noise`` and ``budget``; with a confidence level,
   ``worst_case.max_error_m`` becomes the bound at confidence p and ``worst_case.noise_m``
-  its random part (``worst_case.constant_m`` the constant part at that epoch);
+  its random part (``worst_case.constant_m`` the constant part at that epoch), and every
+  ``worst_case.requirements.<kind>`` the bound of its kind in its own unit;
 * :func:`write` — ``noise_covariance.csv``, ``budget.csv`` and ``budget.png``.
 """
 
@@ -53,20 +56,21 @@ def load(problem: Problem, cut: list, maps: list, reqs: Any, reqs_all: Any
     Returns (noise data or None, reqs, reqs_all)."""
     if problem.noise is None:
         return None, reqs, reqs_all
-    from tolsynth.core import covariance, noise
+    from tolsynth.core import covariance
     from tolsynth.synth import budget, confidence
 
     ms = problem.model
-    covs = covariance.covariance_many(cut, problem.noise, ms.alignment, ms.step, ms.equations)
+    p = problem.tolerance.confidence
+    kinds = () if p is None else tuple(dict.fromkeys(
+        confidence.requirement_kinds(reqs)
+        + (() if reqs_all is None else confidence.requirement_kinds(reqs_all))))
+    covs = covariance.covariance_many(cut, problem.noise, ms.alignment, ms.step, ms.equations,
+                                      outputs=("position", *kinds))
     data = NoiseData(covs, cut=list(cut))
     spec = _budget_spec(problem)
     data.budget = budget.build_budget(maps, covs, spec)
-    p = problem.tolerance.confidence
     if p is not None:
-        c_p = noise.confidence_factor(p)
-        table = {c.trajectory: (c.t, c_p * np.sqrt(np.maximum(c.lambda_max(), 0.0)))
-                 for c in covs}
-        data.radius = confidence.NoiseRadius(table, p, c_p)
+        data.radius = confidence.noise_radius(covs, p)
         reqs = confidence.with_confidence(reqs, data.radius)
         reqs_all = (reqs if reqs_all is None else
                     confidence.with_confidence(reqs_all, data.radius))
@@ -131,36 +135,48 @@ def summarise(problem: Problem, data: NoiseData | None, mapset_all: Any, reqs_al
 
 def _confidence_worst_case(w: dict, b: dict, alone: dict | None) -> None:
     """summary ``worst_case`` at the confidence level: the bound (constant + random) and,
-    in ``requirements.position``, the bound where it binds against R (its own unit, m).
+    in ``requirements.<kind>``, the bound where it binds against R (the kind's own unit).
 
     ``max_ratio`` stays the constant part against the reduced radius, max_i c_i/(R_i − r_i)
     (None where the random part alone reaches R); ``ratio_to_tolerance`` becomes the bound
     against R, max_i (c_i + r_i)/R_i. Both exceed 1 exactly when the spec fails."""
-    drivers, binding = b.pop("drivers"), b.pop("binding")
+    b.pop("drivers"), b.pop("binding")
+    per = b.pop("requirements", {})
     w["max_error_constant_only_m"] = w.get("max_error_m")
     const_ratio = b.pop("constant_ratio_max")
     w.update(b)
     w["max_ratio"] = const_ratio if np.isfinite(const_ratio) else None
-    exceeds = bool(b["random_alone_exceeds"])
-    if exceeds:
+    if b["random_alone_exceeds"]:
         w["meets_tolerance"] = False
-    pos = (w.get("requirements") or {}).get("position")
-    if pos is None:
-        return
-    pos.update({"max_error": binding["max_error_m"], "unit": "m",
-                "tolerance": binding["tolerance_m"],
-                "ratio_to_tolerance": binding["ratio_to_tolerance"],
-                "largest_error": b["max_error_m"], "constant_part": binding["constant_m"],
-                "random_part": binding["noise_m"],
-                "reduced_tolerance": binding["reduced_tolerance_m"],
-                "trajectory": binding["trajectory"], "time_s": binding["time_s"],
-                "confidence": b["confidence"], "random_alone_exceeds": exceeds,
-                "drivers": [{k: (float(v) if k != "parameter" else v) for k, v in d.items()}
-                            for d in drivers]})
+    alone_of = (alone or {}).get("requirements") or {}
+    for key, entry in (w.get("requirements") or {}).items():
+        if key in per:
+            _requirement_at_confidence(entry, key, per[key], b["confidence"],
+                                       alone_of.get(key))
+
+
+def _requirement_at_confidence(entry: dict, key: str, c: dict, p: float,
+                               alone: dict | None) -> None:
+    """One ``worst_case.requirements`` entry at confidence p from its kind's bound ``c``
+    (:func:`tolsynth.synth.confidence.confidence_bound`, SI) in the display unit."""
+    from tolsynth.synth.reqanswers import DISPLAY
+
+    unit, f = DISPLAY.get(key, (c["unit"], 1.0))
+    exceeds = bool(c["random_alone_exceeds"])
+    entry.update({"max_error": c["max_error"] * f, "unit": unit, "tolerance": c["tolerance"] * f,
+                  "ratio_to_tolerance": c["ratio_to_tolerance"],
+                  "largest_error": c["largest_error"] * f, "constant_part": c["constant"] * f,
+                  "random_part": c["noise"] * f, "reduced_tolerance": c["reduced_tolerance"] * f,
+                  "trajectory": c["trajectory"], "time_s": c["time_s"], "confidence": p,
+                  "random_alone_exceeds": exceeds,
+                  "drivers": [{k: (v if k == "parameter" else
+                                   float(v) * (f if k == "contribution" else 1.0))
+                               for k, v in d.items()} for d in c["drivers"]]})
     if exceeds:
-        pos["meets"] = False
+        entry["meets"] = False
         if alone is not None:
-            pos["random_alone"] = dict(alone)
+            entry["random_alone"] = {**alone, "unit": unit, "random": alone["random"] * f,
+                                     "tolerance": alone["tolerance"] * f}
 
 
 def _unanswered_certificate(reason: str) -> dict:
@@ -172,6 +188,13 @@ def _unanswered_certificate(reason: str) -> dict:
 def unanswerable_reason(alone: dict) -> str:
     """One line: why no constant-error tolerance can meet the requirement (the random part
     alone reaches R at confidence p), naming the flight and time."""
+    kind = alone.get("kind", "position")
+    if kind != "position":
+        from tolsynth.synth.confidence import exceeds_message
+
+        return exceeds_message(kind, alone["confidence"], alone["c_p"], alone["random"],
+                               alone["tolerance"], alone["trajectory"], alone["time_s"])
+
     def length(x: float) -> str:
         return f"{x / 1000:.3g} km" if abs(x) >= 1000 else f"{x:.3g} m"
 
@@ -226,7 +249,8 @@ def _joint(problem: Problem, data: NoiseData, mapset_all: Any, reqs_all: Any
 
     model = problem.error_model()
     b, nb = problem.box, problem.noise_box
-    base = next(r.base for r in reqs_all if hasattr(r, "base"))
+    base = next(r.base for r in reqs_all if getattr(r, "base", None) is not None
+                and getattr(r.base, "kind", "") in ("circular", "square"))
     href = (si_vector(model, b.shape) if b is not None and b.shape
             else model.validity_caps())
     caps = np.full(model.m, np.inf)

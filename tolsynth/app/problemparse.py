@@ -68,6 +68,11 @@ def parse_problem_fields(c: Checker, d: Mapping[str, Any], *, check_files: bool
     if noise_box is not None and (noise is None or tol.confidence is None):
         raise c.fail("box", None, "noise sources in [box] (joint synthesis) need a [noise] "
                                   "table and [tolerance] confidence")
+    if noise_box is not None and (tol.velocity_mps is not None or tol.tilt_rad is not None
+                                  or tol.azimuth_rad is not None):
+        raise c.fail("box", None, "noise sources in [box] (joint synthesis) apply to position "
+                                  "tolerances only: remove velocity_mps, tilt_arcsec, "
+                                  "azimuth_arcmin from [tolerance]")
     comp_t = c.table(d, "compute")
     comp = _parse_compute(c, comp_t) if comp_t is not None else None
     if ball_t is None and box is None and wc is None and not ell and tg is None:
@@ -344,20 +349,14 @@ def _split_noise_box(c: Checker, t: Mapping[str, Any] | None
 
 def _parse_noise(c: Checker, d: Mapping[str, Any], tol: ToleranceSpec) -> Any:
     """[noise] (random sensor errors) → :class:`tolsynth.core.noise.NoiseModel` or None; checks it
-    against [tolerance] confidence (needs [noise]; position tolerances only)."""
+    against [tolerance] confidence (which needs [noise])."""
     t = c.table(d, "noise")
     if t is None:
         if tol.confidence is not None:
             raise c.fail("tolerance", "confidence", "needs a [noise] table (the random "
                                                        "sensor errors)")
         return None
-    nm = noise_keys.parse_noise(t, f"{c.source}: [noise]")
-    if tol.confidence is not None and (tol.velocity_mps is not None or tol.tilt_rad is not None
-                                       or tol.azimuth_rad is not None):
-        raise c.fail("tolerance", "confidence", "applies to position tolerances only: remove "
-                     "velocity_mps, tilt_arcsec, azimuth_arcmin (their random part is not "
-                     "propagated)")
-    return nm
+    return noise_keys.parse_noise(t, f"{c.source}: [noise]")
 
 
 def _parse_output(c: Checker, t: Mapping[str, Any]) -> OutputSpec:

@@ -165,7 +165,7 @@ def requirements_listing(tol: Any) -> list[dict[str, Any]]:
         One per requirement: ``kind`` (``position``, ``velocity``, ``tilt``, ``azimuth``:
         the keys of ``worst_case.requirements``), ``shape`` (circular, square, R(t) table,
         norm, |β₃|), ``limit`` (None for an R(t) table), ``unit`` (m, m/s, arcsec),
-        ``table`` ([[t_s, R_m], ...] or None), ``horizon_s``, ``confidence`` (position only)
+        ``table`` ([[t_s, R_m], ...] or None), ``horizon_s``, ``confidence`` (p or None, the same for every kind)
         and ``text`` (one line).
     """
     hz = tol.horizon_s
@@ -180,23 +180,25 @@ def requirements_listing(tol: Any) -> list[dict[str, Any]]:
     else:
         lim = f"{tol.radius_m:g} m"
     conf = getattr(tol, "confidence", None)
+    at = f", at confidence {conf:g}" if conf is not None else ""
     out.append({"kind": "position", "shape": tol.kind + (" (R(t) table)" if table else ""),
                 "limit": None if table else float(tol.radius_m), "unit": "m", "table": table,
                 "horizon_s": hz, "confidence": conf,
-                "text": f"{what} ≤ {lim}{upto}"
-                        + (f", at confidence {conf:g}" if conf is not None else "")})
+                "text": f"{what} ≤ {lim}{upto}" + at})
     if tol.velocity_mps is not None:
         out.append({"kind": "velocity", "shape": "circular", "limit": float(tol.velocity_mps),
-                    "unit": "m/s", "table": None, "horizon_s": hz, "confidence": None,
-                    "text": f"horizontal velocity error ‖δV‖ ≤ {tol.velocity_mps:g} m/s{upto}"})
+                    "unit": "m/s", "table": None, "horizon_s": hz, "confidence": conf,
+                    "text": f"horizontal velocity error ‖δV‖ ≤ {tol.velocity_mps:g} m/s{upto}"
+                            + at})
     if tol.tilt_rad is not None:
         v = tol.tilt_rad / units.ARCSEC
         out.append({"kind": "tilt", "shape": "norm of (α₁, α₂)", "limit": float(v),
-                    "unit": "arcsec", "table": None, "horizon_s": hz, "confidence": None,
-                    "text": f"tilt error ‖(α₁, α₂)‖ ≤ {v:.4g} arcsec{upto}"})
+                    "unit": "arcsec", "table": None, "horizon_s": hz, "confidence": conf,
+                    "text": f"tilt error ‖(α₁, α₂)‖ ≤ {v:.4g} arcsec{upto}" + at})
     if tol.azimuth_rad is not None:
         v = tol.azimuth_rad / units.ARCSEC
         out.append({"kind": "azimuth", "shape": "|β₃|", "limit": float(v), "unit": "arcsec",
-                    "table": None, "horizon_s": hz, "confidence": None,
-                    "text": f"azimuth error |β₃| ≤ {v:.4g} arcsec ({v / 60:.4g} arcmin){upto}"})
+                    "table": None, "horizon_s": hz, "confidence": conf,
+                    "text": f"azimuth error |β₃| ≤ {v:.4g} arcsec ({v / 60:.4g} arcmin){upto}"
+                            + at})
     return out

@@ -99,19 +99,25 @@ def _size(key: str, e: Mapping[str, Any]) -> str:
     if err is None or tol is None:
         return ""
     alone = e.get("random_alone")
-    if e.get("random_alone_exceeds") and isinstance(alone, Mapping):
-        return (f"the random part alone is {_length(alone['random_m'])} at "
-                f"{_percent_of(alone['confidence'])} against R = "
-                f"{_length(alone['tolerance_m'])} {_where(alone['trajectory'], alone['time_s'])}"
-                f" (with the spec's constant part, {_length(e['constant_part'])}, the worst "
-                f"error is {_length(err)})")
-    if e.get("random_part") is not None:
-        return (f"worst error {_quantity(err, 'm', tol)} at {_percent_of(e['confidence'])} "
-                f"({_quantity(e['constant_part'], 'm', tol)} constant + "
-                f"{_quantity(e['random_part'], 'm', tol)} random) against R = "
-                f"{_quantity(tol, 'm', err)}, of which {_quantity(e['reduced_tolerance'], 'm', tol)}"
-                f" is left for the constant errors")
     what = "" if key == "position" else f"{key} "
+    if e.get("random_alone_exceeds") and isinstance(alone, Mapping):
+        if "random_m" in alone:
+            rnd, lim = _length(alone["random_m"]), f"R = {_length(alone['tolerance_m'])}"
+            const, worst = _length(e["constant_part"]), _length(err)
+        else:
+            rnd = _quantity(alone["random"], unit)
+            lim = f"the {key} tolerance {_quantity(alone['tolerance'], unit)}"
+            const, worst = _quantity(e["constant_part"], unit), _quantity(err, unit)
+        return (f"the random part alone is {rnd} at {_percent_of(alone['confidence'])} "
+                f"against {lim} {_where(alone['trajectory'], alone['time_s'])} (with the "
+                f"spec's constant part, {const}, the worst {what}error is {worst})")
+    if e.get("random_part") is not None:
+        lim = "R =" if key == "position" else f"the {key} tolerance"
+        return (f"worst {what}error {_quantity(err, unit, tol)} at "
+                f"{_percent_of(e['confidence'])} ({_quantity(e['constant_part'], unit, tol)} "
+                f"constant + {_quantity(e['random_part'], unit, tol)} random) against {lim} "
+                f"{_quantity(tol, unit, err)}, of which "
+                f"{_quantity(e['reduced_tolerance'], unit, tol)} is left for the constant errors")
     return (f"worst {what}error {_quantity(err, unit, tol)} against a tolerance of "
             f"{_quantity(tol, unit, err)}")
 
