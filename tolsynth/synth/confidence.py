@@ -325,21 +325,17 @@ def confidence_bound(mapset: MapSet, reqs: Sequence[Requirement], spec_kappa: np
         ``constant_ratio_max`` = max_i constant / (R_i − r_i) (the constant part against
         what the random part leaves; inf where r_i ≥ R_i); ``random_alone_exceeds``;
         ``drivers`` each parameter's share (SI unit of the row) of the constant part at
-        the binding row; ``confidence``, ``c_p``. ``requirements`` {kind: ``max_error``,
-        ``constant``, ``noise``, ``tolerance``, ``reduced_tolerance``,
-        ``ratio_to_tolerance``, ``trajectory``, ``time_s`` at the kind's largest ratio,
-        ``largest_error`` (its largest bound), ``unit`` (SI), ``random_alone_exceeds``,
-        ``drivers``}.
+        the binding row; ``confidence``, ``c_p``. ``requirements`` {kind: the same numbers
+        at the kind's largest ratio (``max_error``, ``constant``, ``noise``, ...), its
+        ``largest_error``, ``unit`` (SI), ``random_alone_exceeds``, ``drivers``}.
     """
     from tolsynth.synth.reqanswers import drivers_at_row
 
     conf = [r for r in as_requirements(reqs) if isinstance(r, ConfidenceTolerance)]
-    if noise is None:
-        if not conf:
-            raise InputError("confidence bound: no requirement at a confidence level")
-        noise = conf[0].noise
-    base = [r for r in base_requirements(reqs) if isinstance(r, REDUCIBLE)]
-    rows = build_rows(mapset, base)
+    if noise is None and not conf:
+        raise InputError("confidence bound: no requirement at a confidence level")
+    noise = conf[0].noise if noise is None else noise
+    rows = build_rows(mapset, [r for r in base_requirements(reqs) if isinstance(r, REDUCIBLE)])
     ratio, verts = rows.box_ratio(np.asarray(spec_kappa, float))
     R = np.asarray(rows.tol, float)
     const = ratio * R                             # exact max ||M_i z|| over the box
@@ -360,17 +356,12 @@ def confidence_bound(mapset: MapSet, reqs: Sequence[Requirement], spec_kappa: np
                 "ratio_to_tolerance": float(total[k]),
                 "trajectory": mapset.names[int(mapset.traj[e])], "time_s": float(mapset.t[e])}
 
-    per: dict[str, dict] = {}
+    per = {}
     for kind in dict.fromkeys(keys.tolist()):
         idx = np.flatnonzero(keys == kind)
         kb = int(idx[int(np.argmax(total[idx]))])
-        a = at(kb)
-        per[kind] = {"max_error": a["max_error_m"], "constant": a["constant_m"],
-                     "noise": a["noise_m"], "tolerance": a["tolerance_m"],
-                     "reduced_tolerance": a["reduced_tolerance_m"],
-                     "ratio_to_tolerance": a["ratio_to_tolerance"],
-                     "trajectory": a["trajectory"], "time_s": a["time_s"],
-                     "largest_error": float(np.max(bound[idx])), "unit": SI_UNIT.get(kind, ""),
+        per[kind] = {**_kind_entry(at(kb)), "largest_error": float(np.max(bound[idx])),
+                     "unit": SI_UNIT.get(kind, ""),
                      "random_alone_exceeds": bool(np.any(reduced[idx] <= 0.0)),
                      "drivers": drivers_at_row(rows, kb, verts[kb], names, 1.0)}
     pos = np.flatnonzero(keys == "position")
@@ -381,3 +372,11 @@ def confidence_bound(mapset: MapSet, reqs: Sequence[Requirement], spec_kappa: np
             "random_alone_exceeds": bool(np.any(reduced <= 0.0)),
             "drivers": drivers_at_row(rows, b, verts[b], names, 1.0),
             "confidence": noise.confidence, "c_p": noise.factor, "requirements": per}
+
+
+def _kind_entry(a: dict) -> dict:
+    """The numbers of :func:`confidence_bound` at one row under the per-kind names."""
+    return {"max_error": a["max_error_m"], "constant": a["constant_m"], "noise": a["noise_m"],
+            "tolerance": a["tolerance_m"], "reduced_tolerance": a["reduced_tolerance_m"],
+            "ratio_to_tolerance": a["ratio_to_tolerance"], "trajectory": a["trajectory"],
+            "time_s": a["time_s"]}
