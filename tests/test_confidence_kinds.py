@@ -286,7 +286,10 @@ def test_random_velocity_alone_above_the_tolerance_is_answered(tmp_path) -> None
     v = s["worst_case"]["requirements"]["velocity"]
     assert v["meets"] is False and v["random_alone"]["random"] == pytest.approx(
         alone["random"], rel=1e-12)
-    assert not s["verdicts"]["worst_case"]["ok"]
+    assert not s["verdicts"]["worst_case"]["ok"] and s["worst_case"]["meets_tolerance"] is False
+    # the position's own bound at confidence stays judged on its own (far below R = 5 km)
+    pos = s["worst_case"]["requirements"]["position"]
+    assert pos["ratio_to_tolerance"] < 1 and pos["meets"] is True
 
 
 def test_velocity_and_attitude_with_confidence_are_accepted() -> None:

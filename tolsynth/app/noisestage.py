@@ -172,6 +172,13 @@ def _requirement_at_confidence(entry: dict, key: str, c: dict, p: float,
                   "drivers": [{k: (v if k == "parameter" else
                                    float(v) * (f if k == "contribution" else 1.0))
                                for k, v in d.items()} for d in c["drivers"]]})
+    if alone is not None and not exceeds:
+        # when solved against R itself (another kind's random part alone reaches its
+        # tolerance) the constant part met R: the bound at confidence p must meet it too
+        # (against the reduced tolerance this is implied)
+        from tolsynth.synth.checks import is_guaranteed
+
+        entry["meets"] = bool(entry.get("meets")) and is_guaranteed(c["ratio_to_tolerance"] - 1.0)
     if exceeds:
         entry["meets"] = False
         if alone is not None:
@@ -228,13 +235,17 @@ def answer_random_alone(data: NoiseData | None, mapset_all: Any, reqs: Any, reqs
 
 def mark_not_met(data: NoiseData | None, results: dict[str, Any]) -> None:
     """The worst case when the random part alone reaches R: not a guarantee, whatever its
-    constant part (the certificate's ``guaranteed`` False, every requirement not met)."""
+    constant part (the certificate's ``guaranteed`` False, every requirement whose random
+    part alone reaches its tolerance not met; the others are judged on their bound at
+    confidence p in :func:`summarise`)."""
     if data is None or data.alone is None or not data.alone["exceeds"]:
         return
+    per = data.alone.get("requirements") or {}
     for res in results.values():
         res.certificate.guaranteed = False
-        for v in getattr(res, "requirements", {}).values():
-            v["meets"] = False
+        for key, v in getattr(res, "requirements", {}).items():
+            if (per.get(key) or {}).get("exceeds", True):
+                v["meets"] = False
 
 
 def _joint(problem: Problem, data: NoiseData, mapset_all: Any, reqs_all: Any
