@@ -154,6 +154,75 @@ def test_radii_contain_p_of_the_runs(flown) -> None:
                     assert inside <= p + 3 * se, (p, i, inside)
 
 
+@pytest.mark.parametrize("equations", ["paper", "complete"])
+def test_blocks_match_a_monte_carlo_of_the_linear_model(equations: str) -> None:
+    """The discrete noise model (white + Gauss–Markov channels, :func:`nz.sample_noise`)
+    pushed through the maps' own transitions x ← M x + Gd u and output rows T x, 3000 runs:
+    the sample second moments of every output kind against the propagated blocks, trace
+    and λ_max within 4 standard errors (from the runs' fourth moments). The paper's ΔV
+    mixes in position and azimuth: its block is T X Tᵀ of the full state."""
+    tr = generate_member(3, 0, duration_s=300.0, dt=1.0)
+    nm = nz.NoiseModel(**NAV)
+    c = cv.covariance_many([tr], nm, alignment="none", equations=equations, outputs=KINDS)[0]
+    eq, step, omit = mp._validate_options("none", None, equations)
+    kin, dt = mp._stacked_kinematics([tr], eq)
+    m, gd = cv._transitions(kin, dt, 0, tr.n - 1, eq, step, omit, ErrorModel(cv._BIAS_MODEL))
+    t_out = mp._output_transform(kin, eq, 7)[:, 0]                       # (n, 7, 7)
+    runs = 3000
+    sample = nz.sample_noise(nm, tr.time, runs, np.random.default_rng(41))
+    u = np.concatenate([sample.accel, sample.gyro], axis=-1)             # (runs, n − 1, 6)
+    x = np.zeros((runs, 7))
+    outs = {}
+    check = (60, 150, 300)
+    for k in range(tr.n - 1):
+        x = x @ m[k, 0].T + u[:, k] @ gd[k, 0].T
+        if k + 1 in check:
+            outs[k + 1] = x @ t_out[k + 1].T
+    for kind, rows in cv.OUTPUT_ROWS.items():
+        P = c.covariance(kind)
+        for i in check:
+            e = outs[i][:, list(rows)]
+            r2 = np.sum(e * e, axis=1)
+            assert abs(r2.mean() - np.trace(P[i])) < 4 * r2.std() / math.sqrt(runs), (kind, i)
+            lam, vec = np.linalg.eigh(P[i])
+            proj = (e @ vec[:, -1]) ** 2
+            assert abs(proj.mean() - lam[-1]) < 4 * proj.std() / math.sqrt(runs), (kind, i)
+
+
+@pytest.mark.parametrize("equations", ["paper", "complete"])
+def test_a_frozen_bias_gives_the_outer_products_of_the_maps(equations: str) -> None:
+    """A Gauss–Markov bias with τ → ∞ is a constant bias b ~ N(0, 1): its covariance part
+    must be M_j M_jᵀ with M_j the velocity / attitude map column of that sensor channel,
+    computed by the maps' own code (compute_maps_many, alignment none). Exact but for
+    round-off and Δt/τ = 2e-12: this checks the output transform T X Tᵀ (the paper's ΔV
+    takes in position and azimuth, the complete model's β₃ the position)."""
+    tr = generate_member(2, 1, duration_s=1800.0, dt=2.0)
+    nm = nz.NoiseModel(gyro_bi_sigma=np.ones(3), gyro_bi_tau=np.full(3, 1e12),
+                       accel_bi_sigma=np.ones(3), accel_bi_tau=np.full(3, 1e12))
+    c = cv.covariance_many([tr], nm, alignment="none", equations=equations, outputs=KINDS)[0]
+    maps = mp.compute_maps_many([tr], ErrorModel(cv._BIAS_MODEL), "none", equations=equations)[0]
+    cols = {"position": maps.F, "velocity": maps.V, "tilt": maps.A[:, :2],
+            "azimuth": maps.A[:, 2:]}
+    re, _ = earth.principal_radii(tr.lat, tr.alt)
+    f = np.abs(np.tan(tr.lat)) / re                     # β₃ = φ_U − tan φ Δr_E / R (complete)
+    for j in np.flatnonzero(nm.markov):
+        for kind, mk in cols.items():
+            col = mk[:, :, nm.channels[j]]                                 # (n, d)
+            ref = col[:, :, None] * col[:, None, :]
+            got = c.parts[:, j] if kind == "position" else c.outputs[kind][:, j]
+            # round-off: 900 steps of M X Mᵀ mixing states 10¹⁰ apart in scale leave ~1e-8
+            # of a block's largest value; the transform's own terms are 2e-4 … 5e-4 of it
+            atol = 1e-6 * np.abs(ref).max()
+            if kind == "azimuth":
+                # T X Tᵀ of β₃ cancels its two terms φ_U ≈ tan φ Δr_E / R (an accelerometer
+                # bias moves β₃ 10⁻⁶ of its tilt): round-off is eps-relative to the terms,
+                # (f ‖F_j‖ + |β₃|)², not to the result; 1e-12 of it allows 10⁴ eps
+                scale = f * np.linalg.norm(maps.F[:, :, nm.channels[j]], axis=1) + np.abs(col[:, 0])
+                atol = 1e-12 * scale[:, None, None] ** 2 + atol
+            np.testing.assert_array_less(np.abs(got - ref), 1e-6 * np.abs(ref) + atol + 1e-300,
+                                         err_msg=f"{kind} {nz.COMPONENTS[j]}")
+
+
 # ----------------------------------------------------------------------------- reduced tolerance
 
 def test_factors() -> None:
