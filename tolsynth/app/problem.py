@@ -171,10 +171,23 @@ class Problem:
                   base_dir: str | Path | None = None, *, check_files: bool = True) -> Problem:
         """Validate a problem given as a dict (the parsed TOML).
 
-        ``source`` names the problem in error messages; relative paths are resolved
-        against ``base_dir`` (default: the directory of ``source`` if it is a file, else
-        the current directory). ``check_files=False`` skips the horizon-vs-file-duration
-        check (it reads the ``time_s`` column of every file).
+        Parameters
+        ----------
+        d
+            The problem's tables and keys, as ``tomllib`` returns them.
+        source
+            Names the problem in error messages.
+        base_dir
+            Relative paths are resolved against it (default: the directory of ``source``
+            if it is a ``.toml`` file, else the current directory).
+        check_files
+            False skips the horizon-vs-file-duration check (it reads the ``time_s`` column
+            of every file).
+
+        Returns
+        -------
+        Problem
+            The validated problem (one-line ProblemError naming source and key otherwise).
         """
         if base_dir is None:
             sp = Path(source)
@@ -183,16 +196,39 @@ class Problem:
                                          check_files=check_files))
 
     def error_model(self) -> ErrorModel:
-        """The problem's :class:`ErrorModel`."""
+        """The problem's error model.
+
+        Returns
+        -------
+        ErrorModel
+            The model of ``[model]``, parameters in the order of z.
+        """
         return self.model.error_model()
 
     def to_toml(self) -> str:
-        """The problem as TOML text (round-trips through :func:`load_problem`)."""
+        """The problem as TOML text.
+
+        Returns
+        -------
+        str
+            TOML that round-trips through :func:`load_problem`.
+        """
         return to_toml(self.data)
 
     def with_spec(self, scale: float) -> Problem:
         """A new problem with the [worst_case] spec and the [tighten] spec multiplied by
-        ``scale`` (units kept; a trade study of spec sheets ×0.5, ×2 …), re-validated."""
+        a factor (units kept; a trade study of spec sheets ×0.5, ×2 …), re-validated.
+
+        Parameters
+        ----------
+        scale
+            Dimensionless factor applied to every spec value.
+
+        Returns
+        -------
+        Problem
+            A new, re-validated problem (one-line ProblemError on a bad key or value).
+        """
         from tolsynth.app.problemedit import scaled_spec_data
 
         return self._revalidated(scaled_spec_data(self.data, scale, self.source))
@@ -200,7 +236,18 @@ class Problem:
     def with_tolerance(self, **changes: Any) -> Problem:
         """A new problem with [tolerance] keys changed (``radius_m``, ``horizon_s``,
         ``stride_s``, ``radius_table``, …; None removes a key; ``radius_m`` replaces a
-        ``radius_table`` and the other way round), re-validated (one-line errors)."""
+        ``radius_table`` and the other way round), re-validated (one-line errors).
+
+        Parameters
+        ----------
+        **changes
+            [tolerance] keys and their new values, in the file's units (m, s).
+
+        Returns
+        -------
+        Problem
+            A new, re-validated problem (one-line ProblemError on a bad key or value).
+        """
         from tolsynth.app.problemedit import changed_table_data
 
         data = changed_table_data(self.data, "tolerance", SCHEMA["tolerance"], changes,
@@ -210,7 +257,18 @@ class Problem:
 
     def with_flights(self, **changes: Any) -> Problem:
         """A new problem with [trajectories.synthetic] keys changed (``count``, ``seed``,
-        ``duration_s``, ``dt_s``, ``profile``), re-validated; only for synthetic flights."""
+        ``duration_s``, ``dt_s``, ``profile``), re-validated; only for synthetic flights.
+
+        Parameters
+        ----------
+        **changes
+            [trajectories.synthetic] keys and their new values (durations in s).
+
+        Returns
+        -------
+        Problem
+            A new, re-validated problem (one-line ProblemError on a bad key or value).
+        """
         from tolsynth.app.problemedit import changed_table_data
 
         if not self.trajectories.synthetic:
@@ -223,7 +281,18 @@ class Problem:
 
     def with_compute(self, **changes: Any) -> Problem:
         """A new problem with [compute] keys changed (``engine`` 'local' | 'dask',
-        ``workers``, ``chunk_flights``, …; the table is added if missing), re-validated."""
+        ``workers``, ``chunk_flights``, …; the table is added if missing), re-validated.
+
+        Parameters
+        ----------
+        **changes
+            [compute] keys and their new values.
+
+        Returns
+        -------
+        Problem
+            A new, re-validated problem (one-line ProblemError on a bad key or value).
+        """
         from tolsynth.app.problemedit import changed_table_data
 
         return self._revalidated(changed_table_data(self.data, "compute", SCHEMA["compute"],
@@ -231,7 +300,18 @@ class Problem:
 
     def with_output(self, **changes: Any) -> Problem:
         """A new problem with [output] keys changed (``plots``, ``report``, ``verify``,
-        ``dir``), re-validated."""
+        ``dir``), re-validated.
+
+        Parameters
+        ----------
+        **changes
+            [output] keys and their new values.
+
+        Returns
+        -------
+        Problem
+            A new, re-validated problem (one-line ProblemError on a bad key or value).
+        """
         from tolsynth.app.problemedit import changed_table_data
 
         return self._revalidated(changed_table_data(self.data, "output", SCHEMA["output"],
@@ -244,7 +324,20 @@ class Problem:
 
 
 def load_problem(path: str | Path, *, check_files: bool = True) -> Problem:
-    """Read and validate a problem TOML file."""
+    """Read and validate a problem TOML file.
+
+    Parameters
+    ----------
+    path
+        The problem file; relative paths in it are resolved against its directory.
+    check_files
+        False skips the horizon-vs-file-duration check of trajectory files.
+
+    Returns
+    -------
+    Problem
+        The validated problem (one-line ProblemError naming file and key otherwise).
+    """
     p = Path(path)
     src = str(path)
     if not p.is_file():
@@ -269,7 +362,13 @@ def load_problem(path: str | Path, *, check_files: bool = True) -> Problem:
 
 
 def default_problem() -> Problem:
-    """The embedded demo problem (12 synthetic 1-h flights, 21 parameters, 2 km at 1 h)."""
+    """The embedded demo problem (12 synthetic 1-h flights, 21 parameters, 2 km at 1 h).
+
+    Returns
+    -------
+    Problem
+        The demo, its relative paths resolved against the current directory.
+    """
     return Problem.from_dict(copy.deepcopy(DEMO), source="<demo>", base_dir=Path("."))
 
 

@@ -202,19 +202,43 @@ class Solution:
         return "not proved: " + "; ".join(f"{v.name}: {v.text.split(':')[0]}" for v in bad)
 
     def summary_text(self) -> str:
-        """The console digest of ``tolsynth solve`` (= ``self.summary()``)."""
+        """The console digest of ``tolsynth solve`` (= ``self.summary()``).
+
+        Returns
+        -------
+        str
+            The lines ``tolsynth solve`` prints: headline answers, verdicts, tolerances.
+        """
         return format_summary(self.summary)
 
     def to_frame(self) -> pd.DataFrame:
         """One row per parameter: the spec (if any) and every result's tolerance, in
-        navigation units (``*_nav``, unit in ``nav_unit``) and SI (``*_si``, ``si_unit``)."""
+        navigation units (``*_nav``, unit in ``nav_unit``) and SI (``*_si``, ``si_unit``).
+
+        Returns
+        -------
+        pandas.DataFrame
+            m rows (one per parameter, in model order); columns ``parameter``,
+            ``nav_unit``, ``si_unit`` and ``<result>_nav`` / ``<result>_si`` per result.
+        """
         from tolsynth.app.solutionframe import solution_frame
 
         return solution_frame(self.problem, self.results)
 
     def write(self, directory: str | Path) -> Path:
-        """Write the files of ``tolsynth solve`` into ``directory`` (checked and swapped in
-        safely, as by the CLI: :class:`tolsynth.outputs.OutputDir`). Returns the directory."""
+        """Write the files of ``tolsynth solve`` into a directory (checked and swapped in
+        safely, as by the CLI: :class:`tolsynth.outputs.OutputDir`).
+
+        Parameters
+        ----------
+        directory
+            The output directory (created; an existing one must hold tolsynth's files).
+
+        Returns
+        -------
+        pathlib.Path
+            The directory written.
+        """
         prob = self.problem
         target = OutputDir(directory, command="solve", inputs=runrecord.problem_inputs(prob),
                            expected=runrecord.SOLVE_OUTPUTS + runrecord.answer_outputs(prob),

@@ -164,7 +164,19 @@ class ErrorModel:
 
     @classmethod
     def named(cls, spec: str | Sequence[str]) -> ErrorModel:
-        """``'standard21'``, ``'gyro_drifts'``, ``'biases'``, ``'standard21+gsens'`` or a list."""
+        """A model by name or by its list of parameter names.
+
+        Parameters
+        ----------
+        spec
+            ``'standard21'``, ``'gyro_drifts'``, ``'biases'``, ``'standard21+gsens'`` … (a key
+            of ``MODELS``) or a list of parameter names of the catalogue.
+
+        Returns
+        -------
+        ErrorModel
+            The model; unknown names raise a one-line InputError.
+        """
         if isinstance(spec, str):
             if spec not in MODELS:
                 raise InputError(f"error model: unknown model '{spec}' (known: "
@@ -196,7 +208,18 @@ class ErrorModel:
         return np.array([p.scale for p in self.params])
 
     def index(self, name: str) -> int:
-        """Position of parameter ``name`` in z (one-line InputError listing the names if absent)."""
+        """Position of a parameter in z.
+
+        Parameters
+        ----------
+        name
+            Parameter name, e.g. ``'nu0_1'``.
+
+        Returns
+        -------
+        int
+            Its index in z (0 … m − 1); a one-line InputError listing the names if absent.
+        """
         try:
             return self.names.index(name)
         except ValueError:
@@ -204,7 +227,18 @@ class ErrorModel:
                              f"({', '.join(self.names)})") from None
 
     def group_members(self, group: str) -> list[int]:
-        """Indices of a group's members present in this model (or of a single parameter)."""
+        """Indices of a group's members present in this model (or of a single parameter).
+
+        Parameters
+        ----------
+        group
+            A group name (``'nu0'``, ``'Gamma_scale'`` …) or one parameter name.
+
+        Returns
+        -------
+        list of int
+            Indices into z, in model order.
+        """
         if group in self.names:
             return [self.index(group)]
         if group not in GROUPS:
@@ -217,10 +251,22 @@ class ErrorModel:
 
     def sensor_jacobians(self, f_body: np.ndarray, omega_body: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray]:
-        """(dΔf_z/dz, dν_z/dz), each shape ``f_body.shape[:-1] + (3, m)``.
+        """The sensor-error Jacobians with respect to z.
 
-        ``f_body`` specific force and ``omega_body`` absolute angular rate, body axes, SI.
         Initial-attitude parameters have zero columns here (see :mod:`tolsynth.core.maps`).
+
+        Parameters
+        ----------
+        f_body
+            Specific force in body axes, shape (..., 3), m/s².
+        omega_body
+            Absolute angular rate in body axes, shape (..., 3), rad/s.
+
+        Returns
+        -------
+        jf, jw : np.ndarray
+            dΔf_z/dz and dν_z/dz, each shape ``f_body.shape[:-1] + (3, m)``, in SI per SI
+            unit of z (m/s² and rad/s per unit of each parameter).
         """
         f_body = np.asarray(f_body, dtype=float)
         omega_body = np.asarray(omega_body, dtype=float)
@@ -241,9 +287,22 @@ class ErrorModel:
 
     def sensor_errors(self, z: np.ndarray, f_body: np.ndarray, omega_body: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-        """(Δf_z, ν_z) for parameter vector(s) z: shapes ``f_body.shape`` (+ leading z dims).
+        """The accelerometer and gyro errors (Δf_z, ν_z) caused by parameter vector(s) z.
 
-        ``z`` shape ``(m,)`` or ``(k, m)``; for ``(k, m)`` the result is ``(k,) + f_body.shape``.
+        Parameters
+        ----------
+        z
+            Parameters in SI, shape (m,) or (k, m).
+        f_body
+            Specific force in body axes, shape (..., 3), m/s².
+        omega_body
+            Absolute angular rate in body axes, shape (..., 3), rad/s.
+
+        Returns
+        -------
+        df, nu : np.ndarray
+            Δf_z (m/s²) and ν_z (rad/s), each shape ``f_body.shape``, or
+            (k,) + ``f_body.shape`` for z of shape (k, m).
         """
         jf, jw = self.sensor_jacobians(f_body, omega_body)
         z = np.asarray(z, dtype=float)
@@ -251,12 +310,23 @@ class ErrorModel:
                 np.einsum("...im,km->k...i", jw, np.atleast_2d(z)).reshape(z.shape[:-1] + f_body.shape))
 
     def validity_caps(self) -> np.ndarray:
-        """(m,) SI: the linear model's validity limit of each parameter
-        (:data:`VALIDITY_LIMITS_SI`)."""
+        """The linear model's validity limit of each parameter (:data:`VALIDITY_LIMITS_SI`).
+
+        Returns
+        -------
+        np.ndarray
+            Shape (m,), SI (rad/s, m/s², 1 or rad).
+        """
         return np.array([VALIDITY_LIMITS_SI[validity_kind(p)] for p in self.params])
 
     def initial_attitude_columns(self) -> np.ndarray:
-        """(3, m) matrix: direct contribution of 'initial' parameters to (α₁, α₂, β₃)(0)."""
+        """The direct contribution of 'initial' parameters to (α₁, α₂, β₃)(0).
+
+        Returns
+        -------
+        np.ndarray
+            Shape (3, m), rad per rad (ones where a parameter is an initial attitude error).
+        """
         b = np.zeros((3, self.m))
         for k, p in enumerate(self.params):
             if p.sensor == "initial":
@@ -264,10 +334,32 @@ class ErrorModel:
         return b
 
     def to_display(self, z_si: np.ndarray) -> np.ndarray:
-        """z (m,) SI → each parameter's display unit."""
+        """Convert z from SI to each parameter's display unit.
+
+        Parameters
+        ----------
+        z_si
+            Parameters, shape (m,), SI.
+
+        Returns
+        -------
+        np.ndarray
+            Shape (m,), in the display units (deg/h, µg, ppm, arcsec).
+        """
         return np.array([p.to_display(v) for p, v in zip(self.params, z_si, strict=True)])
 
     def from_display(self, z_disp: np.ndarray) -> np.ndarray:
-        """z (m,) in the display units → SI."""
+        """Convert z from each parameter's display unit to SI.
+
+        Parameters
+        ----------
+        z_disp
+            Parameters, shape (m,), in the display units (deg/h, µg, ppm, arcsec).
+
+        Returns
+        -------
+        np.ndarray
+            Shape (m,), SI.
+        """
         return np.array([units.to_si(v, p.display_unit, p.dimension)
                          for p, v in zip(self.params, z_disp, strict=True)])

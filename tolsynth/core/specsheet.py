@@ -84,7 +84,20 @@ class SpecSheet:
     rows: dict[str, int]
 
     def where(self, name: str, column: str) -> str:
-        """``'<path>: row 3, column 'unit''`` — the place of an entry, for error messages."""
+        """The place of an entry, for error messages.
+
+        Parameters
+        ----------
+        name
+            A parameter or group name of the sheet.
+        column
+            The column to name (``'parameter'``, ``'value'`` or ``'unit'``).
+
+        Returns
+        -------
+        str
+            ``"<path>: row 3, column 'unit'"``.
+        """
         return f"{self.path}: row {self.rows[name]}, column '{column}'"
 
     @property
@@ -104,7 +117,18 @@ class SpecSheet:
         return out
 
     def scaled(self, factor: float) -> SpecSheet:
-        """The sheet with every value multiplied by ``factor`` (units and rows kept)."""
+        """The sheet with every value multiplied by a factor (units and rows kept).
+
+        Parameters
+        ----------
+        factor
+            Dimensionless multiplier of every value.
+
+        Returns
+        -------
+        SpecSheet
+            A new sheet with the same path, names, units and rows.
+        """
         return SpecSheet(self.path, {n: str(units.scale_quantity(v, factor,
                                                                  where=self.where(n, "value")))
                                      for n, v in self.values.items()}, dict(self.rows))
@@ -139,6 +163,11 @@ def _cell(v) -> str:
 def read_spec_sheet(path: str | Path) -> SpecSheet:
     """Read a spec sheet (``.csv`` or ``.xlsx``, first sheet) with columns ``parameter,
     value, unit`` (case-insensitive; extra columns ignored; empty rows skipped).
+
+    Parameters
+    ----------
+    path
+        The sheet file, ``.csv`` or ``.xlsx``.
 
     Returns
     -------

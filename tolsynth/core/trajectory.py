@@ -129,7 +129,7 @@ class Trajectory:
 
     @property
     def duration(self) -> float:
-        """time[-1] − time[0] [s]."""
+        """Duration ``time[-1] − time[0]``, in s."""
         return float(self.time[-1] - self.time[0])
 
     def c_body_to_enu(self) -> np.ndarray:

@@ -20,7 +20,13 @@ SCHEMA_FILE = "summary.schema.json"
 
 
 def summary_schema() -> dict[str, Any]:
-    """The JSON Schema of summary.json as a dict (a fresh copy on every call)."""
+    """The JSON Schema of summary.json.
+
+    Returns
+    -------
+    dict
+        The draft 2020-12 schema, a fresh copy on every call.
+    """
     return json.loads(resources.files(__name__).joinpath(SCHEMA_FILE).read_text("utf-8"))
 
 

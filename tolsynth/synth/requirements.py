@@ -281,7 +281,18 @@ class CircularTolerance(Requirement):
                 f"stride_s={self.stride_s})")
 
     def rows(self, mapset: MapSet) -> Rows:
-        """Rows G_k = N_i / R(t_i) of ||Δr_i|| ≤ R(t_i) on the selected epochs."""
+        """Rows G_k = N_i / R(t_i) of ||Δr_i|| ≤ R(t_i) on the selected epochs.
+
+        Parameters
+        ----------
+        mapset
+            The stacked maps of the flights (E epochs, m parameters).
+
+        Returns
+        -------
+        Rows
+            One 2-row block per selected epoch, ``G`` (K, 2, m), tolerance in m.
+        """
         idx = self.epochs(mapset)
         tol = _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -306,7 +317,18 @@ class SquareTolerance(Requirement):
                 f"stride_s={self.stride_s})")
 
     def rows(self, mapset: MapSet) -> Rows:
-        """Rows of |Δr_E|, |Δr_N| ≤ a(t_i): one row per axis, G_k = N_i[axis] / a(t_i)."""
+        """Rows of |Δr₁|, |Δr₂| ≤ a(t_i): one row per axis, ``G_k = N_i[axis] / a(t_i)``.
+
+        Parameters
+        ----------
+        mapset
+            The stacked maps of the flights (E epochs, m parameters).
+
+        Returns
+        -------
+        Rows
+            Two 1-row blocks per selected epoch (``linear`` True), tolerance in m.
+        """
         idx = self.epochs(mapset)
         tol = _tolerance_values("square tolerance", self.halfwidth_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -333,7 +355,18 @@ class VelocityTolerance(Requirement):
         return f"VelocityTolerance(radius_mps={self.radius_mps}, horizon_s={self.horizon_s})"
 
     def rows(self, mapset: MapSet) -> Rows:
-        """Rows G_k = V_i D⁻¹ / V_max(t_i) of ||ΔV_i|| ≤ V_max(t_i)."""
+        """Rows G_k = V_i D⁻¹ / V_max(t_i) of ||ΔV_i|| ≤ V_max(t_i).
+
+        Parameters
+        ----------
+        mapset
+            The stacked maps of the flights (E epochs, m parameters).
+
+        Returns
+        -------
+        Rows
+            One 2-row block per selected epoch, ``G`` (K, 2, m), tolerance in m/s.
+        """
         idx = self.epochs(mapset)
         tol = _tolerance_values("velocity tolerance", self.radius_mps, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
@@ -361,7 +394,19 @@ class AttitudeTolerance(Requirement):
 
     def rows(self, mapset: MapSet) -> Rows:
         """Rows of the tilt ‖(α₁, α₂)‖ ≤ tilt (one 2-row block) and of the azimuth
-        |β₃| ≤ azimuth limit on the selected epochs."""
+        |β₃| ≤ azimuth limit on the selected epochs.
+
+        Parameters
+        ----------
+        mapset
+            The stacked maps of the flights (E epochs, m parameters).
+
+        Returns
+        -------
+        Rows
+            A 2-row tilt block and a 1-row azimuth block per selected epoch (each if
+            its limit is set), tolerances in rad.
+        """
         idx = self.epochs(mapset)
         A = np.asarray(mapset.A)[idx]
         parts = []

@@ -76,7 +76,13 @@ class Certificate:
     coverage: str = ""
 
     def to_dict(self) -> dict:
-        """The certificate as a JSON-able dict (summary.json ``certificates``)."""
+        """The certificate as summary.json ``certificates`` holds it.
+
+        Returns
+        -------
+        dict
+            Every field, floats rounded for JSON (None for a missing value).
+        """
         d = asdict(self)
         for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation",
                   "nonlinear_ratio_max", "linearisation_tolerance", "stride_s"):
@@ -212,7 +218,13 @@ class BallResult(_Result):
         return self._nav(self.tangent_kappa)
 
     def summary(self) -> dict:
-        """The summary.json ``ball`` entry."""
+        """The summary.json ``ball`` entry.
+
+        Returns
+        -------
+        dict
+            JSON-able, as in ``tolsynth/schema/summary.schema.json``.
+        """
         return {"radius": _f(self.radius), "radius_cvx": _f(self.radius_cvx),
                 "radius_difference": _f(self.radius_difference),
                 "worst_point_si": self._named(self.tangent_si),
@@ -276,7 +288,13 @@ class BoxResult(_Result):
         return self._nav(self.halfwidth_kappa)
 
     def summary(self) -> dict:
-        """The summary.json ``box_<objective>`` entry."""
+        """The summary.json ``box_<objective>`` entry.
+
+        Returns
+        -------
+        dict
+            JSON-able, as in ``tolsynth/schema/summary.schema.json``.
+        """
         c = self.certificate
         return {"objective": self.objective,
                 "halfwidth_si": self._named(self.halfwidth_si),
@@ -355,7 +373,13 @@ class WorstCaseResult(_Result):
         return self._si(self.combination_kappa)
 
     def to_pandas(self) -> pd.DataFrame:
-        """One row per parameter: the maximising combination and the spec half-width."""
+        """One row per parameter: the maximising combination and the spec half-width.
+
+        Returns
+        -------
+        pandas.DataFrame
+            m rows; the combination in κ, SI and navigation units, and the spec columns.
+        """
         df = super().to_pandas()
         if self.spec_kappa is not None and self.spec_kind == "box":
             spec = parameter_table(self.mapset.model, self.spec_kappa, "spec_halfwidth")
@@ -364,7 +388,13 @@ class WorstCaseResult(_Result):
         return df
 
     def summary(self) -> dict:
-        """The summary.json ``worst_case`` entry."""
+        """The summary.json ``worst_case`` entry.
+
+        Returns
+        -------
+        dict
+            JSON-able, as in ``tolsynth/schema/summary.schema.json``.
+        """
         return {"spec_kind": self.spec_kind, "max_error_m": _f(self.max_error_m),
                 "max_ratio": _f(self.max_ratio), "max_error": _f(self.max_error),
                 "error_unit": self.error_unit, "block": self.block,
@@ -441,7 +471,13 @@ class EllipsoidResult(_Result):
         return np.sqrt(np.maximum(np.diag(self.shape_kappa), 0.0))
 
     def summary(self) -> dict:
-        """The summary.json ``ellipsoid`` entry."""
+        """The summary.json ``ellipsoid`` entry.
+
+        Returns
+        -------
+        dict
+            JSON-able, as in ``tolsynth/schema/summary.schema.json``.
+        """
         return {"shape_dimensionless": [[_f(v) for v in row] for row in self.shape_kappa],
                 "params": list(self.mapset.model.names),
                 "geo_mean_radius": _f(self.geo_mean_radius),

@@ -77,7 +77,13 @@ class TightenResult(BoxResult):
              _values_text(self, self.halfwidth_kappa, "required half-widths")])
 
     def summary(self) -> dict:
-        """The summary.json ``tighten`` entry (required_si, factor, binding flight and time)."""
+        """The summary.json ``tighten`` entry (required_si, factor, binding flight and time).
+
+        Returns
+        -------
+        dict
+            JSON-able, as in ``tolsynth/schema/summary.schema.json``.
+        """
         model = self.mapset.model
         base = super().summary()
         fac = self.factor

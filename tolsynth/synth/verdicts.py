@@ -36,11 +36,24 @@ class Verdict:
     headline: str = ""
 
     def line(self) -> str:
-        """The console line (starts with ``verdict:``)."""
+        """The console line.
+
+        Returns
+        -------
+        str
+            ``"verdict: <name>: <text>"``.
+        """
         return f"verdict: {self.name}: {self.text}"
 
     def to_dict(self) -> dict[str, Any]:
-        """summary.json ``verdicts[name]``."""
+        """The entry of summary.json ``verdicts`` for this result.
+
+        Returns
+        -------
+        dict
+            ``ok``, ``text``, ``ratio_to_tolerance``, ``trajectory``, ``time_s`` (s),
+            ``headline``.
+        """
         return {"ok": self.ok, "text": self.text, "ratio_to_tolerance": self.ratio,
                 "trajectory": self.trajectory, "time_s": self.time_s,
                 "headline": self.headline or self.text}
