@@ -10,7 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: what is scanned: the package, tests, benchmarks, problems, docs and the top-level files
-SCANNED = ("tolsynth", "tests", "benchmarks", "problems", "docs", ".ci", "README.md",
+SCANNED = ("tolsynth", "tests", "benchmarks", "problems", "docs", "examples", ".ci", "README.md",
            "mkdocs.yml", "pyproject.toml")
 TEXT_SUFFIXES = {".py", ".md", ".toml", ".csv", ".yml", ".yaml", ".txt", ".cfg", ".json", ""}
 #: the patterns are assembled so that this file does not match itself

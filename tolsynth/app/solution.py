@@ -218,8 +218,9 @@ class Solution:
         Returns
         -------
         pandas.DataFrame
-            m rows (one per parameter, in model order); columns ``parameter``,
-            ``nav_unit``, ``si_unit`` and ``<result>_nav`` / ``<result>_si`` per result.
+            m rows (one per parameter, in model order); columns ``parameter``, ``group``,
+            ``si_unit``, ``nav_unit``, ``spec_si``/``spec_nav`` and per result its vector,
+            e.g. ``ball_tangent_si``, ``box_uniform_halfwidth_nav``.
         """
         from tolsynth.app.solutionframe import solution_frame
 
