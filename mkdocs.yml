@@ -22,6 +22,8 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.highlight
+  - pymdownx.snippets:
+      check_paths: true
 plugins:
   - search
   - mkdocstrings:
@@ -48,6 +50,7 @@ nav:
       - Spec sheets, tighten and compare: tutorials/spec-sheets.md
       - Random errors: tutorials/random-errors.md
       - Out-of-sample risk: tutorials/risk.md
+      - Example scripts: tutorials/examples.md
       - Clusters: tutorials/clusters.md
   - Reference:
       - Command line: reference/cli.md
