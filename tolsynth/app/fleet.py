@@ -27,16 +27,21 @@ same reductions in the same order, so their results are identical.
 
 With ``memory_epochs`` ≥ the number of epochs the scan returns every epoch and the solve
 is exactly the in-memory one (stride grid, then every epoch, :mod:`tolsynth.synth.certify`).
+
+Random errors ([noise]) are made per chunk with the maps; at a confidence level the chunk's
+rows are against the reduced radius R_i − r_i and the candidate epochs carry r_i
+(:mod:`tolsynth.app.fleetnoise`, :mod:`tolsynth.compute.noisereduce`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from tolsynth.app import fleetnoise
 from tolsynth.app.inputs import build_requirements, check_epochs, progress_bar, si_vector
 from tolsynth.app.problem import Problem
 from tolsynth.app.tasks import Task
@@ -63,7 +68,8 @@ def flight_source(problem: Problem) -> FlightSource:
               "label": ms.label, "alignment": ms.alignment, "step": ms.step,
               "equations": ms.equations, "horizon_s": tol.horizon_s,
               "stride_s": tol.stride_s or None,
-              "outputs": "position" if position_only else "all"}
+              "outputs": "position" if position_only else "all",
+              **fleetnoise.source_fields(problem)}
     if ts.synthetic:
         n = int(ts.count or 1)
         return FlightSource(names=tuple(f"synthetic_{k:03d}" for k in range(n)),
@@ -100,10 +106,12 @@ class LazyFlights(Sequence):
 class Candidates:
     """The epochs S the solvers see: maps at (flight, t), added to and never removed."""
 
-    def __init__(self, m: int) -> None:
+    def __init__(self, m: int, radius: fleetnoise.FleetRadius | None = None) -> None:
         self.m = m
         self._key: set[tuple[int, float]] = set()
         self._parts: list[EpochMaps] = []
+        #: The random radius at the epochs added (learnt from them; None without one).
+        self.radius = radius
 
     def __len__(self) -> int:
         return len(self._key)
@@ -113,6 +121,8 @@ class Candidates:
         how many were new."""
         if em is None or len(em) == 0:
             return 0
+        if self.radius is not None:
+            self.radius.learn(em)
         new = []
         for i, (f, t) in enumerate(zip(em.flight.tolist(), em.t.tolist(), strict=True)):
             if only is not None and (f, t) not in only:
@@ -122,7 +132,8 @@ class Candidates:
                 new.append(i)
         if new:
             ix = np.array(new)
-            self._parts.append(EpochMaps(em.flight[ix], em.t[ix], em.F[ix], em.V[ix], em.A[ix]))
+            self._parts.append(EpochMaps(em.flight[ix], em.t[ix], em.F[ix], em.V[ix], em.A[ix],
+                                         None if em.sigma is None else em.sigma[ix]))
         return len(new)
 
     def mapset(self, names: Sequence[str], model: ErrorModel, horizon_s: float | None
@@ -182,7 +193,7 @@ class FleetData:
     mapset_all: MapSet
     reqs_all: list
     complete: bool = False
-    noise: Any = None                  # [noise] is solved in memory only (refused here)
+    noise: Any = None                  # fleetnoise.FleetNoise with [noise]
 
     @property
     def strided(self) -> bool:
@@ -213,9 +224,10 @@ class FleetRun:
         """The run of a problem with a [compute] table (its engine not yet started)."""
         c = problem.compute
         assert c is not None
-        if getattr(problem, "noise", None) is not None:
-            raise ProblemError(f"{problem.source}: [compute]: random errors ([noise]) are "
-                               "solved in memory only; remove [compute] or [noise]")
+        if getattr(problem, "noise_box", None) is not None:
+            raise ProblemError(f"{problem.source}: [compute]: the joint box of constant and "
+                               "random tolerances ([box] noise sources) is solved in memory "
+                               "only; remove [compute] or the noise sources of [box]")
         source = flight_source(problem)
         engine = make_engine(c.engine, scheduler=c.scheduler, workers=c.workers,
                              persist=c.persist, timeout_s=c.timeout_s,
@@ -233,27 +245,40 @@ class FleetRun:
         with clock.step("maps"):             # flights read and maps made in the scan
             self.engine.open(src, self.chunk_flights)
             parts = self.engine.scan(_scan_probes(problem, model), self.per_flight, all_epochs)
+            if src.confidence is not None and src.reduce and fleetnoise.scan_exceeds(parts):
+                # the random part alone reaches R somewhere: answered against R itself, as
+                # in memory (noisestage.answer_random_alone), so the rows are made again
+                self.source = src = replace(src, reduce=False)
+                self.stats["noise_rescan"] = True
+                self.engine.open(src, self.chunk_flights)
+                parts = self.engine.scan(_scan_probes(problem, model), self.per_flight,
+                                         all_epochs)
         self.n_epochs = int(sum(p.n_epochs.sum() for p in parts))
         self.n_epochs_grid = int(sum(p.n_stride.sum() for p in parts))
         self.n_rows = int(sum(p.n_rows for p in parts))
         if self.n_epochs_grid == 0:
             check_epochs(problem, [src.trajectory(0)])     # the one-line reason
             raise ProblemError(f"{problem.source}: [tolerance]: no epoch to constrain")
-        self.cands = Candidates(model.m)
+        radius = fleetnoise.radius_of(src)
+        self.cands = Candidates(model.m, radius)
         for p in parts:
             self.cands.add(p.candidates)
+            self.cands.add(p.noise_epochs)      # where the random part's answers are decided
         self.complete = all_epochs
         self.stats = {"chunk_bytes_max": int(max(p.nbytes for p in parts)),
                       "chunk_bytes_total": int(sum(p.nbytes for p in parts))}
-        reqs_all = build_requirements(problem, stride=False)
+        reqs_all, reqs_grid = (_at_confidence(build_requirements(problem, stride=False),
+                                              radius),
+                               _at_confidence(build_requirements(problem), radius))
         S = self.cands.mapset(src.names, model, src.horizon_s)
+        noise = fleetnoise.noise_data(src, parts, radius)
         if all_epochs and problem.tolerance.stride_s:
             grid = MapSet(*_grid(S, problem.tolerance.stride_s), model, S.names,
                           src.horizon_s, float(problem.tolerance.stride_s))
-            return FleetData(LazyFlights(src), LazyFlights(src), [], grid,
-                             build_requirements(problem), S, reqs_all, True)
+            return FleetData(LazyFlights(src), LazyFlights(src), [], grid, reqs_grid, S,
+                             reqs_all, True, noise)
         return FleetData(LazyFlights(src), LazyFlights(src), [], S, reqs_all, S, reqs_all,
-                         all_epochs)
+                         all_epochs, noise)
 
     # ---------------------------------------------------------------- stages 4-5
     def solve(self, data: FleetData, tasks: list[Task], clock: Any, quiet: bool
@@ -425,6 +450,7 @@ class _NearRecord:
         rests = [(float(p.rest_max[i]), p.rest_col[i]) if p.rest_max is not None
                  else (np.nan, None) for p in parts]
         cands = Candidates(parts[0].epochs.F.shape[2] if parts[0].epochs is not None else 0)
+        # (the random radius at these epochs: learnt when the check's epochs joined S)
         for p in parts:
             if p.near and len(p.near[i][0]):
                 keys = set(zip(p.near[i][0].tolist(), p.near[i][1].tolist(), strict=True))
@@ -446,6 +472,15 @@ def _global_top(parts: list, top: int) -> set[tuple[int, float]]:
         for j in bad[np.argsort(-r[bad], kind="stable")][:top]:
             keep.add((int(f[j]), float(t[j])))
     return keep
+
+
+def _at_confidence(reqs: list, radius: Any) -> list:
+    """The requirements at the confidence level of ``radius`` (unchanged without one)."""
+    if radius is None:
+        return reqs
+    from tolsynth.synth.confidence import with_confidence
+
+    return with_confidence(reqs, radius)
 
 
 def _needs_resolve(result: Any, violation: float) -> bool:
@@ -470,8 +505,9 @@ def chunk_bytes_estimate(problem: Problem, source: FlightSource) -> float:
 
     est = estimate_in_memory(problem)
     f_rows = 2 if source.outputs == "position" else 7
+    sigma = 8.0 if problem.noise is not None else 0.0         # σ_i of the random part
     return float(est.epochs) * (8.0 * est.parameters * (f_rows + rows_per_epoch(problem))
-                                + 64.0)
+                                + 64.0 + sigma)
 
 
 def _grid(S: MapSet, stride_s: float) -> tuple:

@@ -187,9 +187,10 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
                  ) -> tuple[Problem, dict | None, str | None]:
     """The problem as it is solved: one without [compute] whose in-memory estimate exceeds
     ``budget`` [bytes] (None: :func:`memory_budget`) gets ``[compute] engine = "local"``
-    (streamed, memory of one chunk). Returns (problem, summary.json ``compute.auto``
-    record or None, the console line or None). Random errors ([noise]) are solved in memory
-    only: such a problem stays in memory, with a warning line."""
+    (streamed, memory of one chunk), random errors ([noise]) included. Returns (problem,
+    summary.json ``compute.auto`` record or None, the console line or None). The joint box
+    of constant and random tolerances ([box] noise sources) is solved in memory only: such
+    a problem stays in memory, with a warning line."""
     if problem.compute is not None:
         return problem, None, None
     if budget is None:
@@ -200,9 +201,9 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
     head = (f"memory: {est.flights} flights × {est.epochs_per_flight} epochs need "
             f"~{_gb(est.nbytes)} in memory (budget {_gb(budget)}"
             f"{', ' + ENV_BUDGET if source == ENV_BUDGET else ''})")
-    if problem.noise is not None:
-        return problem, None, (f"{head}; random errors ([noise]) are solved in memory only: "
-                               "solving in memory anyway")
+    if problem.noise_box is not None:
+        return problem, None, (f"{head}; the joint box ([box] noise sources) is solved in "
+                               "memory only: solving in memory anyway")
     record = {"reason": "memory budget", "estimated_in_memory_bytes": est.nbytes,
               "budget_bytes": budget, "budget_source": source, "epochs": est.epochs,
               "samples": est.samples, "parameters": est.parameters}

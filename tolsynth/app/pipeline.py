@@ -261,27 +261,37 @@ def _run_streamed(ctx: _Context, auto: dict | None = None) -> tuple[dict, dict[s
     engine is closed before the INS verification. ``auto``: why a problem without
     [compute] is streamed (:func:`tolsynth.app.memory.auto_compute`), recorded in
     summary.json ``compute.auto``."""
+    from tolsynth.app import fleetnoise
     from tolsynth.app.fleet import FleetRun
 
     run = FleetRun.from_problem(ctx.problem)
     try:
         data = run.load(ctx.clock, ctx.quiet)
-        tasks = plan_tasks(ctx.problem)
+        tasks, data.reqs, data.reqs_all = noisestage.answer_random_alone(
+            data.noise, data.mapset_all, data.reqs, data.reqs_all, plan_tasks(ctx.problem))
         results, all_epochs = run.solve(data, tasks, ctx.clock, ctx.quiet)
+        noisestage.mark_not_met(data.noise, results)
         risk = None
-        if ctx.problem.risk is not None:
+        unanswered = data.noise is not None and bool(data.noise.unanswerable)
+        if ctx.problem.risk is not None and not unanswered:
             from tolsynth.app.riskstage import fleet_ratios
 
             risk = _risk(ctx, data, tasks, results,
                          fleet_ratios(run.engine, tuple(run.source.names)))
         with ctx.clock.step("maps"):
             data.maps = run.featured_maps(results)
+        with ctx.clock.step("noise"):
+            fleetnoise.finish(data, results, run.engine, ctx.problem, data.maps)
     finally:
         run.close()
     extreme, curves, flown = _verify(ctx, data, results)
+    noisestage.mark_not_met(data.noise, results)
     summary = _summarise(ctx, data, results, all_epochs, extreme, flown)
     if risk is not None:
         summary["risk"] = risk
+    noisestage.summarise(ctx.problem, data.noise, data.mapset_all, data.reqs_all, results,
+                         summary)
+    fleetnoise.summarise(data.noise, summary)
     summary["problem"]["n_epochs"] = run.n_epochs_grid
     summary["compute"] = run.info()
     if auto is not None:

@@ -259,6 +259,8 @@ class DaskEngine:
             self._connect()
         if self.auto:
             self._choose_persist()
+        if self._futures:                 # opened again (another source): drop the old chunks
+            self.client.cancel(self._futures)
         self.source, self.chunks = source, chunk_indices(source.n, chunk_size)
         # one copy of the source (flight list, model, requirements) as a task of its own that
         # every chunk depends on — not one pickled copy per task in the scheduler (10 000

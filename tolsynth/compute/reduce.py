@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tolsynth.compute.bounds import BlockBounds, block_bounds, probe_ratio, pruned_ratio
+from tolsynth.compute.noisereduce import NoisePart
 from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
@@ -41,13 +42,15 @@ Probe = tuple[str, "np.ndarray | None"]
 @dataclass
 class EpochMaps:
     """Maps at some epochs: ``flight`` (n,) global flight index, ``t`` (n,) s, ``F``/``V``
-    (n, 2, m), ``A`` (n, 3, m) (NaN when the maps kept positions only)."""
+    (n, 2, m), ``A`` (n, 3, m) (NaN when the maps kept positions only); ``sigma`` (n,) the
+    random part's σ_i = √λ_max(P_i) [m] there (None without [noise])."""
 
     flight: np.ndarray
     t: np.ndarray
     F: np.ndarray
     V: np.ndarray
     A: np.ndarray
+    sigma: np.ndarray | None = None
 
     @classmethod
     def empty(cls, m: int) -> EpochMaps:
@@ -60,8 +63,9 @@ class EpochMaps:
         """The chunk's maps at its epochs ``epochs`` (indices into ``chunk.mapset``)."""
         e = np.unique(np.asarray(epochs, np.int64))
         ms = chunk.mapset
+        sigma = None if chunk.noise_sigma is None else np.asarray(chunk.noise_sigma)[e]
         return cls(chunk.flights[np.asarray(ms.traj)[e]], np.asarray(ms.t)[e],
-                   np.asarray(ms.F)[e], np.asarray(ms.V)[e], np.asarray(ms.A)[e])
+                   np.asarray(ms.F)[e], np.asarray(ms.V)[e], np.asarray(ms.A)[e], sigma)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -72,7 +76,9 @@ class ScanPart:
     """:func:`scan` of one chunk: per flight (``flights`` (c,) global indices) the epochs up
     to the horizon ``n_epochs``, on the stride grid ``n_stride``, the largest σ₁ ``s1_max``;
     ``probe_max`` (n_probes, c) each probe's largest ratio per flight; ``candidates`` the
-    maps at the candidate epochs."""
+    maps at the candidate epochs; with [noise] ``noise`` the chunk's
+    :class:`~tolsynth.compute.noisereduce.NoisePart` and ``noise_epochs`` the maps at its
+    epochs."""
 
     flights: np.ndarray
     names: list[str]
@@ -83,6 +89,8 @@ class ScanPart:
     candidates: EpochMaps
     n_rows: int
     nbytes: int
+    noise: NoisePart | None = None
+    noise_epochs: EpochMaps | None = None
 
 
 @dataclass
@@ -265,10 +273,12 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
     n_ep = np.bincount(np.asarray(ms.traj), minlength=len(fl))
     probe_max = (np.stack([_flight_max(rf, fl, r) for r in ratios]) if ratios
                  else np.zeros((0, len(fl))))
+    noise = chunk.noise
     return ScanPart(fl, list(ms.names), n_ep,
                     n_ep if stride_counts is None else np.asarray(stride_counts),
                     _flight_max(rf, fl, s1), probe_max, EpochMaps.take(chunk, epochs),
-                    rows.K, chunk.nbytes)
+                    rows.K, chunk.nbytes, noise,
+                    None if noise is None else EpochMaps.take(chunk, noise.epoch_index))
 
 
 #: A box or ball re-solved after a check may grow by up to this factor (relative) and still

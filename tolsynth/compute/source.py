@@ -25,6 +25,8 @@ from tolsynth.synth.requirements import Requirement, Rows, build_rows
 
 if TYPE_CHECKING:
     from tolsynth.compute.bounds import BlockBounds
+    from tolsynth.compute.noisereduce import NoisePart
+    from tolsynth.core.noise import NoiseModel
     from tolsynth.sim.profiles import Profile
 
 __all__ = ["FlightSource", "Chunk", "flight_names", "chunk_indices", "spill_dir"]
@@ -65,7 +67,10 @@ class Chunk:
 
     ``flights`` (c,) global flight indices; ``mapset`` the chunk's maps (``traj`` indexes
     ``flights``); ``rows`` the normalised rows of the requirements over every epoch;
-    ``row_flight`` (K,) global flight index of each row.
+    ``row_flight`` (K,) global flight index of each row; with random errors ([noise])
+    ``noise_sigma`` (n,) σ_i = √λ_max(P_i) [m] at every epoch of ``mapset`` and ``noise`` the
+    chunk's :class:`~tolsynth.compute.noisereduce.NoisePart` (the rows are then against
+    R_i − c_p σ_i at a confidence level, :mod:`tolsynth.compute.noisereduce`).
     """
 
     flights: np.ndarray
@@ -75,20 +80,23 @@ class Chunk:
     #: σ₁(G_k) of every row (K,), and the block bounds of the rows (None: not made).
     s1: np.ndarray | None = None
     bounds: BlockBounds | None = None
+    noise_sigma: np.ndarray | None = None
+    noise: NoisePart | None = None
 
     @property
     def nbytes(self) -> int:
         """Bytes the chunk's maps and rows occupy (views of constants count 0)."""
         ms = self.mapset
         arrays = (ms.F, ms.V, ms.A, self.rows.G)
-        return int(sum(a.nbytes for a in arrays if 0 not in a.strides))    # views: 0
+        extra = 0 if self.noise_sigma is None else self.noise_sigma.nbytes
+        return int(sum(a.nbytes for a in arrays if 0 not in a.strides)) + extra  # views: 0
 
     def _epoch_arrays(self) -> dict[str, np.ndarray | None]:
         """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out)."""
         ms, r = self.mapset, self.rows
         return {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
                 "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
-                "row_flight": self.row_flight, "s1": self.s1}
+                "row_flight": self.row_flight, "s1": self.s1, "sigma": self.noise_sigma}
 
     @property
     def resident_bytes(self) -> int:
@@ -105,7 +113,8 @@ class Chunk:
     def __reduce__(self) -> tuple:
         # a spilled chunk sent to another process (Dask moves data between workers) is
         # spilled again there, to that process's local disk, instead of held in its memory
-        fields = (self.flights, self.mapset, self.rows, self.row_flight, self.s1, self.bounds)
+        fields = (self.flights, self.mapset, self.rows, self.row_flight, self.s1, self.bounds,
+                  self.noise_sigma, self.noise)
         return (_respilled if self.spilled else Chunk), fields
 
     def release(self) -> None:
@@ -136,7 +145,8 @@ class Chunk:
         ms2 = replace(ms, t=get["t"], traj=get["traj"], F=get["F"], V=get["V"], A=get["A"])
         r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"], r.labels,
                   r.units, r.kinds)
-        return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds)
+        return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds,
+                     get["sigma"], self.noise)
 
 
 def spill_dir() -> str:
@@ -204,7 +214,13 @@ class FlightSource:
     constrain only positions (the maps then keep Δr only), else 'all'; ``problem`` the
     problem file named in error messages; ``flights`` one
     :class:`~tolsynth.core.trajset.FlightRef` per flight (a flight of a multi-flight
-    Parquet file is read alone, its row groups only; empty: flight k is ``files[k]``).
+    Parquet file is read alone, its row groups only; empty: flight k is ``files[k]``);
+    ``noise`` the random errors ([noise], None: none), ``confidence`` the level p of
+    ``[tolerance] confidence`` (None: rows against R itself), ``reduce`` whether the rows
+    are reduced by the random radius at that level (False when the random part alone
+    reaches R somewhere), ``spec_kappa`` the worst-case spec half-widths in κ-space (the
+    epochs of its bound at confidence p travel with the scan) — see
+    :mod:`tolsynth.compute.noisereduce`.
     """
 
     problem: str
@@ -222,6 +238,10 @@ class FlightSource:
     outputs: str = "all"
     profile: Profile | None = None
     flights: tuple[FlightRef, ...] = ()
+    noise: NoiseModel | None = None
+    confidence: float | None = None
+    reduce: bool = True
+    spec_kappa: tuple[float, ...] | None = None
 
     @property
     def n(self) -> int:
@@ -261,8 +281,19 @@ class FlightSource:
     def maps(self, flights: Sequence[int], outputs: str | None = None) -> list[Maps]:
         """Maps of the given flights (up to the horizon), ``outputs`` default :attr:`outputs`."""
         cut = [self.cut(int(k)) for k in flights]
+        return self._maps_of(cut, outputs)
+
+    def _maps_of(self, cut: Sequence[Trajectory], outputs: str | None = None) -> list[Maps]:
         return compute_maps_many(cut, self.model(), self.alignment, self.step, self.equations,
                                  outputs=outputs or self.outputs)
+
+    def noise_sigma(self, flights: Sequence[int]) -> list[np.ndarray]:
+        """σ_i = √λ_max(P_i) (n_k,) [m] at every epoch up to the horizon of the given flights
+        (:func:`tolsynth.compute.noisereduce.noise_sigma`; requires :attr:`noise`)."""
+        from tolsynth.compute.noisereduce import noise_sigma
+
+        cut = [self.cut(int(k)) for k in flights]
+        return noise_sigma(cut, self.noise, self.alignment, self.step, self.equations)
 
     def chunk(self, flights: Sequence[int]) -> Chunk:
         """Maps and rows of a chunk of flights over every epoch up to the horizon."""
@@ -270,14 +301,39 @@ class FlightSource:
         from tolsynth.core.maps import _small_pages
 
         flights = np.asarray(flights, np.int64)
-        maps = self.maps(flights)
+        cut = [self.cut(int(k)) for k in flights]
+        maps = self._maps_of(cut)
+        sigma = None
+        if self.noise is not None:
+            from tolsynth.compute.noisereduce import noise_sigma
+
+            per = noise_sigma(cut, self.noise, self.alignment, self.step, self.equations)
+            sigma = np.concatenate([s[select_epochs(mp.t, self.horizon_s)]
+                                    for s, mp in zip(per, maps, strict=True)])
+        del cut
         with _small_pages():              # fresh arrays written once: 4 KiB pages are cheaper
             ms = _stack(maps, self.horizon_s)
             del maps
             rows = build_rows(ms, list(self.reqs))
+            part = None
+            if sigma is not None:
+                rows, part = self._noise_rows(ms, rows, sigma, flights)
             row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
             s1 = rows.sigma()[0]
-            return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1))
+            return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1),
+                         sigma, part)
+
+    def _noise_rows(self, ms: MapSet, rows: Rows, sigma: np.ndarray, flights: np.ndarray
+                    ) -> tuple[Rows, NoisePart]:
+        """The rows at the confidence level and the chunk's noise part
+        (:func:`tolsynth.compute.noisereduce.noise_part`)."""
+        from tolsynth.compute.noisereduce import noise_part
+        from tolsynth.core.noise import confidence_factor
+
+        c_p = None if self.confidence is None else confidence_factor(self.confidence)
+        spec = None if self.spec_kappa is None else np.asarray(self.spec_kappa, float)
+        return noise_part(rows, sigma, flights[np.asarray(ms.traj)], np.asarray(ms.t, float),
+                          flights, c_p, self.reduce, spec)
 
     def stride_counts(self, mapset: MapSet) -> np.ndarray:
         """Epochs per flight of ``mapset`` on the stride grid (what a local run solves on)."""
