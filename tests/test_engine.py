@@ -354,18 +354,6 @@ def test_cluster_without_workers_is_an_error_not_a_hang(tmp_path) -> None:
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
-def test_noise_with_compute_is_refused_in_one_line(tmp_path) -> None:
-    """Random errors are solved in memory only: [noise] + [compute] is one line, no result."""
-    d = copy.deepcopy(DEMO)
-    d["noise"] = {"gyro_arw": "0.002 deg/sqrt(h)"}
-    d["tolerance"]["confidence"] = 0.99
-    d["compute"] = {"engine": "local"}
-    prob = Problem.from_dict(d, source="<noise>")
-    with pytest.raises(ProblemError, match=r"\[compute\]: random errors \(\[noise\]\)"):
-        pipeline.run(prob, tmp_path / "o", quiet=True)
-    assert not (tmp_path / "o" / "summary.json").exists()
-
-
 def test_streamed_verification_flies_the_right_flights(tmp_path) -> None:
     """With verification on, a streamed solve flies each combination on its own flight: the
     same INS records as the in-memory solve (the INS at the ball's tangent point ≈ R)."""

@@ -187,10 +187,41 @@ def test_joint_box_with_compute_is_refused_in_one_line(tmp_path) -> None:
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
-@pytest.mark.slow
-def test_dask_engine_equals_in_memory_at_confidence(in_memory, tmp_path) -> None:
-    """The same answers on a real Dask LocalCluster of 2 worker processes."""
-    s = pipeline.run(_problem(compute={"engine": "dask", "workers": 2, "chunk_flights": 1}),
+@pytest.fixture(scope="module")
+def cluster():
+    """A real distributed LocalCluster of 2 worker processes."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    cl = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.ERROR)
+    client = Client(cl)
+    yield cl
+    client.close()
+    cl.close()
+
+
+def test_dask_engine_equals_in_memory_at_confidence(in_memory, cluster, tmp_path) -> None:
+    """The same answers on a real Dask LocalCluster of 2 worker processes (chunks made
+    again every round: the random part with them)."""
+    s = pipeline.run(_problem(compute={"engine": "dask", "scheduler": cluster.scheduler_address,
+                                       "persist": False, "chunk_flights": 1}),
                      tmp_path / "d", quiet=True)
-    assert s["compute"]["engine"] == "dask"
+    assert s["compute"]["engine"] == "dask" and not s["compute"]["persist"]
     _same_answers(s, in_memory)
+
+
+def test_dask_random_alone_exceeding_rescans_kept_chunks(cluster, tmp_path) -> None:
+    """Kept chunks (persist) made again against R when the random part alone exceeds it:
+    the in-memory answer."""
+    big = {"gyro_arw": "0.3 deg/sqrt(h)"}
+    c = pipeline.run(_problem(noise=big, confidence=0.99), tmp_path / "m", quiet=True)
+    s = pipeline.run(_problem(noise=big, confidence=0.99,
+                              compute={"engine": "dask", "persist": True, "chunk_flights": 2,
+                                       "scheduler": cluster.scheduler_address}),
+                     tmp_path / "d", quiet=True)
+    assert s["compute"]["noise_rescan"] and s["noise"]["random_alone"]["exceeds"]
+    assert s["worst_case"]["max_error_m"] == pytest.approx(c["worst_case"]["max_error_m"],
+                                                           rel=1e-9)
+    assert s["verdicts"]["ball"]["text"] == c["verdicts"]["ball"]["text"]

@@ -249,7 +249,6 @@ class FleetRun:
                 # the random part alone reaches R somewhere: answered against R itself, as
                 # in memory (noisestage.answer_random_alone), so the rows are made again
                 self.source = src = replace(src, reduce=False)
-                self.stats["noise_rescan"] = True
                 self.engine.open(src, self.chunk_flights)
                 parts = self.engine.scan(_scan_probes(problem, model), self.per_flight,
                                          all_epochs)
@@ -267,6 +266,8 @@ class FleetRun:
         self.complete = all_epochs
         self.stats = {"chunk_bytes_max": int(max(p.nbytes for p in parts)),
                       "chunk_bytes_total": int(sum(p.nbytes for p in parts))}
+        if not src.reduce:          # the rows made again against R (random part alone ≥ R)
+            self.stats["noise_rescan"] = True
         reqs_all, reqs_grid = (_at_confidence(build_requirements(problem, stride=False),
                                               radius),
                                _at_confidence(build_requirements(problem), radius))
