@@ -109,6 +109,42 @@ def test_local_engine_equals_in_memory_at_confidence(in_memory, tmp_path) -> Non
     assert (tmp_path / "s" / "budget.csv").exists()
 
 
+def test_all_epochs_in_memory_on_the_engine_equals_in_memory(in_memory, tmp_path) -> None:
+    """``memory_epochs`` above the epochs: the engine returns every epoch (stride grid, then
+    every epoch, as in memory) with the random radius of each."""
+    s = pipeline.run(_problem(compute={"engine": "local", "memory_epochs": 10**7}),
+                     tmp_path / "g", quiet=True)
+    assert s["compute"]["all_epochs_in_memory"]
+    _same_answers(s, in_memory)
+
+
+def test_client_radius_fills_a_flight_on_demand() -> None:
+    """The client's radius knows the epochs that travelled and makes a flight in full when
+    asked for others (verification, figures): the in-memory radius at every epoch."""
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.app.fleetnoise import radius_of
+    from tolsynth.compute.reduce import EpochMaps
+    from tolsynth.compute.source import _stack
+    from tolsynth.core.covariance import covariance_many
+
+    prob = _problem(count=2)
+    src = flight_source(prob)
+    ch = src.chunk([0, 1])
+    radius = radius_of(src)
+    some = np.array([3, 500, 901 + 7])
+    radius.learn(EpochMaps.take(ch, some))
+    assert radius.full == set()
+    c_p = nz.confidence_factor(0.95)
+    covs = covariance_many([src.cut(k) for k in range(2)], prob.noise, "ground",
+                           prob.model.step, prob.model.equations)
+    ref = np.concatenate([c_p * np.sqrt(np.maximum(c.lambda_max(), 0.0)) for c in covs])
+    np.testing.assert_allclose(radius.at(ch.mapset, some), ref[some], rtol=1e-12)
+    assert radius.full == set()                     # only what travelled was needed
+    ms = _stack(src.maps([1], outputs="position"), DURATION)
+    np.testing.assert_allclose(radius.at(ms, np.arange(len(ms))), ref[901:], rtol=1e-12)
+    assert radius.full == {src.names[1]}
+
+
 def test_random_alone_exceeding_is_answered_alike(tmp_path) -> None:
     """The random part alone above R: the streamed solve answers as the in-memory one (no
     constant tolerance for the ball and the box, the worst case not met, same bound)."""
@@ -119,11 +155,10 @@ def test_random_alone_exceeding_is_answered_alike(tmp_path) -> None:
                      tmp_path / "s", quiet=True)
     assert c["noise"]["random_alone"]["exceeds"] and s["noise"]["random_alone"]["exceeds"]
     assert s["compute"]["noise_rescan"]
-    for key in ("ratio", "trajectory", "time_s", "random_m", "tolerance_m"):
-        assert s["noise"]["random_alone"][key] == pytest.approx(
-            c["noise"]["random_alone"][key], rel=1e-9) if isinstance(
-            c["noise"]["random_alone"][key], float) else (
-            s["noise"]["random_alone"][key] == c["noise"]["random_alone"][key])
+    sa, ca = s["noise"]["random_alone"], c["noise"]["random_alone"]
+    assert (sa["trajectory"], sa["time_s"]) == (ca["trajectory"], ca["time_s"])
+    for key in ("ratio", "random_m", "tolerance_m"):
+        assert sa[key] == pytest.approx(ca[key], rel=1e-9), key
     for name in ("ball", "box_uniform"):
         assert s[name]["answered"] is False and c[name]["answered"] is False
         assert s["verdicts"][name]["text"] == c["verdicts"][name]["text"]

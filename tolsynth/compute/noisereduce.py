@@ -37,9 +37,9 @@ class NoisePart:
     ``flights`` (c,) global flight indices; ``sigma_max`` (c,) the largest σ_i = √λ_max(P_i)
     per flight [m] and ``sigma_t`` (c,) its time [s]; ``alone_ratio`` max r_i / R_i over the
     chunk's position rows (NaN without a confidence level); ``reduced`` whether the chunk's
-    rows are against R_i − r_i; ``epochs`` (flight, t) of the epochs the exact answers need
-    (module docstring; empty without a confidence level), ``epoch_index`` their indices
-    into the chunk's map set (for :meth:`EpochMaps.take`).
+    rows are against R_i − r_i; ``epoch_index`` the indices into the chunk's map set of the
+    epochs the exact answers need (module docstring; empty without a confidence level; the
+    scan sends their maps, :attr:`tolsynth.compute.reduce.ScanPart.noise_epochs`).
     """
 
     flights: np.ndarray
