@@ -260,3 +260,17 @@ def test_dask_random_alone_exceeding_rescans_kept_chunks(cluster, tmp_path) -> N
     assert s["worst_case"]["max_error_m"] == pytest.approx(c["worst_case"]["max_error_m"],
                                                            rel=1e-9)
     assert s["verdicts"]["ball"]["text"] == c["verdicts"]["ball"]["text"]
+
+
+def test_memory_estimate_counts_the_covariance_maps() -> None:
+    """[noise] adds NOISE_BYTES_PER_EPOCH per epoch up to the horizon to the estimate."""
+    from tolsynth.app.memory import NOISE_BYTES_PER_EPOCH, estimate_in_memory
+
+    d = _dict()
+    with_noise = estimate_in_memory(Problem.from_dict(d, source="<e>"))
+    d.pop("noise")
+    d["tolerance"].pop("confidence")
+    without = estimate_in_memory(Problem.from_dict(d, source="<e>"))
+    assert with_noise.epochs == without.epochs == 3 * 901
+    assert with_noise.nbytes - without.nbytes == pytest.approx(
+        NOISE_BYTES_PER_EPOCH * 3 * 901, abs=1.0)

@@ -11,7 +11,8 @@ one process. Its peak resident memory is, measured (``benchmarks/bench_memory.py
 
 with ``samples`` the flight samples (whole flights), ``epochs`` those up to the horizon,
 ``d`` the rows per epoch of the requirements (2 for a position tolerance, +2 velocity,
-+2 tilt, +1 azimuth; 1.1: the stride rows) and BASE_BYTES the imported libraries.
++2 tilt, +1 azimuth; 1.1: the stride rows) and BASE_BYTES the imported libraries; with
+random errors ([noise]) + epochs · NOISE_BYTES_PER_EPOCH (the covariance maps).
 
 Past the budget (:func:`memory_budget`: the environment variable
 :data:`ENV_BUDGET` = ``TOLSYNTH_MEMORY_BUDGET``, e.g. ``"3GB"``, ``"800MB"``,
@@ -34,7 +35,8 @@ from tolsynth.app.problem import ComputeSpec, Problem
 from tolsynth.errors import InputError
 
 __all__ = ["ENV_BUDGET", "DEFAULT_BUDGET_BYTES", "MemoryEstimate", "parse_size",
-           "memory_budget", "estimate_in_memory", "auto_compute", "rows_per_epoch"]
+           "memory_budget", "estimate_in_memory", "auto_compute", "rows_per_epoch",
+           "NOISE_BYTES_PER_EPOCH"]
 
 #: Environment variable of the memory budget of a solve without [compute].
 ENV_BUDGET = "TOLSYNTH_MEMORY_BUDGET"
@@ -50,6 +52,10 @@ TRAJ_BYTES_PER_SAMPLE = 8 * 16
 MAP_BYTES_PER_PARAM = 180
 #: Per epoch, independent of m (times, indices, σ₁, solver and check workspaces).
 MAP_BYTES_PER_EPOCH = 100
+#: Per epoch with random errors ([noise]): the covariance maps P_ij (12 × 2 × 2 doubles)
+#: kept, and the recursion's array and the model-frame copies while they are made (measured
+#: 1.46 kB per epoch: 8 → 32 synthetic 1-h flights at 1 Hz, m = 6, 0.29 → 0.54 GB).
+NOISE_BYTES_PER_EPOCH = 1500
 #: Bytes of a CSV row sampled to estimate a file's samples (its first bytes).
 _CSV_SAMPLE_BYTES = 65536
 
@@ -174,6 +180,8 @@ def estimate_in_memory(problem: Problem) -> MemoryEstimate:
         n, samples, epochs = _file_samples(problem)
     d = rows_per_epoch(problem)
     per_epoch = m * (MAP_BYTES_PER_PARAM + 8 * 1.1 * d) + MAP_BYTES_PER_EPOCH
+    if problem.noise is not None:
+        per_epoch += NOISE_BYTES_PER_EPOCH
     nbytes = BASE_BYTES + samples * TRAJ_BYTES_PER_SAMPLE + epochs * per_epoch
     return MemoryEstimate(n, int(samples), int(epochs), m, int(nbytes))
 
