@@ -94,6 +94,9 @@ REST_F_TOLERANCE = 0.1
 #: Thresholds of :func:`is_at_rest`.
 REST_SPEED_MPS = 0.05
 REST_RATE_RADPS = 5.0 * math.pi / 180.0 / 3600.0
+#: A flight with any |latitude| above this [deg] gets its IMU derived in ECEF
+#: (:func:`imu_from_kinematics_ecef`); below it the ENU formulas are well conditioned.
+POLAR_LAT_DEG = 85.0
 #: Float format used by :func:`write_trajectory` (round-trips maps to ~1e-10 relative).
 FLOAT_FORMAT = "%.12g"
 
@@ -269,9 +272,15 @@ def imu_from_kinematics(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt:
     interpolating cubic splines (not-a-knot) through the velocity components and the
     unwrapped Euler angles; then :func:`imu_from_rates`. ``lon`` is accepted for symmetry
     (the Earth terms do not depend on it). Needs the attitude away from pitch ±90°.
+
+    A flight that comes within 90° − :data:`POLAR_LAT_DEG` of a pole (where the ENU axes,
+    the heading and the transport rate V_E tan φ/(R_N + h) turn fast, and flip across the
+    pole) is derived in ECEF instead, for all its epochs: :func:`imu_from_kinematics_ecef`.
     """
     t = np.asarray(time, float) - float(time[0])
     v = np.asarray(v_enu, float)
+    if t.shape[0] >= 2 and np.any(np.abs(np.asarray(lat, float)) > np.radians(POLAR_LAT_DEG)):
+        return imu_from_kinematics_ecef(time, lat, lon, alt, v_enu, heading, pitch, roll)
     ang = np.stack([np.unwrap(np.asarray(heading, float)), np.asarray(pitch, float),
                     np.unwrap(np.asarray(roll, float))], axis=-1)
     if t.shape[0] < 2:
@@ -282,6 +291,45 @@ def imu_from_kinematics(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt:
     rates = CubicSpline(t, ang, axis=0)(t, 1)
     return imu_from_rates(lat, alt, v, dv, heading, pitch, roll,
                           rates[:, 0], rates[:, 1], rates[:, 2])
+
+
+def imu_from_kinematics_ecef(time: np.ndarray, lat: np.ndarray, lon: np.ndarray,
+                             alt: np.ndarray, v_enu: np.ndarray, heading: np.ndarray,
+                             pitch: np.ndarray, roll: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """(f_body, ω_body) (n, 3) from sampled kinematics, differentiated in ECEF (pole-safe).
+
+    With M the ECEF → ENU rotation at (φ, λ), C = C(ψ, ϑ, γ) body → ENU, the ECEF velocity
+    v_e = Mᵀ V and the body → ECEF attitude C_e = Mᵀ C are smooth along any flight, also
+    over a pole (where V, ψ and the ENU axes flip). Their derivatives are the analytic
+    derivatives of interpolating cubic splines (not-a-knot) through the components of v_e
+    and the nine elements of C_e; with Ω_ie = (0, 0, u) and U_e the geodetic up (row 3 of M)::
+
+        f_e    = dv_e/dt + 2 Ω_ie × v_e + g(φ, h) U_e,          f_body = C_eᵀ f_e
+        ω_body = vee(skew(C_eᵀ dC_e/dt)) + C_eᵀ Ω_ie
+
+    (the same quantities as :func:`imu_from_rates`, without Euler-angle or ENU-component
+    rates). Radians, SI; shapes (n,), (n, 3); returns ((n, 3), (n, 3)).
+    """
+    t = np.asarray(time, float) - float(time[0])
+    if t.shape[0] < 2:
+        raise TrajectoryError("need at least 2 epochs to derive the IMU from kinematics")
+    from scipy.interpolate import CubicSpline
+
+    lat, lon, alt = (np.asarray(x, float) for x in (lat, lon, alt))
+    m = earth.ecef_to_enu_matrix(lat, lon)
+    v_e = np.einsum("nji,nj->ni", m, np.asarray(v_enu, float))
+    c_e = np.swapaxes(m, -1, -2) @ attitude.body_to_enu(heading, pitch, roll)
+    dv_e = CubicSpline(t, v_e, axis=0)(t, 1)
+    dc_e = CubicSpline(t, c_e.reshape(-1, 9), axis=0)(t, 1).reshape(-1, 3, 3)
+    w_ie = np.array([0.0, 0.0, earth.RATE])
+    f_e = dv_e + np.cross(2.0 * w_ie, v_e) + earth.gravity(lat, alt)[:, None] * m[:, 2, :]
+    rel = np.swapaxes(c_e, -1, -2) @ dc_e
+    rel = 0.5 * (rel - np.swapaxes(rel, -1, -2))
+    w_eb = np.stack([rel[:, 2, 1], rel[:, 0, 2], rel[:, 1, 0]], axis=-1)
+    f_body = np.einsum("nji,nj->ni", c_e, f_e)
+    omega_body = w_eb + np.einsum("nji,j->ni", c_e, w_ie)
+    return f_body, omega_body
 
 
 def _rest_deviation(traj: Trajectory, k: int) -> tuple[float, float]:
