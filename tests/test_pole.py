@@ -13,8 +13,12 @@ import pandas as pd
 import pytest
 
 from tolsynth.core import earth
-from tolsynth.core.trajectory import (Trajectory, imu_from_kinematics, imu_from_kinematics_ecef,
-                                      trajectory_from_frame)
+from tolsynth.core.trajectory import (
+    Trajectory,
+    imu_from_kinematics,
+    imu_from_kinematics_ecef,
+    trajectory_from_frame,
+)
 
 SPEED = 250.0
 ALT = 10_000.0
@@ -102,3 +106,94 @@ def great_circle_pass(miss_m: float, duration: float = 1200.0, dt: float = 1.0
             "heading_deg": np.degrees(np.arctan2(v[:, 0], v[:, 1])),
             "pitch_deg": np.degrees(np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1]))),
             "roll_deg": 0.0 * t}
+
+
+@pytest.mark.parametrize("t_pole", [600.0, 600.5])     # the pole on a row / between rows
+def test_over_the_pole_imu_is_the_closed_form(tmp_path, t_pole: float) -> None:
+    """Meridian over the North Pole, 250 m/s, 10 km, 1 Hz, read from a CSV (so the input
+    checks see it): accepted, and the derived IMU is the closed form. Tolerances: the CSV's
+    %.12g of lat/lon (≤ 1e-10 deg ≈ 2e-12 rad per row) tilts the ENU axes by that much;
+    differentiated at 1 Hz (spline gain < 10) that is < 1e-8 m/s² and < 1e-10 rad/s. The ENU
+    derivation was off by 317 m/s² and 2 rad/s here."""
+    from tolsynth.core.trajectory import read_trajectory, write_trajectory
+
+    cols = meridian_over_pole(t_pole=t_pole)
+    path = tmp_path / "polar.csv"
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.12g")
+    tr = read_trajectory(path)
+    assert tr.imu_source == "kinematics" and tr.n == 1201
+    assert np.degrees(tr.lat).max() > 89.998          # 125 m from the pole or on it
+    f0, w0 = meridian_closed_form(tr.lat, cols["lon_deg"] > 100.0)
+    assert np.abs(tr.f_body - f0).max() < 1e-7
+    assert np.abs(tr.omega_body - w0).max() < 1e-9
+    # in magnitude: gravity less the centripetal acceleration of the meridian (R_M + h)
+    _, r_m = earth.principal_radii(tr.lat, ALT)
+    closed = np.hypot(earth.gravity(tr.lat, ALT) - SPEED**2 / r_m,
+                      2.0 * earth.RATE * SPEED * np.sin(tr.lat))
+    assert np.abs(np.linalg.norm(tr.f_body, axis=1) - closed).max() < 1e-7
+    # written with its IMU and read back: the IMU-motion check accepts it
+    write_trajectory(tr, tmp_path / "with_imu.csv")
+    back = read_trajectory(tmp_path / "with_imu.csv")
+    assert back.imu_source == "given" and isinstance(back, Trajectory)
+
+
+def test_far_from_the_pole_both_derivations_agree_with_the_closed_form() -> None:
+    """The same meridian sampled at 42-49° latitude: the ENU derivation (used below
+    POLAR_LAT_DEG, unchanged) and the ECEF one both give the closed form; bounds: round-off
+    of the spline derivative (1e-12 m/s², 1e-15 rad/s), the closed form itself is exact."""
+    cols = meridian_over_pole(t_pole=600.0 + np.radians(45.0) * 6.36e6 / SPEED)
+    tr = trajectory_from_frame(pd.DataFrame(cols))
+    assert 40.0 < np.degrees(tr.lat).min() and np.degrees(tr.lat).max() < 50.0
+    f0, w0 = meridian_closed_form(tr.lat, np.zeros(tr.n, bool))
+    args = (tr.time, tr.lat, tr.lon, tr.alt, tr.v_enu, tr.heading, tr.pitch, tr.roll)
+    for f, w in (imu_from_kinematics(*args), imu_from_kinematics_ecef(*args)):
+        assert np.abs(f - f0).max() < 1e-11
+        assert np.abs(w - w0).max() < 1e-14
+
+
+def test_ins_flies_the_derived_imu_past_the_pole() -> None:
+    """A great circle 1 km from the North Pole (89.991°), IMU derived from the kinematics,
+    flown by the nonlinear INS (RK4 on cubic interpolation of the IMU, ENU mechanisation)
+    with zero sensor errors: the drift is the INS's own integration error, so it converges
+    with the number of RK4 substeps. With the ENU-derived IMU it stayed at ~10 m whatever
+    the substeps; here measured 4.3 m (1 substep) → 4e-4 m (10); bound 0.01 m at 8 substeps
+    (the integration accuracy of the other INS tests: < 1 mm exact increments, < 10 m
+    cubic RK4 at 1 s on manoeuvring flights)."""
+    from tolsynth.core.errormodel import ErrorModel
+    from tolsynth.sim import ins
+
+    tr = trajectory_from_frame(pd.DataFrame(great_circle_pass(1000.0, duration=400.0)))
+    assert np.degrees(tr.lat).max() > 89.99
+    model = ErrorModel.named("standard21")
+    drift = {}
+    for sub in (1, 8):
+        r = ins.fly(tr, model, np.zeros(model.m), "none", interp="cubic", substeps=sub)
+        drift[sub] = float(r.circular_error.max())
+    assert drift[8] < 0.01
+    assert drift[8] < drift[1] / 100.0
+
+
+def test_maps_refuse_a_flight_too_close_to_the_pole() -> None:
+    """The error equations are in the ENU frame, singular at the pole: a flight whose ENU
+    axes turn by more than MAX_POLAR_TURN_DEG between rows is refused with one line naming
+    the flight, row and time; 10 km from the pole at 1 Hz (1.4°/row) is solved, finite."""
+    from tolsynth.core.errormodel import ErrorModel
+    from tolsynth.core.maps import compute_maps
+    from tolsynth.errors import TrajectoryError
+
+    model = ErrorModel.named("standard21")
+    over = trajectory_from_frame(pd.DataFrame(meridian_over_pole()), source="over.csv")
+    with pytest.raises(TrajectoryError) as exc:
+        compute_maps(over, model, "none")
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert msg.startswith("over.csv, row 601")
+    assert "t = 600 s" in msg and "North Pole" in msg and "singular" in msg
+    near = trajectory_from_frame(pd.DataFrame(great_circle_pass(1000.0, duration=120.0)),
+                                 source="near")
+    with pytest.raises(TrajectoryError, match=r"near, row \d+.*: t = \d+ s: the flight is "
+                       r"[\d.]+ km from the North Pole"):
+        compute_maps(near, model, "none")
+    ok = compute_maps(trajectory_from_frame(pd.DataFrame(great_circle_pass(
+        10_000.0, duration=120.0))), model, "none")
+    assert np.isfinite(ok.states).all()

@@ -12,7 +12,7 @@ import numpy as np
 
 from tolsynth.core import attitude, earth, increments
 from tolsynth.core.errormodel import ALIGNMENTS, ErrorModel, dimensionless
-from tolsynth.core.trajectory import Trajectory, require_rest
+from tolsynth.core.trajectory import Trajectory, require_clear_of_poles, require_rest
 from tolsynth.errors import InputError
 
 
@@ -1018,6 +1018,8 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     recursion, into reused buffers (:func:`_paper_transitions`, :func:`_discrete_increments`),
     with NumPy's huge-page advice off (:func:`_small_pages`).
     """
+    for traj in trajs:                  # the ENU error equations are singular at a pole
+        require_clear_of_poles(traj)
     with _small_pages():
         return _compute_maps_many(trajs, model, alignment, step, equations, chunk, progress,
                                   outputs, omit_terms)

@@ -363,6 +363,40 @@ def require_rest(traj: Trajectory) -> None:
             f"deg/h); use alignment 'none'")
 
 
+#: The largest turn [deg] of the local-level (ENU) axes about the vertical between two rows
+#: that the maps accept (:func:`require_clear_of_poles`). The error equations are written in
+#: that frame, which is singular at a pole: its azimuth turns by Δλ sin φ per step (π across
+#: the pole). Measured (tests/test_pole.py flights, 250 m/s, 1 h-scale maps F: FᵀF of 1-s
+#: against 0.25-s sampling): 0.3e-3 relative at 1.4°/row (10 km from the pole), 2.5e-3 at 2.9°,
+#: 1.2e-2 at 4.8°, 0.32 at 14° (1 km), 33× at 100 m; 1e-7 at mid-latitudes.
+MAX_POLAR_TURN_DEG = 2.0
+
+
+def require_clear_of_poles(traj: Trajectory) -> None:
+    """Raise :class:`~tolsynth.errors.TrajectoryError` (one line, naming the flight, the row
+    and its time) when the ENU axes turn by more than :data:`MAX_POLAR_TURN_DEG` about the
+    vertical between consecutive rows, i.e. the flight passes too close to a pole for its
+    sampling (≈ v Δt / 2° from the pole: 7 km at 250 m/s and 1 Hz, 0.7 km at 10 Hz)."""
+    if traj.n < 2 or not np.any(np.abs(traj.lat) > np.radians(POLAR_LAT_DEG)):
+        return
+    dlon = (np.diff(traj.lon) + np.pi) % (2.0 * np.pi) - np.pi
+    turn = np.abs(dlon * np.sin(0.5 * (traj.lat[1:] + traj.lat[:-1])))
+    bad = np.flatnonzero(turn > np.radians(MAX_POLAR_TURN_DEG))
+    if not bad.size:
+        return
+    k = int(bad[0]) + 1
+    ecef = earth.lla_to_ecef(traj.lat, traj.lon, np.zeros(traj.n))
+    pole = "North" if traj.lat[k] > 0 else "South"
+    d_km = float(np.hypot(ecef[k - 1:k + 1, 0], ecef[k - 1:k + 1, 1]).min()) / 1e3
+    raise TrajectoryError(
+        f"t = {traj.time[k] - traj.time[0]:g} s: the flight is {d_km:.3g} km from the "
+        f"{pole} Pole and the local-level (ENU) frame of the error equations, singular at "
+        f"the pole, turns by {np.degrees(turn[k - 1]):.3g} deg about the vertical from the "
+        f"previous row (limit {MAX_POLAR_TURN_DEG:g} deg); sample the flight finer or keep "
+        "it farther from the pole", source=traj.source or traj.name, row=k + 1,
+        column="lat_deg/lon_deg")
+
+
 # ====================================================================== reading and writing
 def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
     """Read and validate a trajectory file (``.csv`` [optionally ``.gz``] or ``.parquet``).
