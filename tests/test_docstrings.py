@@ -126,8 +126,8 @@ def _array_problems(obj: object, doc: NumpyDocString) -> list[str]:
     if inspect.isclass(func) or not callable(func):
         return []
     sig = inspect.signature(func)
-    described = {n.strip(): " ".join(p.desc) for p in doc["Parameters"]
-                 for n in p.name.split(",")}
+    described = {n.strip(): p.type + " " + " ".join(p.desc) for p in doc["Parameters"]
+                 for n in p.name.split(",")}    # "ndarray, shape (n,)" in the type line
     out = [f"parameter {n!r} is an array; name its shape" for n, p in sig.parameters.items()
            if "ndarray" in str(p.annotation) and n in described
            and not SHAPE.search(described[n])]

@@ -265,7 +265,13 @@ def require_clear_of_poles(traj: Trajectory) -> None:
     """Raise :class:`~tolsynth.errors.TrajectoryError` (one line, naming the flight, the row
     and its time) when the ENU axes turn by more than :data:`MAX_POLAR_TURN_DEG` about the
     vertical between consecutive rows, i.e. the flight passes too close to a pole for its
-    sampling (≈ v Δt / 2° from the pole: 7 km at 250 m/s and 1 Hz, 0.7 km at 10 Hz)."""
+    sampling (≈ v Δt / 2° from the pole: 7 km at 250 m/s and 1 Hz, 0.7 km at 10 Hz).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The flight to check (its ``lat``, ``lon`` (n,) [rad] and ``time`` (n,) [s]).
+    """
     if traj.n < 2 or not np.any(np.abs(traj.lat) > np.radians(POLAR_LAT_DEG)):
         return
     dlon = (np.diff(traj.lon) + np.pi) % (2.0 * np.pi) - np.pi

@@ -97,7 +97,27 @@ def imu_from_kinematics_ecef(time: np.ndarray, lat: np.ndarray, lon: np.ndarray,
         ω_body = vee(skew(C_eᵀ dC_e/dt)) + C_eᵀ Ω_ie
 
     (the same quantities as :func:`imu_from_rates`, without Euler-angle or ENU-component
-    rates). Radians, SI; shapes (n,), (n, 3); returns ((n, 3), (n, 3)).
+    rates).
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Sample times [s], increasing.
+    lat, lon : ndarray, shape (n,)
+        Geodetic latitude and longitude [rad].
+    alt : ndarray, shape (n,)
+        Height above the ellipsoid [m].
+    v_enu : ndarray, shape (n, 3)
+        Ground velocity, ENU components [m/s].
+    heading, pitch, roll : ndarray, shape (n,)
+        Euler angles of the body frame [rad] (heading clockwise from north).
+
+    Returns
+    -------
+    f_body : ndarray, shape (n, 3)
+        Specific force in the body frame [m/s²].
+    omega_body : ndarray, shape (n, 3)
+        Inertial angular rate in the body frame [rad/s].
     """
     t = np.asarray(time, float) - float(time[0])
     if t.shape[0] < 2:
