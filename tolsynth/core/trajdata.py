@@ -284,7 +284,7 @@ def require_clear_of_poles(traj: Trajectory) -> None:
     pole = "North" if traj.lat[k] > 0 else "South"
     d_km = float(np.hypot(ecef[k - 1:k + 1, 0], ecef[k - 1:k + 1, 1]).min()) / 1e3
     raise TrajectoryError(
-        f"t = {traj.time[k] - traj.time[0]:g} s: the flight is {d_km:.3g} km from the "
+        f"t = {traj.time[k] - traj.time[0]:g} s: the flight is {d_km:.2f} km from the "
         f"{pole} Pole and the local-level (ENU) frame of the error equations, singular at "
         f"the pole, turns by {np.degrees(turn[k - 1]):.3g} deg about the vertical from the "
         f"previous row (limit {MAX_POLAR_TURN_DEG:g} deg); sample the flight finer or keep "
