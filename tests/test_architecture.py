@@ -148,8 +148,7 @@ def test_public_api_documented_and_typed() -> None:
 
 #: Modules still over the size limits, with the size they may not grow beyond (each to be
 #: split; a new module or function gets no allowance).
-MODULE_LINES_ALLOWED = {"tolsynth/core/maps.py": 1110, "tolsynth/core/trajectory.py": 870,
-                        "tolsynth/sim/ins.py": 750, "tolsynth/viz/report.py": 720}
+MODULE_LINES_ALLOWED = {"tolsynth/core/maps.py": 1110, "tolsynth/core/trajectory.py": 870}
 FUNCTION_LINES_ALLOWED = {("tolsynth/core/trajectory.py", "trajectory_from_frame"): 97,
                           ("tolsynth/core/covariance.py", "covariance_many"): 96,
                           ("tolsynth/core/maps.py", "_discrete_increments"): 84,

@@ -124,10 +124,10 @@ def fly_combination(traj: Trajectory, model: ErrorModel, z_si: np.ndarray, align
     Runs z and 0 in one batch; the error caused by z is ||δr(z) − δr(0)|| (removes the
     INS's own discretisation/IMU-sampling drift, reported as the second value = max ||δr(0)||).
     """
-    from tolsynth.sim import insflight
+    from tolsynth.sim import ins
 
-    res = insflight.fly(traj, model, np.stack([np.asarray(z_si, float), np.zeros(model.m)]),
-                        alignment=alignment)
+    res = ins.fly(traj, model, np.stack([np.asarray(z_si, float), np.zeros(model.m)]),
+                  alignment=alignment)
     pe = np.asarray(res.pos_err)
     return np.linalg.norm(pe[0] - pe[1], axis=-1), float(np.max(np.asarray(
         res.circular_error)[1]))

@@ -99,12 +99,12 @@ def nonlinear_ratios(traj: Trajectory, model: ErrorModel, kappas: np.ndarray, re
     into :class:`~tolsynth.core.maps.Maps` of a one-parameter model so that the requirements
     measure them exactly as they measure the linear maps.
     """
-    from tolsynth.sim import insflight
+    from tolsynth.sim import ins
 
     cut = traj.until(horizon_s) if horizon_s is not None else traj
     kappas = np.atleast_2d(np.asarray(kappas, float))
     z = kappas / model.scale
-    res = insflight.fly(cut, model, np.vstack([z, np.zeros(model.m)]), alignment=alignment)
+    res = ins.fly(cut, model, np.vstack([z, np.zeros(model.m)]), alignment=alignment)
     return _flown_ratios(res, cut, req, horizon_s)
 
 
@@ -153,13 +153,13 @@ def fly_points_curves(points: list[ExtremePoint], trajs: list[Trajectory], model
     drift = [float("nan")] * len(points)
     # every trajectory's batch (its points and the error-free run) in one INS epoch loop
     # (:func:`tolsynth.sim.ins.fly_many`: each result equals its own flight exactly)
-    from tolsynth.sim import insflight
+    from tolsynth.sim import ins
 
     keys = list(by_traj)
     cuts = [trajs[k].until(horizon_s) if horizon_s is not None else trajs[k] for k in keys]
     zs = [np.vstack([np.stack([points[i].kappa for i in by_traj[k]]) / model.scale,
                      np.zeros(model.m)]) for k in keys]
-    flown = insflight.fly_many(cuts, model, zs, alignment=alignment) if keys else []
+    flown = ins.fly_many(cuts, model, zs, alignment=alignment) if keys else []
     for k, cut, res in zip(keys, cuts, flown, strict=True):
         idx = by_traj[k]
         out = _flown_ratios(res, cut, req, horizon_s)
