@@ -1,0 +1,332 @@
+"""Discretisation of the error equations: the transitions (M_i, Gd_i) of the recursion
+y_{i+1} = M_i y_i + Gd_i z (paper 2.2–2.4) — Euler and Heun steps of any equations
+(:func:`_discrete`, structured for the paper's equations in :func:`_paper_transitions`) and
+the strapdown-increment step of the complete model (:func:`_discrete_increments`) — with the
+reused work arrays of the builder threads (:class:`_Workspace`)."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from tolsynth.core.errorequations import (
+    STEPS,
+    _forcing,
+    _matrices_complete_bl,
+    _matrices_paper,
+    _paper_entries,
+    _paper_forcing_channels,
+    _sensor_columns,
+)
+from tolsynth.core.errormodel import ErrorModel
+from tolsynth.errors import InputError
+
+
+class _Workspace:
+    """Work arrays of the transition builders, one set per thread, reused from chunk to
+    chunk (allocating fresh ones per chunk costs their first-touch page faults every
+    time); dropped with the workspace at the end of :func:`compute_maps_many`."""
+
+    def __init__(self) -> None:
+        self._sets: dict[int, dict[str, np.ndarray]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """A work array of ``shape`` (a view of the first rows of a reused one). ``zeroed``:
+        zero when first allocated — for callers that overwrite the same positions each
+        time and rely on zeros elsewhere."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if arr is None or arr.shape[1:] != shape[1:] or arr.shape[0] < shape[0]:
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[: shape[0]]
+
+    def get_first(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """As :meth:`get` for arrays whose batch is last: ``shape`` = (r, c, L, …) with the
+        number of epochs L third (a view of the first L of a reused one); not zeroed."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if (arr is None or arr.shape[:2] != shape[:2] or arr.shape[3:] != shape[3:]
+                or arr.shape[2] < shape[2]):
+            arr = np.empty(shape)
+            bufs[name] = arr
+        return arr[:, :, : shape[2]]
+
+    def get_last(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
+        """As :meth:`get` for arrays whose batch is last: ``shape`` = (…, L, K) with the
+        number of epochs L second to last (a view of the first L of a reused one)."""
+        bufs = self._sets.setdefault(threading.get_ident(), {})
+        arr = bufs.get(name)
+        if (arr is None or arr.shape[:-2] != shape[:-2] or arr.shape[-1] != shape[-1]
+                or arr.shape[-2] < shape[-2]):
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
+            bufs[name] = arr
+        return arr[..., : shape[-2], :]
+
+
+def _discrete(a: np.ndarray, s: np.ndarray, channel: np.ndarray, signal: np.ndarray,
+              dt: np.ndarray, step: str) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_i, Gd_i) of y_{i+1} = M_i y_i + Gd_i z. ``a``, ``s``, ``signal`` have a
+    leading epoch axis of length L+1, ``dt`` (L, ...) the steps; results have length L.
+
+    Heun: M = I + h(A₀ + A₁)/2 + h² A₁A₀/2, Gd = h(G₀ + G₁)/2 + h² A₁G₀/2, formed in the
+    6 sensor channels (A₁S₀ is 7×6) before spreading to the m parameters."""
+    h = dt[..., None, None]
+    eye = np.eye(a.shape[-1])
+    if step == "euler":
+        return eye + a[:-1] * h, _forcing(h * s[:-1], channel, signal[:-1])
+    if step == "heun":
+        a0, a1 = a[:-1], a[1:]
+        m = eye + 0.5 * h * (a0 + a1) + 0.5 * h**2 * (a1 @ a0)
+        p0 = 0.5 * h * (s[:-1] + h * (a1 @ s[:-1]))
+        gd = _forcing(p0, channel, signal[:-1])
+        gd += _forcing(0.5 * h * s[1:], channel, signal[1:])
+        return m, gd
+    raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
+
+
+def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                       step: str, equations: str, out: tuple[np.ndarray, np.ndarray] | None = None,
+                       work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_i (L, …, 7, 7), Gd_i (L, …, 7, m)) of the paper's equations: the
+    values of :func:`_discrete` on :func:`_matrices_paper`, bit-identical, with few
+    temporaries: Euler M = I + h A written from the 20 non-zero entries of A
+    (:func:`_paper_entries`), the forcing of both steps by :func:`_forcing`'s product.
+    ``part`` holds L + 1 epochs; ``out`` (M, Gd) arrays to fill, ``work`` reused work
+    arrays (:class:`_Workspace`)."""
+    work = _Workspace() if work is None else work
+    channel, signal = _sensor_columns(model, part["f_body"], part["omega_body"])
+    lead, m = dt.shape, model.m
+    mc, gd = out if out is not None else (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+    h = dt[..., None, None]
+    if step == "euler":
+        first = {key: val[:-1] for key, val in part.items()}
+        mc.fill(0.0)
+        diag = np.arange(7)
+        mc[..., diag, diag] = 1.0
+        for (i, j), val in _paper_entries(first).items():
+            np.multiply(val, dt, out=mc[..., i, j])
+        hs = work.get("hs", lead + (7, 6))
+        hs.fill(0.0)
+        _paper_forcing_channels(first, equations, out=hs)
+        hs *= h
+        return mc, _forcing(hs, channel, signal[:-1], out=gd)
+    if step != "heun":
+        raise InputError(f"unknown step '{step}' (use one of: {', '.join(STEPS)})")
+    a, s = _matrices_paper(part, equations)
+    a0, a1, s0 = a[:-1], a[1:], s[:-1]
+    hh = 0.5 * h
+    prod = np.matmul(a1, a0, out=work.get("prod", lead + (7, 7)))
+    prod *= 0.5 * h**2
+    np.add(a0, a1, out=mc)
+    mc *= hh
+    mc += np.eye(7)              # = I + h(A₀ + A₁)/2 + h² A₁A₀/2 in _discrete's order
+    mc += prod
+    p0 = np.matmul(a1, s0, out=work.get("p0", lead + (7, 6)))
+    p0 *= h
+    p0 += s0
+    p0 *= hh                     # = h/2 (S₀ + h A₁S₀)
+    _forcing(p0, channel, signal[:-1], out=gd)
+    q1 = np.multiply(hh, s[1:], out=work.get("q1", lead + (7, 6)))
+    gd += _forcing(q1, channel, signal[1:], out=work.get("gd1", lead + (7, m)))
+    return mc, gd
+
+
+def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                channel: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The three signal slots (slot, m, L, …) of :func:`_discrete_increments`, batch last,
+    written into ``out``: the signals of :func:`_sensor_columns` at t_k and at t_{k+1}
+    and over the interval (slot 2, gyro parameters only, so that
+    ∫ν_z dt = Σ_k e_channel(k) · signal_k): Δt for a drift ν⁰, Θ's component of
+    Δφ_k − cone (the body increment without its coning part, cone = (Δt²/12) ω_k × ω_{k+1}),
+    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters."""
+    f = np.moveaxis(part["f_body"], -1, 0)                          # (3, L + 1, …)
+    w = np.moveaxis(part["omega_body"], -1, 0)
+    w0, w1 = w[:, :-1], w[:, 1:]
+    f_mean = 0.5 * (f[:, :-1] + f[:, 1:]) * dt
+    cone = dt * dt / 12.0
+    increment = np.moveaxis(part["dphi"][:-1], -1, 0) - cone * np.stack(
+        [w0[1] * w1[2] - w0[2] * w1[1], w0[2] * w1[0] - w0[0] * w1[2],
+         w0[0] * w1[1] - w0[1] * w1[0]])
+    for k, prm in enumerate(model.params):
+        for slot, sl in enumerate((slice(None, -1), slice(1, None))):
+            if prm.source == "f":
+                out[slot, k] = f[prm.col, sl]
+            elif prm.source == "w":
+                out[slot, k] = w[prm.col, sl]
+            else:
+                out[slot, k] = 0.0 if prm.source == "init" else 1.0
+        if channel[k] < 3 or prm.source == "init":
+            out[2, k] = 0.0
+        elif prm.source == "one":
+            out[2, k] = dt
+        else:
+            out[2, k] = (f_mean if prm.source == "f" else increment)[prm.col]
+    return out
+
+
+def _cross_bl(p: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Columns of P [w×] (r, 3, …) for P (r, 3, …) and w (3, …), batch last."""
+    return np.stack([p[:, 1] * w[2] - p[:, 2] * w[1], p[:, 2] * w[0] - p[:, 0] * w[2],
+                     p[:, 0] * w[1] - p[:, 1] * w[0]], axis=1)
+
+
+def _left_jacobian_bl(phi: np.ndarray) -> np.ndarray:
+    """J_l(φ) (3, 3, …) of :func:`tolsynth.core.increments.left_jacobian` for rotation
+    vectors φ (3, …), batch last: I + a [φ×] + b [φ×]² with [φ×]² = φφᵀ − |φ|² I."""
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    ts = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    j = b * phi[:, None] * phi[None]
+    diag = 1.0 - b * th2
+    for i in range(3):
+        j[i, i] += diag
+    ap = a * phi
+    j[0, 1] -= ap[2]
+    j[0, 2] += ap[1]
+    j[1, 0] += ap[2]
+    j[1, 2] -= ap[0]
+    j[2, 0] -= ap[1]
+    j[2, 1] += ap[0]
+    return j
+
+
+def _channel_forcing(part: dict[str, np.ndarray], inv: np.ndarray, dt: np.ndarray,
+                     chan: np.ndarray) -> np.ndarray:
+    """Forcing (slot, channel, row, L, …) of the six sensor channels in the three signal
+    slots of :func:`_discrete_increments`, through (I − h A_{k+1}/2)⁻¹ = ``inv`` (7, 7, L, …),
+    written into ``chan`` (3, 6, 7, L, …), batch last throughout (entries of the 3 × 3
+    products as whole arrays; slot 2 of the accelerometer channels is not written).
+
+    Accelerometer channels 0–2 drive the velocity rows (2, 3) at t_k and t_{k+1} by
+    (Δt/2) C; gyro channels 3–5 the attitude rows (4–6) through Q = inv[:, 4:7] T,
+    T = (I − [Δθ_k×]/2) C_k J_l(Δφ_k): the coning changes (Δt²/12) Q [ω_{k+1}×] at t_k and
+    −(Δt²/12) Q [ω_k×] at t_{k+1}, and −Q over the interval."""
+    c = np.moveaxis(part["c"], (-2, -1), (0, 1))                    # (3, 3, L + 1, …)
+    w = np.moveaxis(part["omega_body"], -1, 0)                      # (3, L + 1, …)
+    th = 0.5 * np.moveaxis(part["dtheta"][:-1], -1, 0)              # (3, L, …)
+    c0 = c[:, :, :-1]
+    # P = (I − [Δθ×]/2) C_k, rows of C as whole arrays (3, L, …)
+    p = np.stack([c0[0] + th[2] * c0[1] - th[1] * c0[2],
+                  c0[1] - th[2] * c0[0] + th[0] * c0[2],
+                  c0[2] + th[1] * c0[0] - th[0] * c0[1]])
+    jl = _left_jacobian_bl(np.moveaxis(part["dphi"][:-1], -1, 0))
+    t = p[:, 0, None] * jl[0] + p[:, 1, None] * jl[1] + p[:, 2, None] * jl[2]   # (3, 3, …)
+    q = inv[:, 4, None] * t[0] + inv[:, 5, None] * t[1] + inv[:, 6, None] * t[2]  # (7, 3, …)
+    cone = dt * dt / 12.0
+    np.multiply(cone, _cross_bl(q, w[:, 1:]), out=np.moveaxis(chan[0, 3:6], 0, 1))
+    np.multiply(-cone, _cross_bl(q, w[:, :-1]), out=np.moveaxis(chan[1, 3:6], 0, 1))
+    np.negative(q, out=np.moveaxis(chan[2, 3:6], 0, 1))
+    half = 0.5 * dt
+    for slot, sl in enumerate((slice(None, -1), slice(1, None))):
+        for ch in range(3):
+            np.multiply(inv[:, 2] * c[0, ch, sl] + inv[:, 3] * c[1, ch, sl], half,
+                        out=chan[slot, ch])
+    return chan
+
+
+def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                         omit: frozenset[str], out: tuple[np.ndarray, np.ndarray] | None = None,
+                         work: _Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Transitions (M_k, Gd_k) of the complete model over the intervals of ``part`` (L + 1
+    epochs, any trailing trajectory axes; ``dt`` (L, …)), integrating strapdown increments
+    as :func:`tolsynth.sim.ins.fly` does.
+
+    Trapezoid, implicit in the end state (Crank–Nicolson: (I − h A_{k+1}/2) x_{k+1} =
+    (I + h A_k/2) x_k + g_k), except where the motion within an interval is fast:
+
+    * the attitude errors of the gyro errors enter as −(I − [Δθ_k×]/2) C_k J_l(Δφ_k) δ_k,
+      δ_k the error of the measured body increment (per unit z, body axes):
+      δ_k = ∫ν_z dt + (Δt²/12)(ω_k × ν_{k+1} + ν_k × ω_{k+1}) — the integral
+      (:func:`_signals_bl`) plus the change of the coning term — turned into the
+      navigation frame at the interval's start by J_l(Δφ_k) for the body's (inertial)
+      rotation increment Δφ_k, exact for any rotation (so that a rotation of the whole IMU
+      stays a pure attitude offset, as in the nonlinear mechanisation), and by half the
+      frame's rotation Δθ_k (u + Ω): the trapezoid of −(u + Ω) × φ, applied to the forcing
+      through (I − h A_{k+1}/2)⁻¹, accounts for the other half (this keeps the equilibria
+      of ground alignment at rest exact);
+    * the specific-force coupling f_n × φ enters as Δv_f,k × (φ_k + φ_{k+1})/2 with the exact
+      velocity increment Δv_f,k = ∫ f_n dt;
+    * accelerometer errors: trapezoid of C Δf_z (as the INS).
+
+    Second order in Δt. The forcing is formed in the 6 sensor channels (three signal slots:
+    at t_k, at t_{k+1}, over the interval) before it is spread to the m parameters.
+    """
+    # everything with the batch (interval, trajectory) last: contiguous per matrix entry
+    a = _matrices_complete_bl(part, omit)                           # (7, 7, L + 1, …)
+    work = _Workspace() if work is None else work
+    # I ± h A/2 written into reused arrays (the values of eye ± h/2 · A, in place: the
+    # broadcast eye + array costs 20 times the products on this layout)
+    half_dt = 0.5 * dt
+    right = np.multiply(a[:, :, :-1], half_dt, out=work.get_first("right", a[:, :, :-1].shape))
+    left = np.multiply(a[:, :, 1:], -half_dt, out=work.get_first("left", a[:, :, 1:].shape))
+    for i in range(7):
+        right[i, i] += 1.0
+        left[i, i] += 1.0
+    if "f_horizontal" not in omit and "f_vertical" not in omit:
+        dv = 0.5 * np.moveaxis(part["dvf"][:-1], -1, 0)            # (3, L, …)
+        for r, (i, j, sign) in enumerate(((2, 5, -1), (2, 6, 1), (3, 4, 1), (3, 6, -1))):
+            comp = dv[(2, 1, 2, 0)[r]]
+            right[i, j] = sign * comp
+            left[i, j] = -sign * comp
+        right[2, 4] = right[3, 5] = left[2, 4] = left[3, 5] = 0.0
+    # column 0 (δr_E) enters no other row: zero below the diagonal
+    inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
+    m_t = np.einsum("ik...,kj...->...ji", inv, right)               # (L, …, 7, 7) = Mᵀ
+    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
+    # channels) stay zero in the reused array
+    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
+    _channel_forcing(part, inv, dt, chan)
+    channel = _sensor_columns(model, part["f_body"][:0], part["omega_body"][:0])[0]
+    sig = _signals_bl(part, model, dt, channel,
+                      work.get_last("sig", (3, model.m) + dt.shape))  # (slot, m, L, …)
+    gd = work.get_last("gd", (model.m, 7) + dt.shape)               # (m, 7, L, …)
+    for k, ch in enumerate(channel):
+        np.multiply(chan[0, ch], sig[0, k], out=gd[k])
+        gd[k] += chan[1, ch] * sig[1, k]
+        if ch >= 3:            # the interval slot carries gyro parameters only
+            gd[k] += chan[2, ch] * sig[2, k]
+    # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
+    # does not wait for it)
+    if out is None:
+        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
+                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    out[0][...] = np.swapaxes(m_t, -1, -2)
+    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
+    return out
+
+
+def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | None = None
+                           ) -> np.ndarray:
+    """Inverses (n, n, …) of a batch of matrices a (n, n, …) (batch last) whose entries
+    below the diagonal are tiny against the unit diagonal (I − h A/2 of the error equations:
+    the couplings into the attitude rows are of order h/R and h(u + Ω); the large ones —
+    position ← velocity, velocity ← attitude — lie above the diagonal), so Gauss–Jordan
+    elimination without pivoting is stable. Vectorised over the batch: a numpy batched
+    ``inv``/``solve`` makes one LAPACK call per 7 × 7 system (7.0 ms for 2560 systems
+    against 1.6 ms here). ``first``: the columns 0 … first − 1 are zero below the diagonal
+    (their elimination steps are skipped: the same values). ``work``: reused arrays (the
+    result is one of them, valid until the next call in the same thread)."""
+    n = a.shape[0]
+    if work is None:
+        aa, inv = a.copy(), np.zeros_like(a)
+    else:
+        aa = work.get_first("inv_a", a.shape)
+        inv = work.get_first("inv", a.shape)
+        aa[...] = a
+        inv.fill(0.0)
+    for j in range(n):
+        inv[j, j] = 1.0
+    for j in range(first, n - 1):     # column j below the pivot is never read again
+        factor = aa[j + 1:, j] / aa[j, j]                            # (n − j − 1, …)
+        aa[j + 1:, j + 1:] -= factor[:, None] * aa[j, j + 1:][None]
+        inv[j + 1:, :j + 1] -= factor[:, None] * inv[j, :j + 1][None]
+    for j in range(n - 1, -1, -1):
+        inv[j] /= aa[j, j]
+        if j:
+            inv[:j] -= aa[:j, j][:, None] * inv[j][None]
+    return inv
