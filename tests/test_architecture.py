@@ -78,7 +78,10 @@ def test_reference_ins_does_not_import_the_linear_model() -> None:
             if m not in seen:
                 seen.add(m)
                 todo.append(m)
-    assert "tolsynth.core.maps" not in seen and "tolsynth.synth.linearity" not in seen
+    linear = {"tolsynth.core.maps", "tolsynth.core.errorequations", "tolsynth.core.transitions",
+              "tolsynth.core.maprecursion", "tolsynth.core.initialstate",
+              "tolsynth.core.mapoutputs", "tolsynth.synth.linearity"}
+    assert not linear & seen, sorted(linear & seen)
 
 
 def test_graph_sees_lazy_imports() -> None:
@@ -148,12 +151,10 @@ def test_public_api_documented_and_typed() -> None:
 
 #: Modules still over the size limits, with the size they may not grow beyond (each to be
 #: split; a new module or function gets no allowance).
-MODULE_LINES_ALLOWED = {"tolsynth/core/maps.py": 1110, "tolsynth/core/trajectory.py": 870,
-                        "tolsynth/sim/ins.py": 750, "tolsynth/viz/report.py": 720}
+MODULE_LINES_ALLOWED = {"tolsynth/core/trajectory.py": 870, "tolsynth/sim/ins.py": 750,
+                        "tolsynth/viz/report.py": 720}
 FUNCTION_LINES_ALLOWED = {("tolsynth/core/trajectory.py", "trajectory_from_frame"): 97,
-                          ("tolsynth/core/covariance.py", "covariance_many"): 96,
-                          ("tolsynth/core/maps.py", "_discrete_increments"): 84,
-                          ("tolsynth/core/maps.py", "_compute_maps_many"): 81}
+                          ("tolsynth/core/covariance.py", "covariance_many"): 96}
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 

@@ -69,7 +69,9 @@ from tolsynth.core.transitions import (
     _invert_upper_dominant,
     _left_jacobian_bl,
     _paper_transitions,
+    _parameter_forcing,
     _signals_bl,
+    _trapezoid_sides,
     _Workspace,
 )
 from tolsynth.errors import InputError
@@ -86,7 +88,8 @@ __all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many
            "_packed_kinematics", "_recursion", "_stacked_kinematics", "_PAGES_LOCK",
            "_PAGES_STATE", "_set_madvise_hugepage", "_small_pages", "_channel_forcing",
            "_cross_bl", "_discrete", "_discrete_increments", "_invert_upper_dominant",
-           "_left_jacobian_bl", "_paper_transitions", "_signals_bl", "_Workspace"]
+           "_left_jacobian_bl", "_paper_transitions", "_parameter_forcing", "_signals_bl",
+           "_trapezoid_sides", "_Workspace"]
 
 
 def compute_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",

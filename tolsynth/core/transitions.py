@@ -259,8 +259,34 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     # everything with the batch (interval, trajectory) last: contiguous per matrix entry
     a = _matrices_complete_bl(part, omit)                           # (7, 7, L + 1, …)
     work = _Workspace() if work is None else work
-    # I ± h A/2 written into reused arrays (the values of eye ± h/2 · A, in place: the
-    # broadcast eye + array costs 20 times the products on this layout)
+    right, left = _trapezoid_sides(a, part, dt, omit, work)
+    # column 0 (δr_E) enters no other row: zero below the diagonal
+    inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
+    m_t = np.einsum("ik...,kj...->...ji", inv, right)               # (L, …, 7, 7) = Mᵀ
+    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
+    # channels) stay zero in the reused array
+    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
+    _channel_forcing(part, inv, dt, chan)
+    gd = _parameter_forcing(part, model, dt, chan, work)             # (m, 7, L, …)
+    # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
+    # does not wait for it)
+    if out is None:
+        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
+                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
+    out[0][...] = np.swapaxes(m_t, -1, -2)
+    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
+    return out
+
+
+def _trapezoid_sides(a: np.ndarray, part: dict[str, np.ndarray], dt: np.ndarray,
+                     omit: frozenset[str], work: _Workspace) -> tuple[np.ndarray, np.ndarray]:
+    """The two sides I + h A_k/2 (``right``) and I − h A_{k+1}/2 (``left``), (7, 7, L, …)
+    batch last, of the trapezoid of :func:`_discrete_increments` for A (7, 7, L + 1, …) of
+    :func:`tolsynth.core.errorequations._matrices_complete_bl`, with the specific-force
+    coupling f_n × φ replaced by Δv_f,k × (φ_k + φ_{k+1})/2 of the exact velocity
+    increment (unless a specific-force term is omitted). Written into reused arrays (the
+    values of eye ± h/2 · A, in place: the broadcast eye + array costs 20 times the
+    products on this layout)."""
     half_dt = 0.5 * dt
     right = np.multiply(a[:, :, :-1], half_dt, out=work.get_first("right", a[:, :, :-1].shape))
     left = np.multiply(a[:, :, 1:], -half_dt, out=work.get_first("left", a[:, :, 1:].shape))
@@ -274,13 +300,15 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
             right[i, j] = sign * comp
             left[i, j] = -sign * comp
         right[2, 4] = right[3, 5] = left[2, 4] = left[3, 5] = 0.0
-    # column 0 (δr_E) enters no other row: zero below the diagonal
-    inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
-    m_t = np.einsum("ik...,kj...->...ji", inv, right)               # (L, …, 7, 7) = Mᵀ
-    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
-    # channels) stay zero in the reused array
-    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
-    _channel_forcing(part, inv, dt, chan)
+    return right, left
+
+
+def _parameter_forcing(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                       chan: np.ndarray, work: _Workspace) -> np.ndarray:
+    """Gd (m, 7, L, …), batch last, of :func:`_discrete_increments`: the channel forcing
+    ``chan`` (slot, channel, row, L, …) of :func:`_channel_forcing` spread to the m
+    parameters by their signals in the three slots (:func:`_signals_bl`); the interval slot
+    carries gyro parameters only. A reused work array."""
     channel = _sensor_columns(model, part["f_body"][:0], part["omega_body"][:0])[0]
     sig = _signals_bl(part, model, dt, channel,
                       work.get_last("sig", (3, model.m) + dt.shape))  # (slot, m, L, …)
@@ -290,14 +318,7 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
         gd[k] += chan[1, ch] * sig[1, k]
         if ch >= 3:            # the interval slot carries gyro parameters only
             gd[k] += chan[2, ch] * sig[2, k]
-    # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
-    # does not wait for it)
-    if out is None:
-        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
-                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
-    out[0][...] = np.swapaxes(m_t, -1, -2)
-    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
-    return out
+    return gd
 
 
 def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | None = None
