@@ -267,7 +267,7 @@ class FlightSource:
     def chunk(self, flights: Sequence[int]) -> Chunk:
         """Maps and rows of a chunk of flights over every epoch up to the horizon."""
         from tolsynth.compute.bounds import block_bounds
-        from tolsynth.core.maps import _small_pages
+        from tolsynth.core.pagesize import _small_pages
 
         flights = np.asarray(flights, np.int64)
         maps = self.maps(flights)

@@ -25,8 +25,9 @@ class Maps:
     axes) [m/s per unit]; ``A`` (n, 3, m) attitude errors (α₁, α₂, β₃) [rad per unit]:
     tilts about model axes 1, 2 and the azimuth error relative to the geographic frame at
     the computed position (the conventions of :class:`tolsynth.sim.ins.FlightResult`).
-    ``states`` (n, r, m) holds the rows :data:`OUTPUTS` = (Δr₁, Δr₂, ΔV₁, ΔV₂, α₁, α₂, β₃)
-    (r = 7, or 2 when only positions were kept); F, V, A are views of it.
+    ``states`` (n, r, m) holds the rows :data:`~tolsynth.core.errorequations.OUTPUTS` =
+    (Δr₁, Δr₂, ΔV₁, ΔV₂, α₁, α₂, β₃) (r = 7, or 2 when only positions were kept); F, V, A
+    are views of it.
     """
 
     t: np.ndarray
