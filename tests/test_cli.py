@@ -194,6 +194,16 @@ def test_tables_read_back(solved: tuple[Path, dict]) -> None:
     certs = sheets["certificates"].set_index("problem")
     assert bool(certs.loc["box_uniform", "guaranteed"]) == s["box_uniform"]["certificate"][
         "guaranteed"]
+    # the nonlinear INS column is explained beside its raw value (it confirms the linear
+    # prediction; it does not say that a spec meets the tolerance)
+    label = "linear prediction confirmed by the nonlinear INS"
+    cols = list(certs.columns)
+    assert cols.index(label) == cols.index("nonlinear_check") + 1
+    words = {"passed": "yes (linear prediction confirmed by the nonlinear INS)",
+             "failed": "NO: the nonlinear INS departs from the linear prediction",
+             "not run": "not run"}
+    for name, row in certs.iterrows():
+        assert row[label] == words[s["certificates"][name]["nonlinear_check"]]
 
 
 def test_generate_maps_verify(tmp_path: Path) -> None:

@@ -44,6 +44,32 @@ from tolsynth.synth.requirements import Reqs, build_rows
 #: Relative accuracy of the linear maps against the nonlinear INS (see module docstring).
 LINEARISATION_TOLERANCE = 0.01
 
+#: What ``nonlinear_check`` means: the linear model's prediction at the result's extreme
+#: points was (or was not) confirmed by flying them through the nonlinear INS. It says
+#: nothing about whether a spec meets the tolerance.
+NONLINEAR_LABEL = "linear prediction confirmed by the nonlinear INS"
+
+
+def nonlinear_text(check: object) -> str:
+    """A certificate's ``nonlinear_check`` in words (for tables a person reads).
+
+    Parameters
+    ----------
+    check : str or None
+        ``'passed'``, ``'failed'``, ``'not run'`` or None.
+
+    Returns
+    -------
+    str
+        ``passed`` → "yes (linear prediction confirmed by the nonlinear INS)", ``failed`` →
+        "NO: …", None → "—", other values as they are.
+    """
+    if check == "passed":
+        return "yes (linear prediction confirmed by the nonlinear INS)"
+    if check == "failed":
+        return "NO: the nonlinear INS departs from the linear prediction"
+    return "—" if check is None else str(check)
+
 
 @dataclass
 class ExtremePoint:

@@ -536,6 +536,12 @@ def certificate_sheet(results: dict) -> pd.DataFrame:
             continue
         d = c.to_dict()
         d.pop("timings", None)
+        if "nonlinear_check" in d:      # what the raw value means, beside it
+            from tolsynth.synth.linearity import NONLINEAR_LABEL, nonlinear_text
+
+            words = {NONLINEAR_LABEL: nonlinear_text(d["nonlinear_check"])}
+            k = list(d).index("nonlinear_check") + 1
+            d = dict(list(d.items())[:k] + list(words.items()) + list(d.items())[k:])
         rows.append({"problem": str(name), **d})
     return pd.DataFrame(rows)
 

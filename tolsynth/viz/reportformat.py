@@ -13,6 +13,7 @@ from typing import Any
 import pandas as pd
 
 from tolsynth.core import units
+from tolsynth.synth.linearity import NONLINEAR_LABEL, nonlinear_text
 
 
 def _e(x: Any) -> str:
@@ -120,17 +121,3 @@ def _cert_table(c: Mapping[str, Any], badge: str) -> str:
                 (NONLINEAR_LABEL, nonlinear_text(c.get("nonlinear_check")))])
 
 
-#: What ``nonlinear_check`` means: the linear model's prediction at the result's extreme
-#: points was (or was not) confirmed by flying them through the nonlinear INS. It says
-#: nothing about whether a spec meets the tolerance.
-NONLINEAR_LABEL = "linear prediction confirmed by the nonlinear INS"
-
-
-def nonlinear_text(check: Any) -> str:
-    """``nonlinear_check`` in words: ``passed`` → "yes (linear prediction confirmed by the
-    nonlinear INS)", ``failed`` → "NO: …", other values (``not run``) as they are."""
-    if check == "passed":
-        return "yes (linear prediction confirmed by the nonlinear INS)"
-    if check == "failed":
-        return "NO: the nonlinear INS departs from the linear prediction"
-    return "—" if check is None else str(check)
