@@ -32,9 +32,30 @@ ALIGNMENTS = ("ground", "none")
 class Parameter:
     """One constant instrument-error parameter.
 
-    ``sensor``: 'acc', 'gyro' or 'initial'; ``row``: sensor axis (0..2) it corrupts;
-    ``source``: 'one' (bias), 'f' (∝ specific force component ``col``), 'w' (∝ angular
-    rate component ``col``), 'init' (initial attitude error ``row``: α₁, α₂, β₃).
+    Attributes
+    ----------
+    name
+        Catalogue name, e.g. ``'nu0_1'``, ``'Gamma_21'``.
+    group
+        Group name (a problem-file key of :data:`GROUPS`), e.g. ``'nu0'``.
+    dimension
+        Physical dimension, a key of :data:`tolsynth.core.units.SCALE`: ``'rate'``,
+        ``'acceleration'``, ``'ratio'``, ``'angle'`` or ``'rate_per_g'``.
+    display_unit
+        Navigation unit of tables and problem files (``'deg/h'``, ``'ug'``, ``'ppm'``,
+        ``'arcsec'``, ``'deg/h/g'``).
+    sensor
+        ``'acc'``, ``'gyro'`` or ``'initial'``.
+    row
+        The sensor axis (0..2) it corrupts; for ``'initial'`` the attitude error
+        (0: α₁, 1: α₂, 2: β₃).
+    source
+        ``'one'`` (bias), ``'f'`` (∝ specific force component ``col``), ``'w'`` (∝ angular
+        rate component ``col``) or ``'init'`` (initial attitude error ``row``).
+    col
+        Body axis (0..2) of the specific force or rate it multiplies (0 when unused).
+    description
+        Plain-words description for tables and reports.
     """
 
     name: str
@@ -53,7 +74,18 @@ class Parameter:
         return units.SCALE[self.dimension]
 
     def to_display(self, value_si: float) -> float:
-        """The SI value in this parameter's display (navigation) unit."""
+        """The SI value in this parameter's display (navigation) unit.
+
+        Parameters
+        ----------
+        value_si
+            Value in SI (rad/s, m/s², 1, rad or rad/s per m/s²).
+
+        Returns
+        -------
+        float
+            The value in :attr:`display_unit`.
+        """
         return units.from_si(value_si, self.display_unit, self.dimension)
 
 
@@ -109,7 +141,19 @@ VALIDITY_LIMITS_SI: dict[str, float] = {
 
 
 def validity_kind(p: Parameter) -> str:
-    """The key of :data:`VALIDITY_LIMITS_SI` for a parameter."""
+    """The key of :data:`VALIDITY_LIMITS_SI` for a parameter.
+
+    Parameters
+    ----------
+    p
+        A catalogue parameter.
+
+    Returns
+    -------
+    str
+        ``'gyro_bias'``, ``'accel_bias'``, ``'gsens'``, ``'scale_factor'``,
+        ``'misalignment'`` or ``'initial_attitude'``.
+    """
     if p.sensor == "initial":
         return "initial_attitude"
     if p.source == "one":
@@ -140,13 +184,41 @@ for _p in CATALOGUE.values():
 
 
 def dimensionless(F: np.ndarray, model: ErrorModel) -> np.ndarray:
-    """N = F D⁻¹ / R* (paper 3.2): position maps (…, r, m) in metres per SI unit → the
-    dimensionless maps of κ = D z (paper 3.1)."""
+    """N = F D⁻¹ / R* (paper 3.2): position maps → the dimensionless maps of κ = D z (3.1).
+
+    Parameters
+    ----------
+    F
+        Position maps, shape (..., r, m), in metres per SI unit of each parameter.
+    model
+        The model of the m columns (gives D).
+
+    Returns
+    -------
+    np.ndarray
+        Dimensionless maps, shape (..., r, m) like ``F``.
+    """
     return F / (earth.R_STAR * model.scale)
 
 
 class ErrorModel:
-    """An ordered set of parameters z = (z_1 … z_m), SI units."""
+    """An ordered set of parameters z = (z_1 … z_m), SI units.
+
+    Parameters
+    ----------
+    names
+        Catalogue parameter names, in the order of z; an empty, unknown or repeated name
+        raises a one-line InputError.
+    label
+        The model's name (``'standard21'`` …) or None for an ad-hoc list.
+
+    Attributes
+    ----------
+    params : tuple of Parameter
+        The parameters, in the order of z.
+    label
+        As given.
+    """
 
     def __init__(self, names: Iterable[str], label: str | None = None) -> None:
         names = list(names)
