@@ -79,9 +79,22 @@ _MAX_SI = {"gyro_arw": 1.0, "accel_vrw": 10.0, "gyro_bias_instability": 1.0,
 class NoiseModel:
     """Random sensor errors per body axis (SI).
 
-    ``gyro_arw`` (3,) rad/√s; ``accel_vrw`` (3,) m/s/√s; ``gyro_bi_sigma`` (3,) rad/s and
-    ``gyro_bi_tau`` (3,) s; ``accel_bi_sigma`` (3,) m/s² and ``accel_bi_tau`` (3,) s;
-    ``alignment_s`` the averaging period of ground self-alignment [s].
+    Attributes
+    ----------
+    gyro_arw
+        Gyro angle random walk density per axis x, y, z, shape (3,), in rad/√s.
+    accel_vrw
+        Accelerometer velocity random walk density, shape (3,), in m/s/√s.
+    gyro_bi_sigma
+        Gyro bias instability (Gauss–Markov) standard deviation, shape (3,), in rad/s.
+    gyro_bi_tau
+        Its correlation time, shape (3,), in s (default 3600 s).
+    accel_bi_sigma
+        Accelerometer bias instability standard deviation, shape (3,), in m/s².
+    accel_bi_tau
+        Its correlation time, shape (3,), in s (default 3600 s).
+    alignment_s
+        The averaging period of ground self-alignment at rest before t = 0, in s.
     """
 
     gyro_arw: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -119,7 +132,18 @@ class NoiseModel:
         return np.isfinite(self.tau)
 
     def with_sigma(self, sigma: np.ndarray) -> NoiseModel:
-        """The same model with the σ_j (12,) replaced (correlation times kept)."""
+        """The same model with the σ_j replaced (correlation times and alignment kept).
+
+        Parameters
+        ----------
+        sigma
+            New σ_j of :data:`COMPONENTS`, shape (12,), SI (as :attr:`sigma`).
+
+        Returns
+        -------
+        NoiseModel
+            A new model.
+        """
         s = np.asarray(sigma, float)
         return NoiseModel(s[0:3], s[3:6], s[6:9], self.gyro_bi_tau, s[9:12],
                           self.accel_bi_tau, self.alignment_s)
@@ -166,9 +190,27 @@ KEYS = ("gyro_arw", "accel_vrw", "gyro_bias_instability", "accel_bias_instabilit
 
 
 def parse_noise(table: Mapping[str, Any], where: str) -> NoiseModel:
-    """The [noise] table → :class:`NoiseModel`; ``where`` prefixes error messages
-    (e.g. ``"problems/x.toml: [noise]"``). One-line :class:`ProblemError` naming the key and
-    the unit on bad values."""
+    """The [noise] table → :class:`NoiseModel`.
+
+    Parameters
+    ----------
+    table
+        The parsed [noise] table: keys of :data:`KEYS`, values "value unit" strings (or a
+        list of 3, one per axis); bias instabilities as ``{sigma = ..., tau_s = ...}``.
+    where
+        Prefix of error messages, e.g. ``"problems/x.toml: [noise]"``.
+
+    Returns
+    -------
+    NoiseModel
+        The model, SI.
+
+    Raises
+    ------
+    ProblemError
+        One line naming the key and the unit: unknown key, bad unit, negative or
+        implausibly large value, or every value zero.
+    """
     for key in table:
         if key not in KEYS:
             raise ProblemError(f"{where} {key}: unknown key (allowed: {', '.join(KEYS)})")
@@ -204,9 +246,23 @@ def parse_noise(table: Mapping[str, Any], where: str) -> NoiseModel:
 # ----------------------------------------------------------------------------- alignment
 
 def gm_average_moments(phi: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Moments of the mean b̄ of N AR(1) samples b_{−N} … b_{−1} (unit stationary variance,
-    b_{k+1} = φ b_k + w) and the next sample b₀: (var b̄, cov(b̄, b₀)), each shaped like
-    ``phi``. Exact: var = [N + 2 Σ_{d<N} (N − d) φ^d]/N², cov = Σ_{j=1}^{N} φ^j / N."""
+    """Moments of the mean b̄ of N AR(1) samples b_{−N} … b_{−1} and the next sample b₀.
+
+    Unit stationary variance, b_{k+1} = φ b_k + w. Exact:
+    var b̄ = (N + 2 Σ_{d<N} (N − d) φ^d)/N², cov(b̄, b₀) = Σ_{j=1}^{N} φ^j / N.
+
+    Parameters
+    ----------
+    phi
+        AR(1) coefficients φ = e^{−Δt/τ}, any shape (...,), dimensionless.
+    n
+        Number N of samples averaged (≥ 1).
+
+    Returns
+    -------
+    var, cov : np.ndarray
+        var b̄ and cov(b̄, b₀), each of the shape (...,) of ``phi``, per unit variance.
+    """
     phi = np.asarray(phi, float)
     one = np.abs(1.0 - phi) < 1e-12
     om = np.where(one, 1.0, 1.0 - phi)
@@ -222,9 +278,18 @@ def gm_average_moments(phi: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]
 class SensorNoise:
     """One sample path of the random sensor errors for K runs (body axes, SI).
 
-    ``accel`` (K, n − 1, 3) m/s² and ``gyro`` (K, n − 1, 3) rad/s: the errors held over each
-    interval [t_k, t_{k+1}] (zero-order hold); ``accel_align`` (K, 3), ``gyro_align`` (K, 3):
-    their averages over the alignment period before t = 0.
+    Attributes
+    ----------
+    accel
+        Accelerometer errors held over each interval from t_k to t_{k+1} (zero-order
+        hold), shape (K, n − 1, 3), in m/s².
+    gyro
+        Gyro errors, likewise, shape (K, n − 1, 3), in rad/s.
+    accel_align
+        Average accelerometer error over the alignment period before t = 0, shape (K, 3),
+        in m/s².
+    gyro_align
+        Average gyro error over the alignment period, shape (K, 3), in rad/s.
     """
 
     accel: np.ndarray
@@ -235,11 +300,27 @@ class SensorNoise:
 
 def sample_noise(noise: NoiseModel, time: np.ndarray, k_runs: int, rng: np.random.Generator
                  ) -> SensorNoise:
-    """Sample path(s) of the noise model on the intervals of ``time`` (n,) s for K runs.
+    """Sample path(s) of the noise model on the intervals of ``time`` for K runs.
 
     White noise: independent N(0, q/Δt_k) per interval. Gauss–Markov: the AR(1) started
     stationary at −T_a, stepped with Δt₀ over the alignment period and with Δt_k after t = 0.
     The alignment averages are those of the N = round(T_a/Δt₀) intervals before t = 0.
+
+    Parameters
+    ----------
+    noise
+        The noise model (SI).
+    time
+        Sample times, shape (n,), in s, increasing.
+    k_runs
+        Number K of independent runs.
+    rng
+        Random generator (the only source of randomness).
+
+    Returns
+    -------
+    SensorNoise
+        Errors of shape (K, n − 1, 3) per interval and (K, 3) alignment averages, SI.
     """
     time = np.asarray(time, float)
     dt = np.diff(time)
@@ -263,5 +344,16 @@ def sample_noise(noise: NoiseModel, time: np.ndarray, k_runs: int, rng: np.rando
 
 
 def confidence_factor(p: float) -> float:
-    """c_p = √(−2 ln(1 − p)): P(‖u‖ ≤ c_p) = p for u ~ N(0, I₂) (‖u‖² is χ²₂)."""
+    """c_p = √(−2 ln(1 − p)): P(‖u‖ ≤ c_p) = p for u ~ N(0, I₂) (‖u‖² is χ²₂).
+
+    Parameters
+    ----------
+    p
+        Probability, 0 ≤ p < 1.
+
+    Returns
+    -------
+    float
+        The radius c_p in standard deviations.
+    """
     return float(np.sqrt(-2.0 * np.log1p(-p)))
