@@ -39,8 +39,19 @@ UNIT_TEXT = units.UNIT_TEXT
 
 
 def meaning(p: Parameter | str) -> str:
-    """The physical meaning of one parameter with its axes, e.g. ``Theta_12`` → "gyro
-    misalignment: gyro of axis 1 (x, forward) sensitive to the rate about axis 2 (y, up)"."""
+    """The physical meaning of one parameter with its axes.
+
+    Parameters
+    ----------
+    p
+        A catalogue parameter or its name.
+
+    Returns
+    -------
+    str
+        E.g. ``Theta_12`` → "gyro misalignment: gyro of axis 1 (x, forward) sensitive to
+        the rate about axis 2 (y, up)".
+    """
     p = CATALOGUE[p] if isinstance(p, str) else p
     i = p.row + 1
     if p.sensor == "initial":
@@ -60,7 +71,20 @@ def meaning(p: Parameter | str) -> str:
 
 
 def group_meaning(group: str, members: list[str]) -> str:
-    """Meaning of a group row of a spec sheet (every member listed)."""
+    """Meaning of a group row of a spec sheet (every member listed).
+
+    Parameters
+    ----------
+    group
+        The group name (unused in the text; the members say it).
+    members
+        The member parameter names, at least one, of one catalogue group.
+
+    Returns
+    -------
+    str
+        The meaning of the first member's kind, "each axis (...)" or "each (ij) of ...".
+    """
     first = CATALOGUE[members[0]]
     if len(members) == 1:
         return meaning(first)
@@ -76,8 +100,17 @@ def group_meaning(group: str, members: list[str]) -> str:
 
 @dataclass(frozen=True)
 class SpecSheet:
-    """A spec sheet read from ``path``: ``values`` {parameter or group: "value unit"} in sheet
-    order, ``rows`` {parameter or group: sheet row (1 = the header row)}."""
+    """A spec sheet read from a file (:func:`read_spec_sheet`).
+
+    Attributes
+    ----------
+    path
+        The sheet file.
+    values
+        {parameter or group: "value unit"}, in sheet order.
+    rows
+        {parameter or group: sheet row}, 1 = the header row.
+    """
 
     path: Path
     values: dict[str, str]
@@ -224,8 +257,22 @@ def read_spec_sheet(path: str | Path) -> SpecSheet:
 
 
 def round_down(x: float, digits: int = 3) -> float:
-    """``x`` to ``digits`` significant digits, rounded towards zero (a guaranteed tolerance
-    stays guaranteed)."""
+    """``x`` to ``digits`` significant digits, rounded towards zero.
+
+    A guaranteed tolerance stays guaranteed when rounded this way.
+
+    Parameters
+    ----------
+    x
+        Any value (0, inf and NaN are returned unchanged).
+    digits
+        Significant digits kept (≥ 1).
+
+    Returns
+    -------
+    float
+        The rounded value, ``|result| <= |x|``, same sign.
+    """
     if x == 0 or not math.isfinite(x):
         return x
     e = math.floor(math.log10(abs(x))) - digits + 1
@@ -236,13 +283,30 @@ def round_down(x: float, digits: int = 3) -> float:
 
 def spec_rows(model: ErrorModel, si: dict[str, float] | list[float], *, digits: int = 3,
               group: bool = True) -> list[dict]:
-    """Rows of a spec-sheet-shaped table of tolerances ``si`` (SI, per parameter): one row
-    per group (when every member of the group is in the model and their rounded values are
-    equal) or per parameter; ``value`` rounded towards zero to ``digits`` significant digits
-    in the display unit, ``unit`` (µg for ug), ``meaning``, ``members``.
+    """Rows of a spec-sheet-shaped table of tolerances.
 
-    Read back by :func:`read_spec_sheet` (and a problem's ``spec = "sheet.csv"``) it gives
-    the same half-widths to ``digits`` digits, never larger."""
+    Read back by :func:`read_spec_sheet` (and a problem's ``spec = "sheet.csv"``) the rows
+    give the same half-widths to ``digits`` digits, never larger.
+
+    Parameters
+    ----------
+    model
+        The error model of the values.
+    si
+        Tolerance half-widths in SI (rad/s, m/s², 1, rad): {parameter: value} with every
+        model parameter, or a list of m values in model order.
+    digits
+        Significant digits of ``value``, rounded towards zero (:func:`round_down`).
+    group
+        Write one row per group when every member of the catalogue group is in the model
+        and their rounded values are equal; False: one row per parameter.
+
+    Returns
+    -------
+    list of dict
+        One dict per row, in model order: ``parameter`` (name or group), ``value`` (in the
+        display unit), ``unit`` (µg for ug), ``meaning`` and ``members`` (names).
+    """
     vals = dict(zip(model.names, si, strict=True)) if not isinstance(si, dict) else dict(si)
     disp = {p.name: round_down(p.to_display(vals[p.name]), digits) for p in model.params}
     out: list[dict] = []
