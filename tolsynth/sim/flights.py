@@ -36,9 +36,18 @@ import numpy as np
 
 from tolsynth.core import earth
 from tolsynth.core.trajectory import Trajectory, imu_from_rates, write_trajectory
+from tolsynth.sim.flightpath import (
+    assemble_kinematics,
+    cumulative_integral,
+    fly_schedule,
+    time_grid,
+)
 from tolsynth.sim.profiles import MANOEUVRES, Profile, resolve_profile
 
 _KEYS = ("speed", "fpa", "bank", "aoa")
+# the integration's former private names, now in tolsynth.sim.flightpath
+_cumulative, _fly, _assemble, _time_grid = (cumulative_integral, fly_schedule,
+                                            assemble_kinematics, time_grid)
 
 
 def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,20 +61,59 @@ def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Schedule:
-    """Control histories as sums of smooth steps: key → list of (t0, duration, delta)."""
+    """Control histories as sums of smooth steps.
+
+    Keys: ``speed`` (airspeed, m/s), ``fpa`` (flight-path angle, rad), ``bank`` (rad),
+    ``aoa`` (angle of attack, rad).
+
+    Attributes
+    ----------
+    base
+        {key: value at t = 0}, SI.
+    steps
+        {key: list of (t0 in s, duration in s, delta in SI)}, in the order added.
+    """
 
     base: dict[str, float] = field(default_factory=lambda: dict.fromkeys(_KEYS, 0.0))
     steps: dict[str, list[tuple[float, float, float]]] = field(
         default_factory=lambda: {k: [] for k in _KEYS})
 
     def add(self, key: str, t0: float, duration: float, delta: float) -> float:
-        """Add a step; returns its end time."""
+        """Add a smooth step (a zero ``delta`` adds nothing).
+
+        Parameters
+        ----------
+        key
+            ``'speed'``, ``'fpa'``, ``'bank'`` or ``'aoa'``.
+        t0
+            Start of the ramp, in s.
+        duration
+            Length of the ramp, in s (> 0).
+        delta
+            Change of the control over the ramp, SI (m/s or rad).
+
+        Returns
+        -------
+        float
+            The end time ``t0 + duration`` of the ramp, in s.
+        """
         if delta != 0.0:
             self.steps[key].append((float(t0), float(duration), float(delta)))
         return t0 + duration
 
     def value_at_end(self, key: str) -> float:
-        """The value of ``key`` after all its scheduled changes."""
+        """The value of ``key`` after all its scheduled changes.
+
+        Parameters
+        ----------
+        key
+            A control key (``'speed'``, ``'fpa'``, ``'bank'``, ``'aoa'``).
+
+        Returns
+        -------
+        float
+            Base value plus every delta, SI (m/s or rad).
+        """
         return self.base[key] + sum(d for _, _, d in self.steps[key])
 
     def evaluate(self, key: str, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,6 +124,19 @@ class Schedule:
         ``t`` the sum costs O(n + samples inside ramps): the finished steps by a cumulative
         sum of their Δ_k over the sample where each ramp ends, the ramps by one vectorised
         S evaluation of all their samples, scattered with ``bincount``.
+
+        Parameters
+        ----------
+        key
+            A control key (``'speed'``, ``'fpa'``, ``'bank'``, ``'aoa'``).
+        t
+            Times, shape (n,) (any shape works; unsorted is sorted internally), in s.
+
+        Returns
+        -------
+        value, rate : np.ndarray
+            u(t) in SI (m/s or rad) and du/dt (m/s² or rad/s), each of the shape (n,)
+            of ``t``.
         """
         t = np.asarray(t, float)
         val = np.full(t.shape, self.base[key])
@@ -105,25 +166,15 @@ class Schedule:
         return val, rate
 
     def onsets(self) -> np.ndarray:
-        """Sorted start and end times of all steps (where higher derivatives jump)."""
+        """Sorted start and end times of all steps (where higher derivatives jump).
+
+        Returns
+        -------
+        np.ndarray
+            Unique times, shape (k,), in s.
+        """
         ts = [x for k in _KEYS for (t0, d, _) in self.steps[k] for x in (t0, t0 + d)]
         return np.unique(np.array(ts, float))
-
-
-def _cumulative(f: np.ndarray, h: float) -> np.ndarray:
-    """Fourth-order cumulative integral of samples f (n,) on a uniform grid of step h.
-
-    Interior panels use h/24 (−f₋₁ + 13f₀ + 13f₁ − f₂); the end panels the one-sided
-    cubic rules h/24 (9f₀ + 19f₁ − 5f₂ + f₃) and its mirror.
-    """
-    n = f.shape[0]
-    if n < 4:
-        return np.concatenate([[0.0], np.cumsum(0.5 * h * (f[1:] + f[:-1]))])
-    panel = np.empty(n - 1)
-    panel[1:-1] = h / 24.0 * (-f[:-3] + 13.0 * f[1:-2] + 13.0 * f[2:-1] - f[3:])
-    panel[0] = h / 24.0 * (9.0 * f[0] + 19.0 * f[1] - 5.0 * f[2] + f[3])
-    panel[-1] = h / 24.0 * (9.0 * f[-1] + 19.0 * f[-2] - 5.0 * f[-3] + f[-4])
-    return np.concatenate([[0.0], np.cumsum(panel)])
 
 
 @dataclass
@@ -285,7 +336,7 @@ def _height_gain(sched: Schedule, t0: float, t1: float) -> float:
     t = np.linspace(t0, t1, n + 1)
     v, _ = sched.evaluate("speed", t)
     th, _ = sched.evaluate("fpa", t)
-    return float(_cumulative(v * np.sin(th), (t1 - t0) / n)[-1])
+    return float(cumulative_integral(v * np.sin(th), (t1 - t0) / n)[-1])
 
 
 def _climb_hold(sched: Schedule, t_rot: float, rot: float, gamma: float, dh: float,
@@ -300,87 +351,57 @@ def _climb_hold(sched: Schedule, t_rot: float, rot: float, gamma: float, dh: flo
     return min_hold + max(dh - gain_min, 0.0) / (v_climb * np.sin(gamma))
 
 
-def _fly(sched: Schedule, time: np.ndarray, lat0: float, lon0: float, alt0: float,
-         psi0: float, fine: int) -> dict[str, np.ndarray]:
-    """Integrate the kinematic model on a grid ``fine`` times denser than ``time``."""
-    n = time.shape[0]
-    h = float(time[1] - time[0]) / fine
-    tf = time[0] + h * np.arange((n - 1) * fine + 1)
-    g0 = float(earth.gravity(lat0, 0.0))
-    v, _ = sched.evaluate("speed", tf)
-    th, _ = sched.evaluate("fpa", tf)
-    gam, _ = sched.evaluate("bank", tf)
-    v_safe = np.maximum(v, 1.0)
-    psi_dot = g0 * np.tan(gam) / v_safe
-    psi = psi0 + _cumulative(psi_dot, h)
-    alt = alt0 + _cumulative(v * np.sin(th), h)
-    vn = v * np.cos(psi) * np.cos(th)
-    ve = v * np.sin(psi) * np.cos(th)
-    lat = np.full(tf.shape, lat0)
-    for _ in range(6):
-        # R_M + h exactly as earth.principal_radii computes it (without its R_N)
-        r_north = earth.A * (1.0 - earth.E2) / (1.0 - earth.E2 * np.sin(lat) ** 2) ** 1.5 + alt
-        new = lat0 + _cumulative(vn / r_north, h)
-        done = np.max(np.abs(new - lat)) < 1e-15
-        lat = new
-        if done:
-            break
-    r_east, _ = earth.principal_radii(lat, alt)
-    lon = lon0 + _cumulative(ve / (r_east * np.cos(lat)), h)
-    sl = slice(None, None, fine)
-    return {"lat": lat[sl], "lon": lon[sl], "alt": alt[sl], "psi": psi[sl], "g0": np.array(g0)}
-
-
-def _assemble(sched: Schedule, time: np.ndarray, st: dict[str, np.ndarray]
-              ) -> dict[str, np.ndarray]:
-    """Exact kinematics and IMU at the output epochs from the integrated state."""
-    v, v_dot = sched.evaluate("speed", time)
-    th, th_dot = sched.evaluate("fpa", time)
-    gam, gam_dot = sched.evaluate("bank", time)
-    aoa, aoa_dot = sched.evaluate("aoa", time)
-    psi = st["psi"]
-    psi_dot = float(st["g0"]) * np.tan(gam) / np.maximum(v, 1.0)
-    sp, cp, sth, cth = np.sin(psi), np.cos(psi), np.sin(th), np.cos(th)
-    e = np.stack([sp * cth, cp * cth, sth], -1)
-    de_dpsi = np.stack([cp * cth, -sp * cth, np.zeros_like(th)], -1)
-    de_dth = np.stack([-sp * sth, -cp * sth, cth], -1)
-    v_enu = v[:, None] * e
-    dv = (v_dot[:, None] * e + (v * psi_dot)[:, None] * de_dpsi
-          + (v * th_dot)[:, None] * de_dth)
-    pitch = th + aoa
-    f_body, omega_body = imu_from_rates(st["lat"], st["alt"], v_enu, dv, psi, pitch, gam,
-                                        psi_dot, th_dot + aoa_dot, gam_dot)
-    return {"v_enu": v_enu, "heading": np.mod(psi, 2.0 * np.pi), "pitch": pitch, "roll": gam,
-            "f_body": f_body, "omega_body": omega_body}
-
-
-def _time_grid(duration_s: float, dt: float) -> np.ndarray:
-    if not (dt > 0.0 and duration_s > 2.0 * dt):
-        raise ValueError(f"need dt > 0 and duration_s > 2 dt (got dt={dt}, duration_s={duration_s})")
-    n = int(np.floor(duration_s / dt + 1e-9)) + 1
-    return dt * np.arange(n)
-
-
 def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: float = 1.0,
                     lat_deg: float | None = None, lon_deg: float | None = None,
                     heading_deg: float | None = None, bank_limit_deg: float | None = None,
                     name: str = "synthetic", alt_m: float | None = None,
                     aoa_deg: float = 0.0, min_ramp_s: float = 8.0,
                     profile: Profile | str = "default") -> Trajectory:
-    """One seeded manoeuvring flight of mission profile ``profile`` (see the module
-    docstring and :mod:`tolsynth.sim.profiles`); exact IMU.
+    """One seeded manoeuvring flight of a mission profile, with an exact IMU.
 
-    ``rng`` drives every random choice (same state → identical arrays). ``profile``: a
-    :class:`~tolsynth.sim.profiles.Profile` or a name of
-    :data:`~tolsynth.sim.profiles.PROFILES` (``"default"``: the original generator). Set
-    keywords override the profile: ``lat_deg``, ``lon_deg``, ``heading_deg`` (initial
-    heading ψ₀), ``alt_m`` (field elevation [m]) fix what is otherwise drawn from the
-    profile's boxes; ``bank_limit_deg`` replaces the upper end of its ``bank_deg``.
-    ``aoa_deg``: angle of attack added to the pitch after rotation (pitch = ϑ + α).
-    ``min_ramp_s``: shortest smooth step of bank, flight-path angle, speed (times
-    max(1, dt)); longer ramps make the flight easier for 1-s integrators (a 1-s RK4 INS on
-    the exact IMU drifts ~ (8 s / ramp)⁵). Output epochs every ``dt`` from 0 to
-    ``duration_s``; the first ``profile.align_s`` seconds are at rest (ground alignment).
+    See the module docstring and :mod:`tolsynth.sim.profiles`. Keywords left None are
+    drawn from the profile's boxes.
+
+    Parameters
+    ----------
+    rng
+        Drives every random choice (same state → identical arrays).
+    duration_s
+        Flight length, in s; output epochs every ``dt`` from 0 to ``duration_s``, the
+        first ``profile.align_s`` seconds at rest (ground alignment).
+    dt
+        Output sampling step, in s (> 0, ``duration_s > 2 dt``).
+    lat_deg, lon_deg
+        Start latitude (within ±75) and longitude, in degrees.
+    heading_deg
+        Initial heading ψ₀, in degrees.
+    bank_limit_deg
+        Largest bank, in degrees, in (0, 85); replaces the upper end of the profile's
+        ``bank_deg``.
+    name
+        The trajectory's name.
+    alt_m
+        Field elevation, in m.
+    aoa_deg
+        Angle of attack added to the pitch after rotation (pitch = ϑ + α), in degrees.
+    min_ramp_s
+        Shortest smooth step of bank, flight-path angle and speed, in s (times
+        max(1, dt)); longer ramps are easier for 1-s integrators (a 1-s RK4 INS on the
+        exact IMU drifts ~ (8 s / ramp)⁵).
+    profile
+        A :class:`~tolsynth.sim.profiles.Profile` or a name of
+        :data:`~tolsynth.sim.profiles.PROFILES` (``"default"``: the original generator).
+
+    Returns
+    -------
+    Trajectory
+        n = floor(duration_s/dt) + 1 epochs; ``meta`` holds the manoeuvre log, the step
+        onsets, the :class:`Schedule` and the profile.
+
+    Raises
+    ------
+    ValueError
+        ``dt``/``duration_s``, latitude or bank limit out of range.
     """
     p = resolve_profile(profile)
     lat0 = np.radians(float(rng.uniform(*p.lat_deg)) if lat_deg is None else float(lat_deg))
@@ -396,10 +417,10 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
     sched, log, t_align = _plan_flight(rng, float(duration_s), np.radians(bank_limit_deg),
                                        np.radians(aoa_deg),
                                        float(min_ramp_s) * max(1.0, float(dt)), p)
-    time = _time_grid(float(duration_s), float(dt))
+    time = time_grid(float(duration_s), float(dt))
     fine = max(4, int(np.ceil(dt / 0.05 - 1e-9)))
-    st = _fly(sched, time, lat0, lon0, alt0, psi0, fine)
-    out = _assemble(sched, time, st)
+    st = fly_schedule(sched, time, lat0, lon0, alt0, psi0, fine)
+    out = assemble_kinematics(sched, time, st)
     lon = (st["lon"] + np.pi) % (2.0 * np.pi) - np.pi
     meta = {"generator": "tolsynth.sim.flights.generate_flight", "alignment_s": t_align,
             "bank_limit_deg": float(bank_limit_deg), "aoa_deg": float(aoa_deg),
@@ -412,10 +433,30 @@ def generate_flight(rng: np.random.Generator, duration_s: float = 3600.0, dt: fl
 
 def generate_set(count: int, seed: int, duration_s: float = 3600.0, dt: float = 1.0,
                  profile: Profile | str = "default", **kw: object) -> list[Trajectory]:
-    """``count`` flights named ``synthetic_000`` …, flight k = :func:`generate_member`
-    (seed, k, profile=profile) (so flight k does not depend on ``count``). Keyword
-    arguments go to :func:`generate_flight` (latitudes, headings, manoeuvres vary unless
-    fixed there). The flights are i.i.d. draws from the profile (:func:`generate_member`).
+    """``count`` i.i.d. flights of a profile, named ``synthetic_000`` ….
+
+    Flight k is :func:`generate_member` (seed, k, ...), so it does not depend on ``count``.
+
+    Parameters
+    ----------
+    count
+        Number of flights.
+    seed
+        Seed of the set.
+    duration_s
+        Flight length, in s.
+    dt
+        Sampling step, in s.
+    profile
+        A :class:`~tolsynth.sim.profiles.Profile` or a profile name.
+    **kw
+        Further keywords of :func:`generate_flight` (latitudes, headings, manoeuvres vary
+        unless fixed there).
+
+    Returns
+    -------
+    list of Trajectory
+        The flights, k = 0 … count − 1.
     """
     return [generate_member(seed, k, duration_s, dt, profile=profile, **kw)
             for k in range(int(count))]
@@ -431,7 +472,28 @@ def generate_member(seed: int, k: int, duration_s: float = 3600.0, dt: float = 1
     k of seed s and flight j of seed r are independent draws from the same profile
     whenever (s, k) ≠ (r, j)); flight k does not depend on how many flights are made. With
     dt ≤ 1 s the manoeuvres do not depend on dt: the same flight can be had on a finer grid
-    (used to give the nonlinear INS densely sampled IMU data for verification)."""
+    (used to give the nonlinear INS densely sampled IMU data for verification).
+
+    Parameters
+    ----------
+    seed
+        Seed of the set.
+    k
+        Index of the flight in the set (≥ 0).
+    duration_s
+        Flight length, in s.
+    dt
+        Sampling step, in s.
+    profile
+        A :class:`~tolsynth.sim.profiles.Profile` or a profile name.
+    **kw
+        Further keywords of :func:`generate_flight`.
+
+    Returns
+    -------
+    Trajectory
+        The flight, named ``synthetic_<kkk>``.
+    """
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(k),))
     return generate_flight(np.random.default_rng(ss), duration_s=duration_s, dt=dt,
                            name=f"synthetic_{int(k):03d}", profile=profile,
@@ -439,7 +501,20 @@ def generate_member(seed: int, k: int, duration_s: float = 3600.0, dt: float = 1
 
 
 def write_set(trajs: list[Trajectory], directory: str | Path) -> list[Path]:
-    """Write each trajectory to ``directory/<name>.csv`` in the contract format."""
+    """Write each trajectory to ``directory/<name>.csv`` in the contract format.
+
+    Parameters
+    ----------
+    trajs
+        The trajectories (unique names).
+    directory
+        Output directory, created if missing; existing files of the same name are replaced.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of ``trajs``.
+    """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     return [write_trajectory(t, d / f"{t.name}.csv") for t in trajs]
@@ -449,8 +524,29 @@ def generate_static(duration_s: float = 3600.0, dt: float = 1.0, lat_deg: float 
                     heading_deg: float = 0.0, lon_deg: float = 0.0, alt_m: float = 0.0,
                     pitch_deg: float = 0.0, roll_deg: float = 0.0,
                     name: str = "static") -> Trajectory:
-    """A vehicle at rest for ``duration_s``: f_body = Cᵀ(0, 0, g), ω_body = Cᵀ u."""
-    time = _time_grid(float(duration_s), float(dt))
+    """A vehicle at rest for ``duration_s``: f_body = Cᵀ(0, 0, g), ω_body = Cᵀ u.
+
+    Parameters
+    ----------
+    duration_s
+        Length, in s.
+    dt
+        Sampling step, in s.
+    lat_deg, lon_deg
+        Position, in degrees.
+    heading_deg, pitch_deg, roll_deg
+        Constant attitude, in degrees.
+    alt_m
+        Altitude, in m.
+    name
+        The trajectory's name.
+
+    Returns
+    -------
+    Trajectory
+        Epochs every ``dt`` from 0 to ``duration_s``, zero velocity, exact IMU.
+    """
+    time = time_grid(float(duration_s), float(dt))
     n = time.shape[0]
     full = np.full
     lat = full(n, np.radians(lat_deg))

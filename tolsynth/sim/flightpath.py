@@ -1,0 +1,135 @@
+"""Integration of the kinematic flight model of :mod:`tolsynth.sim.flights`: the
+fourth-order cumulative quadrature, the position/heading integration on a fine grid and
+the exact kinematics and IMU at the output epochs (SI: rad, m, m/s, s)."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from tolsynth.core import earth
+from tolsynth.core.trajectory import imu_from_rates
+
+__all__ = ["cumulative_integral", "fly_schedule", "assemble_kinematics", "time_grid"]
+
+
+class Controls(Protocol):
+    """Control histories evaluated at times (:class:`tolsynth.sim.flights.Schedule`)."""
+
+    def evaluate(self, key: str, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value and time derivative of control ``key`` at times ``t`` (n,), SI."""
+        ...
+
+
+def cumulative_integral(f: np.ndarray, h: float) -> np.ndarray:
+    """Fourth-order cumulative integral (n,) of samples f (n,) on a uniform grid of step h.
+
+    Interior panels use h/24 (−f₋₁ + 13f₀ + 13f₁ − f₂); the end panels the one-sided
+    cubic rules h/24 (9f₀ + 19f₁ − 5f₂ + f₃) and its mirror.
+    """
+    n = f.shape[0]
+    if n < 4:
+        return np.concatenate([[0.0], np.cumsum(0.5 * h * (f[1:] + f[:-1]))])
+    panel = np.empty(n - 1)
+    panel[1:-1] = h / 24.0 * (-f[:-3] + 13.0 * f[1:-2] + 13.0 * f[2:-1] - f[3:])
+    panel[0] = h / 24.0 * (9.0 * f[0] + 19.0 * f[1] - 5.0 * f[2] + f[3])
+    panel[-1] = h / 24.0 * (9.0 * f[-1] + 19.0 * f[-2] - 5.0 * f[-3] + f[-4])
+    return np.concatenate([[0.0], np.cumsum(panel)])
+
+
+def fly_schedule(sched: Controls, time: np.ndarray, lat0: float, lon0: float, alt0: float,
+                 psi0: float, fine: int) -> dict[str, np.ndarray]:
+    """Integrate the kinematic model on a grid ``fine`` times denser than ``time``.
+
+    Parameters
+    ----------
+    sched
+        The control histories (speed m/s, fpa and bank rad).
+    time
+        Uniform output epochs, shape (n,), in s.
+    lat0, lon0, alt0, psi0
+        Start latitude, longitude (rad), altitude (m) and heading (rad).
+    fine
+        Integration substeps per output step.
+
+    Returns
+    -------
+    dict of str to np.ndarray
+        ``lat``, ``lon`` (rad), ``alt`` (m), ``psi`` (track, rad), each shape (n,), and
+        ``g0`` (normal gravity at the start, m/s², a 0-d array).
+    """
+    n = time.shape[0]
+    h = float(time[1] - time[0]) / fine
+    tf = time[0] + h * np.arange((n - 1) * fine + 1)
+    g0 = float(earth.gravity(lat0, 0.0))
+    v, _ = sched.evaluate("speed", tf)
+    th, _ = sched.evaluate("fpa", tf)
+    gam, _ = sched.evaluate("bank", tf)
+    v_safe = np.maximum(v, 1.0)
+    psi_dot = g0 * np.tan(gam) / v_safe
+    psi = psi0 + cumulative_integral(psi_dot, h)
+    alt = alt0 + cumulative_integral(v * np.sin(th), h)
+    vn = v * np.cos(psi) * np.cos(th)
+    ve = v * np.sin(psi) * np.cos(th)
+    lat = np.full(tf.shape, lat0)
+    for _ in range(6):
+        # R_M + h exactly as earth.principal_radii computes it (without its R_N)
+        r_north = earth.A * (1.0 - earth.E2) / (1.0 - earth.E2 * np.sin(lat) ** 2) ** 1.5 + alt
+        new = lat0 + cumulative_integral(vn / r_north, h)
+        done = np.max(np.abs(new - lat)) < 1e-15
+        lat = new
+        if done:
+            break
+    r_east, _ = earth.principal_radii(lat, alt)
+    lon = lon0 + cumulative_integral(ve / (r_east * np.cos(lat)), h)
+    sl = slice(None, None, fine)
+    return {"lat": lat[sl], "lon": lon[sl], "alt": alt[sl], "psi": psi[sl], "g0": np.array(g0)}
+
+
+def assemble_kinematics(sched: Controls, time: np.ndarray, st: dict[str, np.ndarray]
+                        ) -> dict[str, np.ndarray]:
+    """Exact kinematics and IMU at the output epochs from the integrated state.
+
+    Parameters
+    ----------
+    sched
+        The control histories (speed m/s, fpa, bank and aoa rad).
+    time
+        Output epochs, shape (n,), in s.
+    st
+        The output of :func:`fly_schedule` on ``time``.
+
+    Returns
+    -------
+    dict of str to np.ndarray
+        ``v_enu`` (n, 3) m/s, ``heading``, ``pitch``, ``roll`` (n,) rad, ``f_body`` (n, 3)
+        m/s², ``omega_body`` (n, 3) rad/s.
+    """
+    v, v_dot = sched.evaluate("speed", time)
+    th, th_dot = sched.evaluate("fpa", time)
+    gam, gam_dot = sched.evaluate("bank", time)
+    aoa, aoa_dot = sched.evaluate("aoa", time)
+    psi = st["psi"]
+    psi_dot = float(st["g0"]) * np.tan(gam) / np.maximum(v, 1.0)
+    sp, cp, sth, cth = np.sin(psi), np.cos(psi), np.sin(th), np.cos(th)
+    e = np.stack([sp * cth, cp * cth, sth], -1)
+    de_dpsi = np.stack([cp * cth, -sp * cth, np.zeros_like(th)], -1)
+    de_dth = np.stack([-sp * sth, -cp * sth, cth], -1)
+    v_enu = v[:, None] * e
+    dv = (v_dot[:, None] * e + (v * psi_dot)[:, None] * de_dpsi
+          + (v * th_dot)[:, None] * de_dth)
+    pitch = th + aoa
+    f_body, omega_body = imu_from_rates(st["lat"], st["alt"], v_enu, dv, psi, pitch, gam,
+                                        psi_dot, th_dot + aoa_dot, gam_dot)
+    return {"v_enu": v_enu, "heading": np.mod(psi, 2.0 * np.pi), "pitch": pitch, "roll": gam,
+            "f_body": f_body, "omega_body": omega_body}
+
+
+def time_grid(duration_s: float, dt: float) -> np.ndarray:
+    """Epochs ``0, dt, 2 dt, …`` up to ``duration_s`` (n,), in s; ValueError unless
+    ``dt > 0`` and ``duration_s > 2 dt``."""
+    if not (dt > 0.0 and duration_s > 2.0 * dt):
+        raise ValueError(f"need dt > 0 and duration_s > 2 dt (got dt={dt}, duration_s={duration_s})")
+    n = int(np.floor(duration_s / dt + 1e-9)) + 1
+    return dt * np.arange(n)
