@@ -147,7 +147,14 @@ class Profile:
 
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:
-        """All fields as TOML-ready values (ranges as [lo, hi], ``mix`` as a table)."""
+        """All fields as TOML-ready values.
+
+        Returns
+        -------
+        dict of str to Any
+            {field: value} in field order, in the fields' units: ranges as ``[lo, hi]``,
+            ``mix`` as {manoeuvre: weight}, scalars as numbers or booleans.
+        """
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
@@ -165,8 +172,28 @@ class Profile:
         """``base`` (a profile or a name; a ``"base"`` key of ``d`` takes precedence) with
         the fields given in ``d`` replaced. Ranges are ``[lo, hi]`` (or one number for a
         fixed value), ``mix`` a table of some of :data:`MANOEUVRES` (the rest keep the
-        base's weights; weights need not sum to 1). Bad input: a one-line
-        :class:`~tolsynth.errors.InputError` ``<where>.<key>: ...``."""
+        base's weights; weights need not sum to 1).
+
+        Parameters
+        ----------
+        d
+            {field: value} overrides in the fields' units, optionally ``base = "<name>"``.
+        base
+            The profile (or profile name) the overrides apply to.
+        where
+            Prefix of error messages, e.g. ``"problems/x.toml: [trajectories] profile"``.
+
+        Returns
+        -------
+        Profile
+            The base with the given fields replaced (validated).
+
+        Raises
+        ------
+        InputError
+            One line ``<where>.<key>: ...``: unknown field or profile name, bad value, or a
+            profile that cannot fly.
+        """
         if not isinstance(d, Mapping):
             raise InputError(f"{where}: must be a profile name or a table, got {d!r}")
         d = dict(d)
@@ -196,7 +223,13 @@ class Profile:
 
     @staticmethod
     def describe_fields() -> list[tuple[str, str, str]]:
-        """(name, unit, meaning) of every field, in order."""
+        """(name, unit, meaning) of every field, in order.
+
+        Returns
+        -------
+        list of tuple of str
+            ``(name, unit, meaning)``; unit ``''`` for dimensionless fields.
+        """
         return [(f.name, f.metadata["unit"], f.metadata["doc"]) for f in fields(Profile)]
 
 
@@ -294,8 +327,21 @@ def _named(name: str, where: str) -> Profile:
 
 def resolve_profile(profile: Profile | str | Mapping[str, Any] | None,
                     where: str = "profile") -> Profile:
-    """A :class:`Profile` from a profile, a name of :data:`PROFILES`, an override table
-    (:meth:`Profile.from_dict`) or None (``default``)."""
+    """A :class:`Profile` from a profile, a name, an override table or None.
+
+    Parameters
+    ----------
+    profile
+        A :class:`Profile` (returned as is), a name of :data:`PROFILES`, an override table
+        (:meth:`Profile.from_dict`, optionally with ``base``) or None (``default``).
+    where
+        Prefix of error messages.
+
+    Returns
+    -------
+    Profile
+        The resolved profile; an unknown name or bad table raises a one-line InputError.
+    """
     if profile is None:
         return PROFILES["default"]
     if isinstance(profile, Profile):
@@ -306,7 +352,13 @@ def resolve_profile(profile: Profile | str | Mapping[str, Any] | None,
 
 
 def profile_names() -> tuple[str, ...]:
-    """Names of the built-in profiles."""
+    """Names of the built-in profiles.
+
+    Returns
+    -------
+    tuple of str
+        The keys of :data:`PROFILES`, ``"default"`` first.
+    """
     return tuple(PROFILES)
 
 
