@@ -25,10 +25,34 @@ from tolsynth.io.adsb.states import _states_from_fit
 
 def import_adsb(path: str | Path | pd.DataFrame, **options: object
                 ) -> Trajectory | tuple[Trajectory, ImportReport]:
-    """ADS-B recording → :class:`Trajectory`; see :func:`_import_adsb` for the options.
+    """ADS-B recording → :class:`Trajectory` (radians, SI, 1 s grid by default).
 
     Non-finite and absurd values are counted and dropped by the cleaning steps, so NumPy's
-    floating-point warnings about them are silenced (the report says what was dropped)."""
+    floating-point warnings about them are silenced (the report says what was dropped).
+
+    Parameters
+    ----------
+    path
+        The recording file (JSON, gzipped JSON, CSV or Parquet) or a DataFrame of it.
+        Units: latitude/longitude deg, altitude/geoaltitude ft, groundspeed kt, track deg
+        (clockwise from North), vertical_rate ft/min.
+    **options
+        Keywords of :func:`_import_adsb`: ``name``, ``grid_s`` (s), ``max_duration_s``,
+        ``max_gap_s``, ``altitude`` (``'auto'``, ``'geoaltitude'``, ``'altitude'``), the
+        fit's σ values, ``roll_limit_deg``, ``prepend_rest_s``, ``turn_model``,
+        ``return_report`` ….
+
+    Returns
+    -------
+    Trajectory or tuple of (Trajectory, ImportReport)
+        The trajectory (``time`` in s from the recording's first fix), with its report
+        when ``return_report=True``.
+
+    Raises
+    ------
+    TrajectoryError
+        One line, for a recording that cannot give a sane trajectory.
+    """
     with np.errstate(all="ignore"):
         return _import_adsb(path, **options)  # type: ignore[arg-type]
 
@@ -125,10 +149,32 @@ def _import_adsb(path: str | Path | pd.DataFrame, *, name: str | None = None,
 
 def import_adsb_to_csv(path: str | Path, out_csv: str | Path, **options: object
                        ) -> ImportReport:
-    """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``; returns the report.
+    """CLI back end of ``tolsynth import-adsb RECORDING --out TRAJ.csv``.
 
     The output is checked before the recording is read (never the recording itself, never a
-    file tolsynth did not write unless ``overwrite=True``) and written atomically."""
+    file tolsynth did not write unless ``overwrite=True``) and written atomically.
+
+    Parameters
+    ----------
+    path
+        The recording file.
+    out_csv
+        The trajectory file to write (``.csv`` or ``.parquet``).
+    **options
+        ``overwrite`` (bool) and the keywords of :func:`import_adsb`.
+
+    Returns
+    -------
+    ImportReport
+        What the import did.
+
+    Raises
+    ------
+    OutputError
+        The target may not be written.
+    TrajectoryError
+        The recording cannot give a trajectory.
+    """
     from tolsynth.errors import OutputError
     from tolsynth.outputs import check_target, owned
 

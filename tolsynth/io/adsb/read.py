@@ -36,6 +36,21 @@ def read_recording(path: str | Path) -> pd.DataFrame:
     reader is picked by :func:`tolsynth.core.readers.find` (kind ``"recording"``; formats
     registered below: a ``.parquet``/``.pq`` suffix, a ``.json`` suffix or text starting with
     ``[``/``{``, otherwise CSV).
+
+    Parameters
+    ----------
+    path
+        The recording file.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per record, canonical column names, values as read (0-based index).
+
+    Raises
+    ------
+    TrajectoryError
+        One line naming the file: missing, unreadable, or ambiguous columns.
     """
     p = Path(path)
     src = str(path)
@@ -87,9 +102,29 @@ readers.register("recording", "csv", _read_recording_csv, default=True)
 
 
 def canonical_columns(columns: object, src: str) -> list[str]:
-    """Lower-cased, aliased column names; two columns that name the same quantity (``lat``
-    and ``latitude``, or a repeated name — pandas reads it as ``name.1``) are refused as
-    ambiguous rather than one of them being used silently."""
+    """Lower-cased, aliased column names.
+
+    Two columns that name the same quantity (``lat`` and ``latitude``, or a repeated name —
+    pandas reads it as ``name.1``) are refused as ambiguous rather than one of them being
+    used silently.
+
+    Parameters
+    ----------
+    columns
+        The header (an iterable of column labels).
+    src
+        The recording's name, for error messages.
+
+    Returns
+    -------
+    list of str
+        Canonical names (:data:`ALIASES` applied), in header order.
+
+    Raises
+    ------
+    TrajectoryError
+        One line naming the file and the column.
+    """
     raw = [str(c).strip() for c in columns]  # type: ignore[attr-defined]
     lower = [c.lower() for c in raw]
     out: list[str] = []

@@ -13,7 +13,55 @@ ALIGNMENT_NOTE = (
 
 @dataclass
 class ImportReport:
-    """What :func:`import_adsb` did. ``counts``: rows removed (or changed) per cleaning step."""
+    """What :func:`import_adsb` did: counts per cleaning step, segments, fit figures.
+
+    Times are in s from the recording's first fix unless said otherwise.
+
+    Attributes
+    ----------
+    source
+        The recording's path (or ``<DataFrame>``).
+    n_rows
+        Rows read.
+    counts
+        {cleaning step: rows removed or changed by it}.
+    segments
+        Candidate segments (start_s, end_s, n_fixes).
+    chosen_segment
+        Index of the kept segment in ``segments`` (−1 before the choice).
+    first_fix_unix_s
+        POSIX time of the first fix, in s (the origin of ``time``).
+    t_start_s, t_end_s
+        First and last epoch of the trajectory, in s.
+    n_fixes_used
+        Fixes the final fit used (outliers excluded).
+    n_epochs
+        Epochs of the output grid.
+    track_rms_m, track_max_m
+        RMS and largest horizontal distance of the fit from the fixes, in m.
+    altitude_rms_m
+        RMS altitude residual of the fit at the fixes, in m.
+    speed_rms_mps
+        RMS groundspeed residual of the fit at the fixes, in m/s.
+    roll_range_deg, pitch_range_deg
+        (min, max) of roll and pitch of the trajectory, in degrees.
+    roll_limited, pitch_limited
+        Epochs where the soft roll or pitch limit acted.
+    altitude_source
+        The altitude column used (``'geoaltitude'`` or ``'altitude'``).
+    sampling_s
+        Median interval between the kept airborne fixes, in s.
+    interp_check_rms_m, interp_check_max_m
+        Sparse feeds: refit without every second fix, error at the fixes left out, in m.
+    bridge_checks
+        Sparse feeds: intervals checked for bridging (start_s, length_s, mismatch_m, tol_m).
+    frozen_spans
+        Stretches whose position stood still while the groundspeed said it moved
+        (start_s, end_s, median groundspeed in kt); their fixes are dropped and the
+        recording split there (:mod:`tolsynth.io.frozen`).
+    notes
+        Plain-text notes on assumptions (time origin, attitude, alignment).
+    """
 
     source: str
     n_rows: int = 0
@@ -49,7 +97,14 @@ class ImportReport:
     notes: list[str] = field(default_factory=list)
 
     def frozen_text(self) -> str:
-        """'' or '; positions frozen …' naming the frozen stretches (for error messages)."""
+        """The frozen stretches as a phrase for error messages.
+
+        Returns
+        -------
+        str
+            ``''`` without frozen stretches, else a parenthesised phrase (with a leading
+            space) naming each stretch as ``a-b s at v kt``.
+        """
         if not self.frozen_spans:
             return ""
         spans = ", ".join(f"{a:.0f}-{b:.0f} s at {kt:.0f} kt" for a, b, kt in self.frozen_spans)
@@ -61,17 +116,37 @@ class ImportReport:
         return self.t_end_s - self.t_start_s
 
     def add(self, step: str, count: int) -> None:
-        """Count ``count`` more fixes (or events) dropped or changed by ``step``."""
+        """Count ``count`` more fixes (or events) dropped or changed by ``step``.
+
+        Parameters
+        ----------
+        step
+            Name of the cleaning step (a key of ``counts``).
+        count
+            Number to add (≥ 0).
+        """
         self.counts[step] = self.counts.get(step, 0) + int(count)
 
     def as_dict(self) -> dict:
-        """The report as a JSON-able dict (for the trajectory file's metadata)."""
+        """The report as a JSON-able dict (for the trajectory file's metadata).
+
+        Returns
+        -------
+        dict
+            Every attribute by name, plus ``duration_s``.
+        """
         d = asdict(self)
         d["duration_s"] = self.duration_s
         return d
 
     def summary(self) -> str:
-        """One line: kept segment, its duration and the non-zero counts per step."""
+        """One line: kept segment, its duration and the non-zero counts per step.
+
+        Returns
+        -------
+        str
+            The line (no newline), starting with the source.
+        """
         steps = ", ".join(f"{k}={v}" for k, v in self.counts.items() if v)
         return (f"{self.source}: {self.n_rows} rows; removed/changed: {steps or 'none'}; "
                 f"{len(self.segments)} segment(s), kept #{self.chosen_segment} "
