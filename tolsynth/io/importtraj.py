@@ -75,7 +75,24 @@ _ZONE = re.compile(r"(?:Z|[+-]\d{2}(?::?\d{2})?)$", re.IGNORECASE)
 
 @dataclass
 class ImportTrajReport:
-    """What ``import-traj`` read: the source format, rows, duration and the column mapping."""
+    """What ``import-traj`` read: the source format, rows, duration and the column mapping.
+
+    Attributes
+    ----------
+    source
+        The file read.
+    format
+        Name of the reader's format (:mod:`tolsynth.core.readers`), e.g. ``'csv'``.
+    rows
+        Epochs of the trajectory.
+    duration_s
+        Its duration, in s.
+    mapping
+        One text ``"target ← source (unit)"`` per column renamed or converted (empty when
+        every column had the contract's name and unit).
+    imu
+        True when the source had the six IMU columns (written too).
+    """
 
     source: str
     format: str
@@ -85,7 +102,13 @@ class ImportTrajReport:
     imu: bool = False
 
     def summary(self) -> str:
-        """One line for the console."""
+        """One line for the console.
+
+        Returns
+        -------
+        str
+            Source, format, rows, duration and the mapping (no newline).
+        """
         return (f"{self.source}: {self.format} trajectory, {self.rows} rows, "
                 f"{self.duration_s:g} s{', IMU columns' if self.imu else ''}"
                 + (f"; {', '.join(self.mapping)}" if self.mapping else ""))
@@ -94,8 +117,24 @@ class ImportTrajReport:
 def parse_pairs(text: str | None, flag: str) -> dict[str, str]:
     """``"alt_m=altitude, vd_mps=vdown"`` → ``{"alt_m": "altitude", "vd_mps": "vdown"}``.
 
-    Targets must be in :data:`TARGETS`; each may appear once. Raises
-    :class:`~tolsynth.errors.InputError` naming the flag and the item."""
+    Parameters
+    ----------
+    text
+        Comma-separated ``TARGET=VALUE`` items; None or ``''`` gives ``{}``.
+    flag
+        The CLI flag (``'--columns'`` or ``'--units'``), named in errors.
+
+    Returns
+    -------
+    dict of str to str
+        {target: value}, in the order given.
+
+    Raises
+    ------
+    InputError
+        One line naming the flag and the item: not ``TARGET=VALUE``, a target not in
+        :data:`TARGETS`, or a target given twice.
+    """
     out: dict[str, str] = {}
     for item in [s.strip() for s in (text or "").split(",") if s.strip()]:
         target, eq, value = (s.strip() for s in item.partition("="))
@@ -287,10 +326,37 @@ def import_traj(path: str | Path, columns: dict[str, str] | str | None = None,
 def import_traj_to_csv(path: str | Path, out: str | Path, columns: str | dict | None = None,
                        units: str | dict | None = None, time: str = "auto",
                        overwrite: bool = False) -> ImportTrajReport:
-    """CLI back end of ``tolsynth import-traj SRC --out TRAJ.csv``; returns the report.
+    """CLI back end of ``tolsynth import-traj SRC --out TRAJ.csv``.
 
     The output is checked before the source is read (never an input, never a file tolsynth
     did not write unless ``overwrite``) and written atomically (:func:`tolsynth.outputs.write_file`).
+
+    Parameters
+    ----------
+    path
+        The source trajectory (as for :func:`import_traj`).
+    out
+        The contract CSV to write.
+    columns
+        ``{target: source column}`` or the ``--columns`` text.
+    units
+        ``{target: unit}`` or the ``--units`` text.
+    time
+        ``'auto'``, ``'s'`` or ``'iso'`` (module docstring).
+    overwrite
+        Replace a file tolsynth did not write.
+
+    Returns
+    -------
+    ImportTrajReport
+        What was read.
+
+    Raises
+    ------
+    OutputError
+        The target may not be written.
+    InputError
+        Bad ``columns``/``units``/``time``, or a source that is not a valid trajectory.
     """
     from tolsynth.core.toolformats import GNSS_INS_SIM_FILES
     from tolsynth.errors import OutputError
