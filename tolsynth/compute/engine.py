@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from tolsynth.compute.protocol import Engine
 from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, check, flight_maxima, scan
 from tolsynth.compute.source import Chunk, FlightSource, chunk_indices, spill_dir
 from tolsynth.core.maps import Maps
@@ -36,35 +37,6 @@ __all__ = ["Engine", "LocalEngine", "DaskEngine", "make_engine", "ENGINES"]
 ENGINES = ("local", "dask")
 #: ``persist = "auto"`` keeps the chunks in memory up to this share of the workers' limit.
 PERSIST_MEMORY_SHARE = 0.5
-
-
-class Engine(Protocol):
-    """What a streaming solve asks of an engine (all results in chunk order)."""
-
-    name: str
-
-    def open(self, source: FlightSource, chunk_size: int) -> None:
-        """Prepare the chunks of ``source`` (``chunk_size`` flights each)."""
-
-    def scan(self, probes: Sequence[Probe], per_flight: int, all_epochs: bool
-             ) -> list[ScanPart]:
-        """:func:`tolsynth.compute.reduce.scan` of every chunk."""
-
-    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
-              ) -> list[CheckPart]:
-        """:func:`tolsynth.compute.reduce.check` of every chunk."""
-
-    def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
-        """Per probe and flight: exact max ratio and its time, (P, n_flights) each."""
-
-    def maps(self, flights: Sequence[int]) -> list[Maps]:
-        """Full maps (all outputs) of a few flights (for curves and figures)."""
-
-    def info(self) -> dict:
-        """What ran where (summary.json ``compute``)."""
-
-    def close(self) -> None:
-        """Release the chunks and whatever the engine started."""
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -130,7 +102,16 @@ def _full_maps(source: FlightSource, flights: Sequence[int]) -> list[Maps]:
 # ----------------------------------------------------------------------------- local
 
 class LocalEngine:
-    """Chunks in this process, one after another (module docstring)."""
+    """Chunks in this process, one after another (module docstring).
+
+    Parameters
+    ----------
+    persist
+        Keep each chunk's maps for the next round (else made again each round; memory
+        bounded by one chunk).
+    spill
+        Keep them in a mapped file on the local disk (implies ``persist``).
+    """
 
     name = "local"
 
@@ -142,7 +123,15 @@ class LocalEngine:
         self.rounds = 0
 
     def open(self, source: FlightSource, chunk_size: int) -> None:
-        """Prepare the chunks of ``source`` (``chunk_size`` flights each)."""
+        """Prepare the chunks of ``source`` (``chunk_size`` flights each).
+
+        Parameters
+        ----------
+        source
+            The flights, model and requirements to stream.
+        chunk_size
+            Flights per chunk (the last chunk may be smaller).
+        """
         self.source, self.chunks = source, chunk_indices(source.n, chunk_size)
         self._kept.clear()
 
@@ -159,29 +148,90 @@ class LocalEngine:
 
     def scan(self, probes: Sequence[Probe], per_flight: int, all_epochs: bool
              ) -> list[ScanPart]:
-        """:func:`tolsynth.compute.reduce.scan` of every chunk, in chunk order."""
+        """:func:`tolsynth.compute.reduce.scan` of every chunk, in chunk order.
+
+        Parameters
+        ----------
+        probes
+            Quantities whose per-flight maxima and top epochs are wanted, besides σ₁.
+        per_flight
+            Candidate epochs per flight and score.
+        all_epochs
+            Return every epoch as a candidate (small problems).
+
+        Returns
+        -------
+        list of ScanPart
+            One per chunk, in chunk order.
+        """
         src = self.source
         return self._each(lambda ch: _scan_chunk(ch, src, probes, per_flight, all_epochs))
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
               ) -> list[CheckPart]:
-        """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order."""
+        """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order.
+
+        Parameters
+        ----------
+        probes
+            The results' error/tolerance ratios to check.
+        top
+            Most violated rows (ratio > 1 + tol) kept per probe (or one count per probe);
+            0: only the maximum.
+        tol
+            Relative violation above which a row counts as violated.
+
+        Returns
+        -------
+        list of CheckPart
+            One per chunk, in chunk order.
+        """
         return self._each(lambda ch: _check_chunk(ch, probes, top, tol))
 
     def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
         """:func:`tolsynth.compute.reduce.flight_maxima` of every chunk: ratio and time
-        (P, n_flights) of each probe's exact maximum per flight."""
+        (P, n_flights) of each probe's exact maximum per flight.
+
+        Parameters
+        ----------
+        probes
+            The P ratios to maximise.
+
+        Returns
+        -------
+        ratio, time_s : np.ndarray
+            Each shape (P, n_flights): the largest ratio (−inf for a flight without rows) and
+            its time in s (NaN without rows).
+        """
         assert self.source is not None
         parts = self._each(lambda ch: _flights_chunk(ch, probes))
         return _join_flights(parts, self.source.n, len(probes))
 
     def maps(self, flights: Sequence[int]) -> list[Maps]:
-        """Full maps (all outputs) of a few flights."""
+        """Full maps (all outputs) of a few flights (for curves and figures).
+
+        Parameters
+        ----------
+        flights
+            Global flight indices.
+
+        Returns
+        -------
+        list of Maps
+            One per flight, in the order given, every output.
+        """
         assert self.source is not None
         return _full_maps(self.source, flights)
 
     def info(self) -> dict:
-        """What ran where (summary.json ``compute``)."""
+        """What ran where (summary.json ``compute``).
+
+        Returns
+        -------
+        dict
+            ``engine``, ``persist``, ``chunks``, ``rounds`` (and for Dask ``scheduler``,
+            ``workers``, ``persist_choice``).
+        """
         return {"engine": self.name, "persist": "disk" if self.spill else self.persist,
                 "chunks": len(self.chunks), "rounds": self.rounds}
 
@@ -206,7 +256,10 @@ class DaskEngine:
     spill : bool
         Keep them in a file on the worker's local disk, mapped (memory: the block bounds).
     timeout_s : float
-        How long to try to reach the scheduler [s] before a one-line :class:`EngineError`.
+        How long to try to reach the scheduler, in s, before a one-line
+        :class:`EngineError` (and how long a cluster without workers is waited for).
+    expected_bytes : float, optional
+        Estimated bytes of every chunk's maps and rows, for ``persist = "auto"``.
     """
 
     name = "dask"
@@ -254,7 +307,15 @@ class DaskEngine:
                               ) from None
 
     def open(self, source: FlightSource, chunk_size: int) -> None:
-        """Prepare the chunks of ``source`` (``chunk_size`` flights each)."""
+        """Prepare the chunks of ``source`` (``chunk_size`` flights each).
+
+        Parameters
+        ----------
+        source
+            The flights, model and requirements to stream.
+        chunk_size
+            Flights per chunk (the last chunk may be smaller).
+        """
         if self.client is None:
             self._connect()
         if self.auto:
@@ -334,7 +395,22 @@ class DaskEngine:
 
     def scan(self, probes: Sequence[Probe], per_flight: int, all_epochs: bool
              ) -> list[ScanPart]:
-        """:func:`tolsynth.compute.reduce.scan` of every chunk, in chunk order."""
+        """:func:`tolsynth.compute.reduce.scan` of every chunk, in chunk order.
+
+        Parameters
+        ----------
+        probes
+            Quantities whose per-flight maxima and top epochs are wanted, besides σ₁.
+        per_flight
+            Candidate epochs per flight and score.
+        all_epochs
+            Return every epoch as a candidate (small problems).
+
+        Returns
+        -------
+        list of ScanPart
+            One per chunk, in chunk order.
+        """
         c, src = self.client, self._source
         if self.persist:
             futs = [c.submit(_scan_chunk, f, src, probes, per_flight, all_epochs, pure=False)
@@ -346,7 +422,23 @@ class DaskEngine:
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
               ) -> list[CheckPart]:
-        """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order."""
+        """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order.
+
+        Parameters
+        ----------
+        probes
+            The results' error/tolerance ratios to check.
+        top
+            Most violated rows (ratio > 1 + tol) kept per probe (or one count per probe);
+            0: only the maximum.
+        tol
+            Relative violation above which a row counts as violated.
+
+        Returns
+        -------
+        list of CheckPart
+            One per chunk, in chunk order.
+        """
         c, src = self.client, self._source
         if self.persist:
             futs = [c.submit(_check_chunk, f, probes, top, tol, pure=False)
@@ -358,7 +450,19 @@ class DaskEngine:
 
     def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
         """:func:`tolsynth.compute.reduce.flight_maxima` of every chunk: ratio and time
-        (P, n_flights) of each probe's exact maximum per flight."""
+        (P, n_flights) of each probe's exact maximum per flight.
+
+        Parameters
+        ----------
+        probes
+            The P ratios to maximise.
+
+        Returns
+        -------
+        ratio, time_s : np.ndarray
+            Each shape (P, n_flights): the largest ratio (−inf for a flight without rows) and
+            its time in s (NaN without rows).
+        """
         c, src = self.client, self._source
         if self.persist:
             futs = [c.submit(_flights_chunk, f, probes, pure=False) for f in self._futures]
@@ -368,12 +472,30 @@ class DaskEngine:
         return _join_flights(self._gather(futs), self._n, len(probes))
 
     def maps(self, flights: Sequence[int]) -> list[Maps]:
-        """Full maps (all outputs) of a few flights."""
+        """Full maps (all outputs) of a few flights (for curves and figures).
+
+        Parameters
+        ----------
+        flights
+            Global flight indices.
+
+        Returns
+        -------
+        list of Maps
+            One per flight, in the order given, every output.
+        """
         return self._gather([self.client.submit(_full_maps, self._source, list(flights),
                                                 pure=False)])[0]
 
     def info(self) -> dict:
-        """What ran where (summary.json ``compute``)."""
+        """What ran where (summary.json ``compute``).
+
+        Returns
+        -------
+        dict
+            ``engine``, ``persist``, ``chunks``, ``rounds`` (and for Dask ``scheduler``,
+            ``workers``, ``persist_choice``).
+        """
         out = {"engine": self.name, "persist": "disk" if self.spill else self.persist,
                "chunks": len(self.chunks),
                "rounds": self.rounds, "scheduler": self.scheduler or "LocalCluster"}
@@ -406,11 +528,37 @@ class DaskEngine:
 def make_engine(name: str = "local", *, scheduler: str | None = None, workers: int = 2,
                 persist: bool | str | None = None, timeout_s: float = 10.0,
                 expected_bytes: float | None = None) -> Engine:
-    """An engine by name (:data:`ENGINES`); ``persist`` None = the engine's default
-    (local: False, memory bounded by one chunk; dask: ``"auto"``, in the workers' memory
-    when ``expected_bytes`` fit in half their memory limit, else ``"disk"``), ``"disk"`` =
-    kept in a mapped file on the local disk of the process that made it (memory: its block
-    bounds)."""
+    """An engine by name (:data:`ENGINES`).
+
+    Parameters
+    ----------
+    name
+        ``'local'`` or ``'dask'``.
+    scheduler
+        Dask: address ``tcp://host:port`` of a running scheduler; None starts a
+        LocalCluster.
+    workers
+        Dask: worker processes of the LocalCluster.
+    persist
+        None: the engine's default (local: False, memory bounded by one chunk; dask:
+        ``"auto"``, in the workers' memory when ``expected_bytes`` fit in half their memory
+        limit, else ``"disk"``); True/False; ``"disk"``: kept in a mapped file on the local
+        disk of the process that made it (memory: its block bounds).
+    timeout_s
+        Dask: how long to try to reach the scheduler, in s.
+    expected_bytes
+        Dask: estimated bytes of every chunk's maps and rows (for ``"auto"``).
+
+    Returns
+    -------
+    Engine
+        A :class:`LocalEngine` or :class:`DaskEngine`, not yet opened (nothing started).
+
+    Raises
+    ------
+    EngineError
+        An unknown ``name``.
+    """
     spill = persist == "disk"
     if name == "local":
         return LocalEngine(persist=bool(persist), spill=spill)
