@@ -31,8 +31,35 @@ __all__ = ["plan", "format_plan"]
 
 def plan(problem: Problem, epsilon: float, beta: float | None = None,
          quiet: bool = True) -> dict[str, Any]:
-    """Flights needed for ε per result (module docstring), from a pilot solve of
-    ``problem`` (no plots, report or INS verification; nothing written)."""
+    """Flights needed for ε per result (module docstring), from a pilot solve.
+
+    The pilot is ``problem`` solved with ``[risk]`` (no plots, report or INS verification,
+    in a temporary directory: nothing is written).
+
+    Parameters
+    ----------
+    problem
+        The problem as given (its flights are the pilot flights).
+    epsilon
+        Target risk ε, in (0, 1).
+    beta
+        Confidence parameter β in (0, 1); None: the problem's ``[risk] beta`` or 1e-6.
+    quiet
+        No progress output on stderr.
+
+    Returns
+    -------
+    dict
+        ``epsilon``, ``beta``, ``pilot_flights`` and ``results`` {result: {``method``,
+        ``decision_variables``, ``flights_a_priori``, ``pilot_flights``,
+        ``pilot_epsilon``, ``flights_expected`` (None: never), and
+        ``pilot_support_flights`` or, for a fixed spec, ``pilot_violating_flights``}}.
+
+    Raises
+    ------
+    InputError
+        ``epsilon`` or ``beta`` outside (0, 1); the problem's own input errors.
+    """
     from tolsynth.app import pipeline
 
     if not 0.0 < epsilon < 1.0:
@@ -64,7 +91,18 @@ def plan(problem: Problem, epsilon: float, beta: float | None = None,
 
 
 def format_plan(rep: dict[str, Any]) -> str:
-    """The console table of a plan."""
+    """The console table of a plan.
+
+    Parameters
+    ----------
+    rep
+        The dict :func:`plan` returns.
+
+    Returns
+    -------
+    str
+        A heading, one line per result and a legend (no trailing newline).
+    """
     lines = [f"flights needed for ε ≤ {rep['epsilon']:g} at confidence 1 − {rep['beta']:.3g} "
              f"(pilot: {rep['pilot_flights']} flights)",
              f"  {'result':16s} {'d':>5s} {'a priori':>10s} {'pilot k/v':>10s} "

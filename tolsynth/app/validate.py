@@ -86,9 +86,28 @@ def _vector(saved: dict, names: list[str], key: str, where: str) -> np.ndarray:
 
 
 def result_probes(summary: dict, where: str = "summary.json") -> dict[str, tuple]:
-    """{result name: probe} of every result in a summary (κ-space, the parameter order of
-    ``problem.model``): ball ('ball', r), boxes and tighten ('box', h), the worst case of a
-    spec ('box', |vertex|) / ('ball', r) / ('point', κ), the ellipsoid ('ellipsoid', X)."""
+    """The probe of every result in a summary (κ-space, dimensionless).
+
+    Parameters
+    ----------
+    summary
+        A summary.json dict; vectors in the parameter order of ``problem.model`` (m).
+    where
+        The summary's name for error messages.
+
+    Returns
+    -------
+    dict of str to tuple
+        {result name: probe}: ball ``('ball', r)``, boxes and tighten ``('box', h)`` with
+        h of shape (m,), the worst case of a spec ``('box', |vertex|)`` /
+        ``('ball', r)`` / ``('point', κ)``, the ellipsoid ``('ellipsoid', X)`` with X of
+        shape (m, m).
+
+    Raises
+    ------
+    InputError
+        A vector or matrix of the wrong size, or no result to validate.
+    """
     names = list(summary["problem"]["model"])
     probes: dict[str, tuple] = {}
     for name, v in summary.items():
@@ -163,10 +182,36 @@ def _problem(saved: _Saved, files: list[Path], synthetic: dict | None = None):
 
 def validate(result_dir: str | Path, flights: list[str], *, beta: float | None = None,
              synthetic: dict | None = None) -> dict[str, Any]:
-    """Check every result of ``result_dir`` on the trajectory files ``flights`` (paths or
-    globs). Returns the report (``--json``): {"flights": M, "beta", "results": {name:
-    {"violating_flights", "rate", "rate_upper", "rate_lower", "epsilon", "consistent",
-    "per_flight": {stem: {"violates", "ratio", "time_s"}}}}, "consistent"}."""
+    """Check every result of ``result_dir`` exactly, at every epoch, on new flights.
+
+    Parameters
+    ----------
+    result_dir
+        A solve's output directory (``summary.json`` and ``problem.toml``).
+    flights
+        Trajectory files (paths or globs); ignored with ``synthetic``.
+    beta
+        Confidence parameter of the Clopper–Pearson bounds, in (0, 1); None: the
+        solve's ``risk.beta`` or 1e-6.
+    synthetic
+        ``{"count": N, "seed": S}``: N flights of the solve's own synthetic kind (its
+        duration, step and profile) instead of files.
+
+    Returns
+    -------
+    dict
+        The report (``--json``): ``flights`` (M), ``beta``, ``result_dir``,
+        ``consistent`` and ``results`` {name: {``violating_flights``, ``rate``,
+        ``rate_upper``, ``rate_lower``, ``epsilon`` (None without a certificate),
+        ``consistent``, ``certified``, ``max_ratio``, ``per_flight`` {stem:
+        {``violates``, ``ratio``, ``time_s`` (s)}}}}.
+
+    Raises
+    ------
+    InputError
+        Missing or inconsistent result files, no flights, bad flights, ``beta`` outside
+        (0, 1), or results with random errors ([noise]).
+    """
     from tolsynth.app.fleet import flight_source
     from tolsynth.compute.engine import make_engine
 
@@ -218,7 +263,18 @@ def validate(result_dir: str | Path, flights: list[str], *, beta: float | None =
 
 
 def format_validation(rep: dict[str, Any]) -> str:
-    """The console text of a validation: one line per result, its worst flights."""
+    """The console text of a validation: one line per result, its worst flights.
+
+    Parameters
+    ----------
+    rep
+        The dict :func:`validate` returns.
+
+    Returns
+    -------
+    str
+        A heading, two lines per result and the overall verdict (no trailing newline).
+    """
     m, beta = rep["flights"], rep["beta"]
     lines = [f"validate {rep['result_dir']} on {m} new flights (confidence 1 − {beta:.3g})"]
     for name, r in rep["results"].items():
