@@ -74,15 +74,30 @@ ENGINES = ("local", "dask")
 
 @dataclass(frozen=True)
 class TrajectorySpec:
-    """Flights: resolved ``files`` (absolute paths, sorted per glob) or a synthetic set."""
+    """[trajectories]: resolved files or a synthetic set.
+
+    Attributes
+    ----------
+    files
+        Absolute paths (sorted per glob); empty for a synthetic set.
+    count
+        Synthetic: number of flights.
+    seed
+        Synthetic: seed of the set (flight k: ``SeedSequence(seed, spawn_key=(k,))``).
+    duration_s
+        Synthetic: length of each flight, in s.
+    dt_s
+        Synthetic: sampling interval, in s.
+    profile
+        Synthetic: mission profile (:class:`tolsynth.sim.profiles.Profile`, frozen and
+        hashable); None = the ``default`` profile.
+    """
 
     files: tuple[Path, ...] = ()
     count: int | None = None
     seed: int | None = None
     duration_s: float | None = None
     dt_s: float = 1.0
-    #: Mission profile of a synthetic set (:class:`tolsynth.sim.profiles.Profile`, frozen
-    #: and hashable); None = the ``default`` profile.
     profile: Any = None
 
     @property
@@ -93,7 +108,21 @@ class TrajectorySpec:
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """The instrument-error model z (names in paper order) and how maps are computed."""
+    """[model]: the instrument-error model z and how the maps are computed.
+
+    Attributes
+    ----------
+    parameters
+        Parameter names of z, in order (paper order for the named models).
+    label
+        The model's name (``'standard21'`` …) or None for a list of names.
+    alignment
+        ``'ground'`` (self-alignment at rest from the corrupted sensors) or ``'none'``.
+    step
+        Integration of the error equations: ``'increments'``, ``'heun'`` or ``'euler'``.
+    equations
+        ``'complete'``, ``'paper'``, ``'corrected'`` or ``'printed'``.
+    """
 
     parameters: tuple[str, ...]
     label: str | None = None
@@ -102,16 +131,40 @@ class ModelSpec:
     equations: str = "complete"
 
     def error_model(self) -> ErrorModel:
-        """The :class:`ErrorModel` of the listed parameters."""
+        """The error model of the listed parameters.
+
+        Returns
+        -------
+        ErrorModel
+            A new model with ``parameters`` and ``label``.
+        """
         return ErrorModel(self.parameters, label=self.label)
 
 
 @dataclass(frozen=True)
 class ToleranceSpec:
-    """The navigation requirement: R (or R(t)), horizon, stride, optional extra tolerances.
+    """[tolerance]: R (or R(t)), horizon, stride and the optional extra tolerances (SI).
 
-    ``radius_table`` is ``((t_s, R_m), ...)`` with increasing t (R(t) linear in between,
-    constant outside); angles are SI (rad) in ``tilt_rad`` / ``azimuth_rad``.
+    Attributes
+    ----------
+    kind
+        ``'circular'`` (‖Δr‖ ≤ R) or ``'square'`` (|Δr₁|, |Δr₂| ≤ R).
+    radius_m
+        R, in m (None with a ``radius_table`` only).
+    horizon_s
+        Epochs 0 < t ≤ horizon are constrained, in s (None: the whole flight).
+    stride_s
+        Spacing of the epochs the constraints are generated on, in s (falsy: every epoch).
+    radius_table
+        ``((t_s, R_m), ...)`` with increasing t: R(t) linear in between, constant outside.
+    velocity_mps
+        Optional ‖ΔV‖ ≤ value, in m/s.
+    tilt_rad
+        Optional ‖(α₁, α₂)‖ ≤ value, in rad.
+    azimuth_rad
+        Optional |β₃| ≤ value, in rad.
+    confidence
+        p of a guarantee at a confidence level with random errors ([noise]), or None.
     """
 
     kind: str
@@ -122,11 +175,21 @@ class ToleranceSpec:
     velocity_mps: float | None = None
     tilt_rad: float | None = None
     azimuth_rad: float | None = None
-    #: p of a guarantee at a confidence level with random errors ([noise]).
     confidence: float | None = None
 
     def radius_at(self, t_s: float) -> float:
-        """R(t) [m]."""
+        """The tolerance radius R(t).
+
+        Parameters
+        ----------
+        t_s
+            Time from the start of the flight, in s.
+
+        Returns
+        -------
+        float
+            R(t), in m (``radius_m`` without a table).
+        """
         if not self.radius_table:
             assert self.radius_m is not None
             return self.radius_m
@@ -135,9 +198,24 @@ class ToleranceSpec:
 
 @dataclass(frozen=True)
 class BoxSpec:
-    """Box synthesis options; all values SI and per parameter name (groups expanded).
+    """[box]: box synthesis options; all values SI and per parameter name (groups expanded).
 
-    ``groups`` are tuples of parameter names with one common half-width (singletons dropped).
+    Attributes
+    ----------
+    objectives
+        One box per objective name (``'uniform'``, ``'logvolume'`` …).
+    shape
+        Reference half-widths w of ``uniform`` (h = t·w); empty: the paper's cube.
+    caps
+        Upper bounds h_j ≤ cap_j (the validity limits always apply).
+    floors
+        Lower bounds h_j ≥ floor_j.
+    weights
+        Log-volume weights w_j (absent: 1).
+    groups
+        Tuples of parameter names with one common half-width (singletons dropped).
+    fixed
+        Known half-widths, not optimised.
     """
 
     objectives: tuple[str, ...] = ("uniform",)
@@ -151,17 +229,34 @@ class BoxSpec:
 
 @dataclass(frozen=True)
 class WorstCaseSpec:
-    """Half-widths of the spec box per parameter (SI)."""
+    """[worst_case]: the spec whose worst error is computed exactly.
+
+    Attributes
+    ----------
+    spec
+        {parameter: half-width of the spec box}, SI, every parameter of the model.
+    """
 
     spec: dict[str, float]
 
 
 @dataclass(frozen=True)
 class TightenSpec:
-    """[tighten]: the smallest tightening of ``spec`` (SI per parameter) that meets the
-    requirement — the largest log-volume box with every half-width ≤ its spec value.
-    ``keep`` parameters held at their spec value, ``weights`` log-volume weights,
-    ``groups`` tied half-widths (as in [box])."""
+    """[tighten]: the smallest tightening of a spec that meets the requirement.
+
+    That is the largest log-volume box with every half-width ≤ its spec value.
+
+    Attributes
+    ----------
+    spec
+        {parameter: spec half-width}, SI, every parameter of the model.
+    keep
+        Parameters held at their spec value.
+    weights
+        Log-volume weights (absent: 1).
+    groups
+        Tied half-widths (as in [box]).
+    """
 
     spec: dict[str, float]
     keep: tuple[str, ...] = ()
@@ -171,7 +266,20 @@ class TightenSpec:
 
 @dataclass(frozen=True)
 class OutputSpec:
-    """[output]: the output directory and which optional outputs (plots, report, nonlinear-INS verification) to write."""
+    """[output]: the output directory and which optional outputs to write.
+
+    Attributes
+    ----------
+    dir
+        Output directory (resolved against the problem file).
+    plots
+        Write the PNG figures.
+    report
+        Write ``report.html``.
+    verify
+        Fly the extreme points and worst combinations through the nonlinear INS.
+    """
+
     dir: Path
     plots: bool = True
     report: bool = True
@@ -208,12 +316,20 @@ class ComputeSpec:
 class RiskSpec:
     """[risk]: out-of-sample risk certificates (:mod:`tolsynth.synth.risk`).
 
-    ``beta`` the confidence parameter β (the certificate holds with confidence 1 − β);
-    ``epsilon_target`` draw synthetic flights in batches until every result's ε ≤ it
-    (None: solve once); ``max_flights`` the most flights that loop may draw; ``discard`` q
-    flights removed from each ball/box result by sampling-and-discarding (reported apart,
-    the main results keep every flight); ``support`` 'exact' (re-solve without each
-    binding flight) or 'bound' (count the binding flights: an upper bound, no re-solves).
+    Attributes
+    ----------
+    beta
+        The confidence parameter β (the certificate holds with confidence 1 − β).
+    epsilon_target
+        Draw synthetic flights in batches until every result's ε ≤ it (None: solve once).
+    max_flights
+        The most flights that loop may draw.
+    discard
+        q flights removed from each ball/box result by sampling-and-discarding (reported
+        apart; the main results keep every flight).
+    support
+        ``'exact'`` (re-solve without each binding flight) or ``'bound'`` (count the
+        binding flights: an upper bound, no re-solves).
     """
 
     beta: float = 1e-6
