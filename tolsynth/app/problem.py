@@ -138,7 +138,49 @@ NAVGRADE_SPEC: dict[str, str] = dict(DEMO["worst_case"]["spec"])
 
 @dataclass(frozen=True)
 class Problem:
-    """A validated problem. ``data`` is the normalised TOML content (``__repr__`` rebuilds it)."""
+    """A validated problem (:meth:`from_dict`, :func:`load_problem`); SI numbers inside.
+
+    Attributes
+    ----------
+    source
+        Names the problem in messages (its file path, or e.g. ``'<problem>'``).
+    title
+        The problem's title.
+    trajectories
+        [trajectories]: files or a synthetic set.
+    model
+        [model]: parameters and map computation.
+    tolerance
+        [tolerance]: the navigation requirement.
+    ball
+        Solve the largest ball ([ball] present).
+    ball_cross_check
+        Also solve the free-centre ball by CVXPY as a check.
+    box
+        [box] options, or None.
+    worst_case
+        [worst_case] spec, or None.
+    ellipsoid
+        Solve the maximum-volume inscribed ellipsoid ([ellipsoid] present).
+    output
+        [output]: directory and optional outputs.
+    data
+        The normalised TOML content (``__repr__`` rebuilds the problem from it).
+    base_dir
+        Directory relative paths were resolved against.
+    tighten
+        [tighten] spec, or None.
+    spec_sheets
+        Spec sheets the problem read (inputs of the run).
+    noise
+        Random sensor errors ([noise], :class:`tolsynth.core.noise.NoiseModel`) or None.
+    noise_box
+        Noise sources named in [box] shape/caps/floors/fixed: {key: {source: SI}} or None.
+    compute
+        [compute]: where the reductions run, or None (in memory).
+    risk
+        [risk]: out-of-sample certificates, or None.
+    """
 
     source: str
     title: str
@@ -155,9 +197,7 @@ class Problem:
     base_dir: Path = field(default=Path("."), compare=False)
     tighten: TightenSpec | None = None
     spec_sheets: tuple[Path, ...] = field(default=(), compare=False)
-    #: Random sensor errors ([noise], :class:`tolsynth.core.noise.NoiseModel`) or None.
     noise: Any = field(default=None, compare=False)
-    #: Noise sources named in [box] shape/caps/floors/fixed: {key: {source: SI}} or None.
     noise_box: Any = field(default=None, compare=False)
     compute: ComputeSpec | None = None
     risk: RiskSpec | None = None
@@ -373,7 +413,24 @@ def default_problem() -> Problem:
 
 
 def to_toml(d: Mapping[str, Any]) -> str:
-    """Minimal TOML writer for problem dicts (scalars, lists, inline tables, one level of tables)."""
+    """Minimal TOML writer for problem dicts (scalars, lists, inline tables, one level of tables).
+
+    Parameters
+    ----------
+    d
+        {key: value}: bool, int, float, str, list/tuple, dict (a dict at top level is a
+        ``[table]``, deeper an inline table).
+
+    Returns
+    -------
+    str
+        The TOML text, top-level keys first, ending in a newline.
+
+    Raises
+    ------
+    InputError
+        A value of another type.
+    """
     def val(x: Any) -> str:
         if isinstance(x, bool):
             return "true" if x else "false"
