@@ -115,12 +115,23 @@ def _read_files(directory: Path) -> dict[str, bytes]:
 class Solution:
     """What :func:`solve` returns (scipy ``OptimizeResult`` style).
 
-    ``problem`` the solved :class:`Problem`; ``summary`` the summary.json dict (call it for
-    the console text); ``results`` result objects by summary key; ``files`` the output
-    files (name → bytes) that :meth:`write` writes; ``out`` where they were written (None).
-    Attributes: ``ball``, ``boxes`` (objective → result; also ``box_uniform`` … by name),
-    ``worst_case``, ``tighten``, ``ellipsoid`` (None when not asked for), ``joint_box`` and
-    ``risk`` (summary entries or None), ``verdicts``, ``success``, ``status``, ``message``.
+    Further attributes (properties): ``ball``, ``boxes`` (objective → result; also
+    ``box_uniform`` … by name), ``worst_case``, ``tighten``, ``ellipsoid`` (None when not
+    asked for), ``joint_box`` and ``risk`` (summary entries or None), ``verdicts``,
+    ``success``, ``status``, ``message``.
+
+    Attributes
+    ----------
+    problem
+        The solved :class:`Problem`.
+    summary
+        The summary.json dict (call it for the console text).
+    results
+        Result objects (:mod:`tolsynth.synth.results`) by summary key.
+    files
+        The output files (name → bytes) that :meth:`write` writes.
+    out
+        Where they were written (None: not written).
     """
 
     problem: Problem
