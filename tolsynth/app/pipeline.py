@@ -30,7 +30,6 @@ from __future__ import annotations
 import json
 import time
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -57,16 +56,15 @@ from tolsynth.app.runrecord import (
     problem_inputs,
     versions,
 )
+from tolsynth.app.stagerecords import _Context, _Data, _flown_record
 from tolsynth.app.tasks import Task, all_epoch_violation, certify_all_epochs, plan_tasks
 from tolsynth.core import earth, units
-from tolsynth.core.errormodel import ErrorModel
 from tolsynth.synth.geometry import linear_curve
 from tolsynth.synth.reqanswers import requirements_listing
 from tolsynth.synth.verdicts import verdicts
 
 if TYPE_CHECKING:
-    from tolsynth.core.maps import MapSet
-    from tolsynth.synth.requirements import Reqs
+    pass
 
 
 __all__ = ["run", "run_with_results", "load_flights", "build_requirements", "format_summary", "write_maps",
@@ -86,9 +84,23 @@ def run(problem: Problem, out_dir: str | Path, quiet: bool = False, *, plots: bo
         report: bool | None = None, verify: bool | None = None) -> dict:
     """Solve ``problem`` and write summary.json, tolerances.csv/.xlsx, PNG plots, report.html.
 
-    ``plots``/``report``/``verify`` override the problem's [output] flags when not None.
-    Returns the summary dict (also written to ``out_dir/summary.json``); see
-    :func:`run_with_results` for the result objects too.
+    Parameters
+    ----------
+    problem
+        The validated problem.
+    out_dir
+        Output directory (created; replaced as a whole only on success, see
+        :func:`run_with_results`).
+    quiet
+        No progress or messages on stderr.
+    plots, report, verify
+        Override the problem's [output] flags when not None.
+
+    Returns
+    -------
+    dict
+        The summary (also written to ``out_dir/summary.json``); see
+        :func:`run_with_results` for the result objects too.
     """
     return run_with_results(problem, out_dir, quiet, plots=plots, report=report,
                             verify=verify)[0]
@@ -106,6 +118,31 @@ def run_with_results(problem: Problem, out_dir: str | Path, quiet: bool = False,
     temporary sibling directory and swapped in as a whole only after success. A solver
     failure (exit 3) removes the earlier result tolsynth wrote there, so nothing looks like
     the current success; an input error leaves the directory untouched.
+
+    Parameters
+    ----------
+    problem
+        The validated problem.
+    out_dir
+        Output directory.
+    quiet
+        No progress or messages on stderr.
+    plots, report, verify
+        Override the problem's [output] flags when not None.
+
+    Returns
+    -------
+    summary : dict
+        The summary.json dict.
+    results : dict of str to Any
+        The result objects by summary key.
+
+    Raises
+    ------
+    SolverError
+        A solver failed (message prefixed with the problem's source).
+    InputError
+        Bad flights, output directory or memory budget (nothing written).
     """
     from tolsynth.app.memory import memory_budget
     from tolsynth.errors import SolverError
@@ -139,40 +176,6 @@ def run_with_results(problem: Problem, out_dir: str | Path, quiet: bool = False,
         raise
     target.commit()
     return summary, results
-
-
-@dataclass
-class _Context:
-    """What every stage sees: the problem, where to write, the effective [output] flags."""
-
-    problem: Problem
-    out: Path
-    quiet: bool
-    plots: bool
-    report: bool
-    verify: bool
-    model: ErrorModel
-    clock: Clock = field(default_factory=Clock)
-
-
-@dataclass
-class _Data:
-    """Flights and maps: ``cut`` the flights up to the horizon, ``maps`` one per flight,
-    ``mapset``/``reqs`` on the stride grid, ``mapset_all``/``reqs_all`` every epoch."""
-
-    trajs: list
-    cut: list
-    maps: list
-    mapset: MapSet
-    reqs: Reqs
-    mapset_all: MapSet
-    reqs_all: Reqs
-    #: Random errors ([noise]): :class:`tolsynth.app.noisestage.NoiseData` or None.
-    noise: Any = None
-
-    @property
-    def strided(self) -> bool:
-        return self.mapset_all is not self.mapset
 
 
 def _run(problem: Problem, out_dir: str | Path, quiet: bool, plots: bool | None,
@@ -477,20 +480,6 @@ def _fly_worst_combinations(ctx: _Context, data: _Data, results: dict[str, Any],
             vbar.update()
         vbar.close()
     return curves, ver
-
-
-def _flown_record(tname: str, lin: np.ndarray, ins_err: np.ndarray, drift0: float, traj
-                  ) -> dict:
-    """summary.json ``verify[label]`` of one combination flown through the INS."""
-    return {"trajectory": tname,
-            "linear_max_m": float(lin.max()),
-            "ins_max_m": float(np.max(ins_err)),
-            "ins_at_horizon_m": float(ins_err[-1]),
-            "ins_zero_error_drift_m": drift0,
-            "ins_imu_dt_s": float(np.median(np.diff(traj.time))),
-            "linear_at_horizon_m": float(lin[-1]),
-            "relative_difference_max": float(
-                (np.max(ins_err) - lin.max()) / max(lin.max(), 1e-30))}
 
 
 def _problem_summary(ctx: _Context, data: _Data) -> dict:
