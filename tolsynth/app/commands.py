@@ -43,9 +43,31 @@ def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21"
                ) -> dict:
     """``tolsynth maps``: write t, F, N, params, V, A of one trajectory to ``out`` (.npz).
 
-    ``out`` is written exactly as named (no ``.npz`` is appended), atomically, and never over
-    the input or over a file tolsynth did not write unless ``overwrite``; ``quiet=False``
-    reports the progress of the maps on stderr."""
+    Parameters
+    ----------
+    traj_path
+        The trajectory file.
+    out
+        The .npz to write, exactly as named (no ``.npz`` appended), atomically; never the
+        input, nor a file tolsynth did not write unless ``overwrite``.
+    model
+        A model name or comma-separated parameter names.
+    alignment
+        ``'ground'`` or ``'none'``.
+    step
+        Integration of the error equations; None: the default of ``equations``.
+    equations
+        ``'complete'``, ``'paper'``, ``'corrected'`` or ``'printed'``.
+    overwrite
+        Replace a file tolsynth did not write.
+    quiet
+        False: the progress of the maps on stderr.
+
+    Returns
+    -------
+    dict
+        ``n`` (epochs), ``m`` (parameters), ``model``, ``step``, ``equations``.
+    """
     from tolsynth.core import maps as mp
     from tolsynth.core.trajectory import read_trajectory
     from tolsynth.outputs import check_target, owned, write_file
@@ -74,15 +96,33 @@ def write_maps(traj_path: str | Path, out: str | Path, model: str = "standard21"
 def generate(count: int, seed: int, duration_s: float, dt_s: float, out: str | Path,
              profile: Any = "default", jobs: int | None = None, fmt: str = "csv"
              ) -> list[Path]:
-    """``tolsynth generate``: synthetic flights → ``out/<name>.csv``, or with
-    ``fmt="parquet"`` one ``out/flights.parquet`` (column ``flight``, one row group per
-    flight). The set replaces an earlier set this command wrote there as a whole; other
-    files are never overwritten.
+    """``tolsynth generate``: synthetic flights → ``out/<name>.csv`` or ``flights.parquet``.
 
-    ``profile``: mission profile (:func:`tolsynth.sim.profiles.resolve_profile`: a name,
-    a :class:`~tolsynth.sim.profiles.Profile` or an override table). ``jobs``: worker
-    processes (default :func:`default_jobs`, all usable cores); the files are the same
-    bytes for any ``jobs`` (flight k depends only on seed, k and the profile)."""
+    The set replaces an earlier set this command wrote there as a whole; other files are
+    never overwritten.
+
+    Parameters
+    ----------
+    count, seed
+        Number of flights and seed of the set (flight k depends only on seed, k, profile).
+    duration_s, dt_s
+        Flight length and sampling step, in s.
+    out
+        Output directory.
+    profile
+        Mission profile (:func:`tolsynth.sim.profiles.resolve_profile`: a name, a
+        :class:`~tolsynth.sim.profiles.Profile` or an override table).
+    jobs
+        Worker processes (None: :func:`default_jobs`); the bytes do not depend on it.
+    fmt
+        ``'csv'`` (one file per flight) or ``'parquet'`` (one file, column ``flight``, one
+        row group per flight).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     import shutil
 
     from tolsynth.core.trajset import write_trajectories_parquet
@@ -204,8 +244,26 @@ def _run_chunks(fn: Any, items: Sequence[int], jobs: int | None, **kw: Any) -> N
 
 
 def parse_point(text: str, model: ErrorModel) -> np.ndarray:
-    """``'nu0_1=0.01 deg/h, df0=50 ug'`` → z (m,) SI; unnamed parameters are 0; a group name
-    sets all its members."""
+    """``'nu0_1=0.01 deg/h, df0=50 ug'`` → z (m,) SI.
+
+    Parameters
+    ----------
+    text
+        Comma-separated ``NAME=VALUE UNIT`` items; a group name sets all its members.
+    model
+        The model of z.
+
+    Returns
+    -------
+    np.ndarray
+        z, shape (m,), SI; unnamed parameters are 0.
+
+    Raises
+    ------
+    InputError
+        One line: empty text, an item without ``=``, an unknown name, a parameter given
+        twice, or a bad unit.
+    """
     z = np.zeros(model.m)
     seen: set[str] = set()
     items = [s for s in text.split(",") if s.strip()]
@@ -336,10 +394,33 @@ def verify(problem: str | Path | Problem | None = None,
            out_dir: str | Path | None = None, model: str | None = None,
            alignment: str | None = None, step: str | None = None, equations: str | None = None,
            quiet: bool = True) -> dict:
-    """``tolsynth verify``: fly a combination through the nonlinear INS on each flight and
-    compare with the linear model. Returns {'text', 'rows', 'curves'}; writes
-    verify.csv/.png to out_dir. Without ``point`` or ``spec_vertex`` (= ``ball_point``)
-    the ball's tangent point is flown.
+    """``tolsynth verify``: fly a combination through the nonlinear INS and compare.
+
+    Parameters
+    ----------
+    problem
+        A problem (or its file): its flights, model and tolerance.
+    trajectories
+        Without a problem: trajectory files.
+    point
+        The combination, ``'NAME=VALUE UNIT, ...'`` (:func:`parse_point`).
+    spec_vertex
+        Fly the worst vertex of the problem's [worst_case] spec.
+    ball_point
+        Fly the ball's tangent point (the default without ``point``/``spec_vertex``).
+    radius_m
+        Tolerance radius drawn in the plot, in m (default the problem's).
+    out_dir
+        Write verify.csv/.png there (checked before any work).
+    model, alignment, step, equations
+        Override the problem's (or the defaults).
+    quiet
+        No progress on stderr.
+
+    Returns
+    -------
+    dict
+        ``text`` (console text), ``rows`` (table rows, m and s), ``curves`` (per flight).
     """
     from tolsynth.core import maps as mp
 
