@@ -12,9 +12,20 @@ __all__ = ["format_summary"]
 
 
 def format_summary(summary: dict) -> str:
-    """Short human-readable digest of a summary dict (printed by ``tolsynth solve``); the
-    verdicts (one line each, starting ``verdict:``) come from the certificates
-    (:mod:`tolsynth.synth.verdicts`)."""
+    """Short human-readable digest of a summary dict (printed by ``tolsynth solve``).
+
+    Parameters
+    ----------
+    summary
+        A summary.json dict.
+
+    Returns
+    -------
+    str
+        Title, sizes, the verdicts (one line each, starting ``verdict:``, from the
+        certificates, :mod:`tolsynth.synth.verdicts`), then the results, verification and
+        timings (no trailing newline).
+    """
     p = summary["problem"]
     reqs = "; ".join(r["text"] for r in p.get("requirements", []))
     lines = [f"{p['title']}",

@@ -35,7 +35,25 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
 
     Files: one flight per file, or many per multi-flight Parquet file
     (:func:`tolsynth.core.trajset.list_flights`, the same flights in the same order as the
-    compute engine's :class:`~tolsynth.compute.source.FlightSource`)."""
+    compute engine's :class:`~tolsynth.compute.source.FlightSource`).
+
+    Parameters
+    ----------
+    problem
+        The problem ([trajectories] and [tolerance] horizon).
+    quiet
+        False: progress of reading the files on stderr.
+
+    Returns
+    -------
+    list of Trajectory
+        The flights, in flight order.
+
+    Raises
+    ------
+    ProblemError
+        A flight shorter than ``horizon_s`` (and the trajectory readers' errors).
+    """
     ts = problem.trajectories
     if ts.synthetic:
         from tolsynth.sim.flights import generate_set
@@ -66,8 +84,25 @@ def load_flights(problem: Problem, quiet: bool = True) -> list:
 
 def check_epochs(problem: Problem, trajs: list) -> int:
     """Refuse a [tolerance] that leaves no epoch 0 < t <= horizon on the stride grid
-    (:func:`tolsynth.core.maps.select_epochs`, the selection of the requirements), naming
-    the key; returns the number of epochs kept."""
+    (:func:`tolsynth.core.maps.select_epochs`, the selection of the requirements).
+
+    Parameters
+    ----------
+    problem
+        The problem (its [tolerance] horizon and stride).
+    trajs
+        The flights.
+
+    Returns
+    -------
+    int
+        The number of epochs kept, over all flights.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``horizon_s`` or ``stride_s`` when no epoch is left.
+    """
     tol = problem.tolerance
     total, any_in_horizon, steps = 0, False, []
     for tr in trajs:
@@ -90,8 +125,20 @@ def check_epochs(problem: Problem, trajs: list) -> int:
 def build_requirements(problem: Problem, *, stride: bool = True) -> list:
     """Requirement objects of :mod:`tolsynth.synth.requirements` for the problem's [tolerance].
 
-    ``stride=False`` drops the epoch stride: the requirements then cover every epoch (used
-    for the all-epoch certification of :func:`certify_all_epochs`)."""
+    Parameters
+    ----------
+    problem
+        The problem (its [tolerance]).
+    stride
+        False drops the epoch stride: the requirements then cover every epoch (used for
+        the all-epoch certification of :func:`tolsynth.app.tasks.certify_all_epochs`).
+
+    Returns
+    -------
+    list
+        The position requirement (circular or square), then velocity and attitude ones
+        when given.
+    """
     from dataclasses import replace
 
     from tolsynth.synth import requirements as rq

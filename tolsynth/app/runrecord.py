@@ -41,7 +41,14 @@ class Clock:
 
 
 def versions() -> dict[str, str]:
-    """Versions of tolsynth and of the numerical stack (recorded in summary.json)."""
+    """Versions of tolsynth and of the numerical stack (recorded in summary.json).
+
+    Returns
+    -------
+    dict of str to str
+        ``python`` and each of tolsynth, numpy, scipy, cvxpy, clarabel, pandas,
+        matplotlib (``'unknown'`` when not found).
+    """
     out = {"python": platform.python_version()}
     for mod in ("tolsynth", "numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib"):
         try:

@@ -131,8 +131,23 @@ def plan_tasks(problem: Problem) -> list[Task]:
 
 
 def all_epoch_violation(result: Any, mapset_all: MapSet, reqs_all: list) -> float:
-    """Exact max over EVERY epoch (no stride) of error/tolerance − 1 for a solved result
-    (ball, box or ellipsoid; 0 for other kinds)."""
+    """Exact max over EVERY epoch (no stride) of error/tolerance − 1 for a solved result.
+
+    Parameters
+    ----------
+    result
+        A ball, box or ellipsoid result (:mod:`tolsynth.synth.results`).
+    mapset_all
+        The map set of every epoch up to the horizon.
+    reqs_all
+        The requirements without stride.
+
+    Returns
+    -------
+    float
+        The largest relative violation (≤ 0: the tolerance holds everywhere); 0 for other
+        kinds of result.
+    """
     from tolsynth.synth.geometry import ellipsoid_ratio
     from tolsynth.synth.requirements import build_rows
 
@@ -152,9 +167,28 @@ def certify_all_epochs(result: Any, resolve: Solver, mapset_all: MapSet, reqs_al
                        ) -> tuple[Any, dict]:
     """Check a result solved on the stride grid against every epoch of every trajectory;
     if any epoch between the grid points violates the tolerance, solve again on all epochs
-    with ``resolve``. The public :func:`tolsynth.synth.certify.certify`; returns the (possibly
-    new) result and a record (``epochs``, ``max_violation``, ``resolved``, ``guaranteed``,
-    ``max_violation_before``); the certificate records the epochs it covers."""
+    with ``resolve``. The public :func:`tolsynth.synth.certify.certify`; the certificate
+    records the epochs it covers.
+
+    Parameters
+    ----------
+    result
+        A result solved on the stride grid.
+    resolve
+        ``resolve(mapset, reqs)`` solves the same task again (on every epoch).
+    mapset_all
+        The map set of every epoch up to the horizon.
+    reqs_all
+        The requirements without stride.
+
+    Returns
+    -------
+    result : Any
+        The result, or the new one solved on every epoch.
+    record : dict
+        ``epochs``, ``max_violation``, ``resolved``, ``guaranteed``,
+        ``max_violation_before`` (summary.json ``all_epochs_check``).
+    """
     from tolsynth.synth.certify import certify
 
     return certify(result, mapset_all, reqs_all, resolve)
