@@ -177,6 +177,9 @@ def box(mapset: MapSet, req: Reqs, objective: str = "uniform", shape: Spec | Non
     tol, max_rounds, batch, patterns_per_row, initial_rows
         Constraint generation: stopping relative violation, rounds, violated rows added per
         round, sign patterns per row, rows of the first reduced problem.
+    cross_check : bool
+        Also solve an objective with a closed form (uniform) by constraint generation, as
+        a cross-check of it (False: the closed form alone, certified by the exact check).
 
     Returns
     -------

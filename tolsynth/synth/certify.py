@@ -49,7 +49,23 @@ _BOX_OPTIONS = ("shape", "caps", "floors", "groups", "fixed", "weights", "defaul
 
 def default_resolver(result: SolverResult) -> Resolver:
     """The solver call that produced ``result`` (its type and stored options), as a function
-    of the maps and requirements to solve it on."""
+    of the maps and requirements to solve it on.
+
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult | WorstCaseResult
+        A result of :mod:`tolsynth.synth.solve` or :func:`tolsynth.synth.tighten.tighten`.
+
+    Returns
+    -------
+    callable
+        ``resolve(mapset, reqs)`` → a new result of the same problem on those maps.
+
+    Raises
+    ------
+    TypeError
+        Another kind of result.
+    """
     opts = dict(result.options)
     if isinstance(result, BallResult):
         kw = {k: opts[k] for k in ("cross_check", "tol", "max_rounds") if k in opts}

@@ -59,8 +59,20 @@ TOL = GUARANTEE_TOL
 # ----------------------------------------------------------------------------------------
 @dataclass
 class SolveInfo:
-    """What Clarabel reported: status, primal and dual objective values (the dual from
-    ``solve_via_data``), iteration count and solve time [s]."""
+    """What Clarabel reported on one conic problem (:func:`solve_clarabel`).
+
+    Attributes
+    ----------
+    status : str
+        'optimal', or 'inaccurate (<Clarabel status>)'.
+    primal, dual : float or None
+        Primal and dual objective values of the conic (minimisation) form, the dual from
+        ``solve_via_data`` (None when not finite).
+    iterations : int
+        Interior-point iterations.
+    solve_time : float
+        Clarabel's solve time, in s.
+    """
 
     status: str
     primal: float | None
@@ -235,8 +247,19 @@ def _where(rows: Rows, mapset: MapSet, k: int) -> tuple[str, float, int]:
 # ----------------------------------------------------------------------------------------
 @dataclass
 class Generation:
-    """Outcome of :func:`generate`: rounds run, the last round's solver info, the max
-    violation of each round (exact check over all rows) and the time in the rounds [s]."""
+    """Outcome of :func:`generate`.
+
+    Attributes
+    ----------
+    rounds : int
+        Rounds run.
+    info : SolveInfo or None
+        The last round's solver info (None when no round ran).
+    history : list of float
+        The max relative violation of each round (exact check over all rows).
+    round_s : float
+        The time spent in the rounds, in s.
+    """
 
     rounds: int
     info: SolveInfo | None
@@ -254,9 +277,10 @@ def generate(solve_round: Callable[[], tuple[SolveInfo, np.ndarray]],
     ----------
     solve_round : callable () -> (SolveInfo, ndarray of shape (K,))
         Builds and solves the reduced problem on the current rows and returns the exact
-        per-row ratio (≤ 1 where the row holds) of its solution over ALL K rows.
+        per-row ratio (K,) (≤ 1 where the row holds) of its solution over ALL K rows.
     add_violated : callable (bad (n,) int, violation (K,)) -> int
-        Adds (some of) the violated rows ``bad`` to the reduced problem; returns how many
+        Adds (some of) the violated rows ``bad`` (n,) to the reduced problem, given the
+        violations (K,) of every row; returns how many
         constraints it added (0 stops the loop: nothing left to add).
     tol : float
         Stop when max(ratio − 1) ≤ tol (relative violation).
@@ -266,6 +290,7 @@ def generate(solve_round: Callable[[], tuple[SolveInfo, np.ndarray]],
     Returns
     -------
     Generation
+        Rounds run, the last solver info and each round's max violation.
     """
     history: list[float] = []
     info, round_s, rounds = None, 0.0, 0

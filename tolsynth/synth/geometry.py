@@ -31,10 +31,23 @@ __all__ = ["EpochSVD", "epoch_svd", "sample_set", "ranking", "ellipsoid_ratio",
 
 @dataclass
 class EpochSVD:
-    """Per-row SVD of G_k (or N_i): σ (K, 2) descending, V (K, 2, m) right singular vectors.
+    """Per-row SVD of G_k (or N_i).
 
     The cylinder {κ: ||G_k κ|| ≤ 1} has semi-axes 1/σ₁, 1/σ₂ along v₁, v₂ and is unbounded
     along the (m−2)-dimensional null space (:meth:`null_space`).
+
+    Attributes
+    ----------
+    sigma : ndarray, shape (K, 2)
+        Singular values, descending.
+    V : ndarray, shape (K, 2, m)
+        The right singular vectors v₁, v₂ (rows).
+    epoch : ndarray of int, shape (K,)
+        Each row's MapSet epoch.
+    t : ndarray, shape (K,)
+        Each row's time, in s.
+    traj : ndarray of int, shape (K,)
+        Each row's flight (index into ``mapset.names``).
     """
 
     sigma: np.ndarray
@@ -44,7 +57,18 @@ class EpochSVD:
     traj: np.ndarray
 
     def null_space(self, k: int) -> np.ndarray:
-        """Orthonormal basis (m, m − rank) of the cylinder axis of row k."""
+        """Orthonormal basis of the cylinder axis (the null space of G_k) of row k.
+
+        Parameters
+        ----------
+        k : int
+            The row.
+
+        Returns
+        -------
+        ndarray, shape (m, m − rank)
+            Orthonormal columns (the identity for a zero row).
+        """
         v = self.V[k][self.sigma[k] > 1e-14 * max(self.sigma[k, 0], 1e-300)]
         if len(v) == 0:
             return np.eye(self.V.shape[2])
@@ -53,7 +77,20 @@ class EpochSVD:
 
 
 def epoch_svd(mapset: MapSet, req: Reqs | None = None) -> EpochSVD:
-    """σ₁, σ₂, v₁, v₂ of N_i (req None: all epochs) or of the requirement's rows G_k."""
+    """σ₁, σ₂, v₁, v₂ of N_i (req None: all epochs) or of the requirement's rows G_k.
+
+    Parameters
+    ----------
+    mapset : MapSet
+        The stacked maps (E epochs, m parameters).
+    req : Requirement or sequence of Requirement, optional
+        None: the SVD of the normalised position maps N_i on every epoch (K = E).
+
+    Returns
+    -------
+    EpochSVD
+        σ (K, 2), V (K, 2, m) and each row's epoch, time and flight.
+    """
     if req is None:
         G = np.asarray(mapset.N)
         ep = np.arange(len(G))
@@ -69,11 +106,36 @@ def sample_set(mapset: MapSet, req: Reqs, n: int, rng: np.random.Generator,
                chunk: int = 256) -> dict:
     """Monte-Carlo membership of the guaranteed set (paper Fig. 2).
 
-    Samples κ uniformly in the box |κ_j| ≤ box_j (κ; default the single-parameter limits),
-    returns ``samples`` (n, m), ``inside`` (n,) bool (exact: max_k ||G_k κ|| ≤ 1) and
-    ``ratio`` (n,); ``projections`` {(i, j): (points (n_in, 2))} of the inside samples for the
-    given parameter pairs (default (0, 1)) and ``sections`` {(i, j): boundary (n_angles, 2)}
-    of the exact 2-D section through 0 in the (κ_i, κ_j) plane.
+    Parameters
+    ----------
+    mapset : MapSet
+        The stacked maps (E epochs, m parameters).
+    req : Requirement or sequence of Requirement
+        The requirements defining the set.
+    n : int
+        Number of samples.
+    rng : numpy.random.Generator
+        The random source.
+    box : ndarray, shape (m,), optional
+        Half-widths (m,) in κ: κ is sampled uniformly in |κ_j| ≤ box_j; default the
+        single-parameter limits.
+    pairs : list of (int, int), optional
+        Parameter pairs of the projections and sections (default [(0, 1)]).
+    chunk : int
+        Samples evaluated at once (bounds the memory, not the result).
+
+    Returns
+    -------
+    dict
+        ``samples`` (n, m), ``inside`` (n,) bool (exact: max_k ||G_k κ|| ≤ 1), ``ratio``
+        (n,), ``projections`` {(i, j): points (n_in, 2)} of the inside samples,
+        ``sections`` {(i, j): boundary (181, 2)} of the exact 2-D section through 0 in the
+        (κ_i, κ_j) plane, and ``box`` (m,).
+
+    Raises
+    ------
+    UnboundedError
+        No ``box`` given and some parameter has no influence.
     """
     rows = build_rows(mapset, req)
     m = rows.m
@@ -106,7 +168,27 @@ def ranking(mapset: MapSet, req: Reqs | None = None, box_result: BoxResult | Non
     directions); ``single_limit_dimensionless`` = 1/max_k ||G_k e_j|| (how large κ_j may be
     alone); with a box result, ``box_share`` = the parameter's share of the worst vertex
     ||Σ_j s_j h_j G_k e_j|| at the binding rows weighted by their dual values.
-    Sorted by svd_score (descending).
+
+    Parameters
+    ----------
+    mapset : MapSet
+        The stacked maps (E epochs, m parameters).
+    req : Requirement or sequence of Requirement, optional
+        The requirements (default: those of ``box_result``).
+    box_result : BoxResult, optional
+        Adds the ``box_share`` column.
+
+    Returns
+    -------
+    pandas.DataFrame
+        m rows sorted by ``svd_score`` (descending): ``parameter``, ``group``,
+        ``svd_score``, ``single_limit_dimensionless``, ``single_limit_si`` (SI unit),
+        ``nav_unit``, ``single_limit_nav`` and, with a box result, ``box_share``.
+
+    Raises
+    ------
+    InputError
+        Neither a requirement nor a box result.
     """
     if req is None:
         req = box_result.requirement if box_result is not None else None

@@ -21,174 +21,49 @@ from __future__ import annotations
 import threading
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tolsynth.core.maps import select_epochs
 from tolsynth.errors import InputError
-from tolsynth.synth import zonotope
+from tolsynth.synth.rows import (
+    Rows,
+    column_limits,
+    concat_rows,
+    largest_eigenvalue_2x2,
+    section_2d,
+)
 
 if TYPE_CHECKING:
     from tolsynth.core.maps import MapSet
 
 
+__all__ = ["Rows", "largest_eigenvalue_2x2", "column_limits", "concat_rows", "section_2d",
+           "Requirement", "interpolate_tolerance", "CircularTolerance", "SquareTolerance",
+           "VelocityTolerance", "AttitudeTolerance", "as_requirements", "build_rows", "Reqs",
+           "RadiusFn"]
+
 RadiusFn = Callable[[np.ndarray], np.ndarray]
 
 
-@dataclass(eq=False)
-class Rows:
-    """Normalised constraint rows ``||G[k] κ|| ≤ 1`` (κ-space).
-
-    ``G`` (K, 2, m); ``linear`` (K,) True for 1-row blocks (second row is zero); ``epoch``
-    (K,) index into the MapSet epochs; ``block`` (K,) index into ``labels``/``units``;
-    ``tol`` (K,) the physical tolerance R_i of the row (``units[block]``).
-    """
-
-    G: np.ndarray
-    linear: np.ndarray
-    epoch: np.ndarray
-    block: np.ndarray
-    tol: np.ndarray
-    labels: list[str] = field(default_factory=list)
-    units: list[str] = field(default_factory=list)
-    kinds: list[str] = field(default_factory=list)
-
-    @property
-    def K(self) -> int:
-        """Number of constraint rows K."""
-        return int(self.G.shape[0])
-
-    @property
-    def m(self) -> int:
-        """Number of error parameters m."""
-        return int(self.G.shape[2])
-
-    def take(self, idx: np.ndarray) -> Rows:
-        """The rows ``idx`` (same blocks, labels and units)."""
-        return Rows(self.G[idx], self.linear[idx], self.epoch[idx], self.block[idx],
-                    self.tol[idx], self.labels, self.units, self.kinds)
-
-    # ---- exact checks -------------------------------------------------------------
-    def box_ratio(self, h: np.ndarray, with_vertex: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Exact max_{|κ|≤h} ||G_k κ|| per row (K,) and the maximising vertex (K, m)
-        (None when not ``with_vertex``)."""
-        vals = np.empty(self.K)
-        verts = np.empty((self.K, self.m)) if with_vertex else None
-        lin = self.linear
-        if (~lin).any():
-            sel = slice(None) if not lin.any() else ~lin      # no copy of G when all 2-D
-            v, x = zonotope.max_norm_box(self.G[sel], h, with_vertex=with_vertex)
-            vals[sel] = v
-            if verts is not None:
-                verts[sel] = x
-        if lin.any():
-            g = self.G[lin, 0, :]
-            vals[lin] = np.abs(g) @ np.asarray(h, float)
-            if verts is not None:
-                verts[lin] = np.where(g < 0, -1.0, 1.0) * h
-        return vals, verts
-
-    def point_ratio(self, kappa: np.ndarray) -> np.ndarray:
-        """||G_k κ|| per row (K,) for one point κ (m,)."""
-        return np.linalg.norm(self.G @ np.asarray(kappa, float), axis=1)
-
-    def sigma_max(self) -> np.ndarray:
-        """σ₁ (K,) of every G_k alone (closed form, the same numbers as :meth:`sigma`
-        without the singular vectors): √λ₁ of the 2×2 Gram matrix P = G Gᵀ."""
-        P = np.einsum("kim,kjm->kij", self.G, self.G)
-        return np.sqrt(np.maximum(largest_eigenvalue_2x2(P), 0.0))
-
-    def box_argmax(self, h: np.ndarray) -> tuple[int, float, np.ndarray]:
-        """The row of the largest exact box ratio max_{|κ|≤h} ||G_k κ||, its value and its
-        maximising vertex: the same answer as ``argmax`` of :meth:`box_ratio` over every
-        row, with the zonotope evaluated only on the rows an exact bound cannot rule out.
-
-        With a_r = Σ_j |G_krj| h_j (the largest |row r · κ| over the box, attained at a
-        vertex): max(a_1, a_2) ≤ max_{|κ|≤h} ||G_k κ|| ≤ √(a_1² + a_2²); a row whose upper
-        bound is below the largest lower bound (less a 1e-12 relative margin for round-off)
-        cannot be the maximum. The zonotope of a 2-D row is evaluated row by row
-        (row-independent arithmetic), in order, so the first maximising row is the one
-        ``argmax`` finds. 1-row blocks (``linear``) take their value from a matrix-vector
-        product whose last bit can depend on how many rows it sees: with any of them, every
-        row is evaluated as :meth:`box_ratio` does.
-        """
-        h = np.asarray(h, float)
-        if self.linear.any():
-            vals, verts = self.box_ratio(h)
-            k = int(np.argmax(vals))
-            return k, float(vals[k]), verts[k]
-        a = np.abs(self.G) @ h                                      # (K, 2)
-        lo, up = a.max(axis=1), np.sqrt(np.einsum("kr,kr->k", a, a))
-        cand = np.flatnonzero(up >= lo.max() * (1.0 - 1e-12))
-        vals, verts = self.take(cand).box_ratio(h)
-        k = int(np.argmax(vals))
-        return int(cand[k]), float(vals[k]), verts[k]
-
-    def sigma(self) -> tuple[np.ndarray, np.ndarray]:
-        """σ₁ (K,) and the first right singular vector v₁ (K, m) of every G_k (closed form).
-
-        GᵀG has the same nonzero eigenvalues as the 2×2 Gram matrix P = G Gᵀ; with
-        λ₁ its largest eigenvalue and w its eigenvector, v₁ = Gᵀw/σ₁.
-        """
-        G = self.G
-        P = np.einsum("kim,kjm->kij", G, G)
-        a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
-        lam1 = np.maximum(largest_eigenvalue_2x2(P), 0.0)
-        s1 = np.sqrt(lam1)
-        # eigenvector of P for λ₁ (robust choice of the two formulas)
-        w1 = np.stack([b, lam1 - a], axis=1)
-        w2 = np.stack([lam1 - c, b], axis=1)
-        use2 = np.linalg.norm(w2, axis=1) > np.linalg.norm(w1, axis=1)
-        w = np.where(use2[:, None], w2, w1)
-        nw = np.linalg.norm(w, axis=1)
-        w = np.where(nw[:, None] > 0, w / np.where(nw > 0, nw, 1.0)[:, None], [1.0, 0.0])
-        v = np.einsum("kim,ki->km", G, w)
-        nv = np.linalg.norm(v, axis=1)
-        v = np.where(nv[:, None] > 0, v / np.where(nv > 0, nv, 1.0)[:, None], 0.0)
-        return s1, v
-
-    def ellipsoid_eigenvalue(self, X: np.ndarray) -> np.ndarray:
-        """λ_max(G_k X G_kᵀ) per row (K,) = σ₁(G_k B)² for X = B Bᵀ (m, m)."""
-        return largest_eigenvalue_2x2(np.einsum("kim,mn,kjn->kij", self.G, X, self.G))
-
-    def ellipsoid_ratio(self, X: np.ndarray) -> np.ndarray:
-        """Exact max_{||u||≤1} ||G_k B u|| = σ₁(G_k B) per row (K,) for X = B Bᵀ (m, m)."""
-        return np.sqrt(np.maximum(self.ellipsoid_eigenvalue(X), 0.0))
-
-
-def largest_eigenvalue_2x2(P: np.ndarray) -> np.ndarray:
-    """Largest eigenvalue of symmetric 2×2 matrices P (K, 2, 2) → (K,) (closed form)."""
-    a, b, c = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
-    return 0.5 * (a + c) + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
-
-
-def column_limits(G: np.ndarray) -> np.ndarray:
-    """Single-parameter limits c_j = 1/max_k ||G_k e_j|| (m,) of rows G (K, 2, m): the
-    largest |κ_j| allowed with every other error zero (inf for a parameter with no
-    effect)."""
-    cn = np.sqrt(np.max(np.einsum("krj,krj->kj", G, G), axis=0))
-    with np.errstate(divide="ignore"):
-        return np.where(cn > 0, 1.0 / np.where(cn > 0, cn, 1.0), np.inf)
-
-
-def concat_rows(parts: Sequence[Rows]) -> Rows:
-    """The rows of several requirements stacked into one :class:`Rows` (blocks renumbered)."""
-    labels, units, kinds, blocks = [], [], [], []
-    for p in parts:
-        blocks.append(p.block + len(labels))
-        labels += p.labels
-        units += p.units
-        kinds += p.kinds
-    return Rows(np.concatenate([p.G for p in parts]), np.concatenate([p.linear for p in parts]),
-                np.concatenate([p.epoch for p in parts]), np.concatenate(blocks),
-                np.concatenate([p.tol for p in parts]), labels, units, kinds)
-
-
 class Requirement:
-    """Base class: a tolerance on some error, over epochs 0 < t ≤ horizon on a stride grid."""
+    """Base class: a tolerance on some error, over epochs 0 < t ≤ horizon on a stride grid.
+
+    Parameters
+    ----------
+    horizon_s : float or None
+        Constrain only epochs with t ≤ horizon_s, in s from the flight's start (None: every
+        epoch of the maps).
+    stride_s : float or None
+        Constrain only epochs on the grid 0, stride_s, 2 stride_s, … in s (None or 0: every
+        epoch).
+
+    Raises
+    ------
+    InputError
+        A horizon that is not > 0 or a negative stride.
+    """
 
     kind = "requirement"
 
@@ -202,12 +77,34 @@ class Requirement:
 
     # ---- epoch selection -------------------------------------------------------------
     def epochs(self, mapset: MapSet) -> np.ndarray:
-        """Indices of the MapSet epochs this requirement constrains."""
+        """Indices of the MapSet epochs this requirement constrains.
+
+        Parameters
+        ----------
+        mapset : MapSet
+            The stacked maps (E epochs; their times ``mapset.t`` in s).
+
+        Returns
+        -------
+        ndarray of int, shape (K,)
+            Indices into the E epochs within the horizon and on the stride grid.
+        """
         return np.flatnonzero(select_epochs(mapset.t, self.horizon_s, self.stride_s))
 
     def rows(self, mapset: MapSet) -> Rows:  # pragma: no cover - abstract
-        """The requirement's constraint rows on the MapSet's epochs: G_k (K, 2, m)
-        dimensionless, scaled so that the requirement reads ||G_k κ|| ≤ 1."""
+        """The requirement's constraint rows on the MapSet's epochs.
+
+        Parameters
+        ----------
+        mapset : MapSet
+            The stacked maps of the flights (E epochs, m parameters).
+
+        Returns
+        -------
+        Rows
+            G_k (K, 2, m) dimensionless, scaled so that the requirement reads
+            ||G_k κ|| ≤ 1.
+        """
         raise NotImplementedError
 
     def _block(self, M: np.ndarray, scale: np.ndarray, tol: np.ndarray, idx: np.ndarray,
@@ -228,11 +125,11 @@ def interpolate_tolerance(table: np.ndarray, t: np.ndarray | float) -> np.ndarra
     table : array_like, shape (n, 2)
         Rows (time_s, value), in any order (sorted by time here).
     t : float or array_like, shape (k,)
-        Times [s].
+        Times (k,), in s.
 
     Returns
     -------
-    ndarray, shape of ``t``
+    ndarray, shape (k,) (the shape of ``t``)
         Tolerance values in the table's unit (e.g. metres).
     """
     tab = np.asarray(table, float)
@@ -262,8 +159,27 @@ def _tolerance_values(name: str, value: float | None, fn, t: np.ndarray) -> np.n
 class CircularTolerance(Requirement):
     """Circular horizontal position error ||δr(t_i)|| ≤ R (or R(t_i)), metres.
 
-    ``radius_fn``: callable t[s] → R[m] or a table of rows (time_s, radius_m) (linear
-    interpolation). Rows: G_i = N_i / ρ*_i, ρ*_i = R_i/R*.
+    Rows: G_i = N_i / ρ*_i, ρ*_i = R_i/R*.
+
+    Parameters
+    ----------
+    radius_m : float, optional
+        The constant radius R, in m (required unless ``radius_fn`` is given).
+    horizon_s : float or None
+        Constrain only epochs with t ≤ horizon_s, in s from the flight's start (None: every
+        epoch of the maps).
+    stride_s : float or None
+        Constrain only epochs on the grid 0, stride_s, 2 stride_s, … in s (None or 0: every
+        epoch).
+    radius_fn : callable or array_like, shape (n, 2), optional
+        A time-dependent tolerance instead of the constant: a function of the times
+        (ndarray, s) returning the radius in m, or a table of rows (time_s, radius_m), linear
+        in between and constant beyond its ends (:func:`interpolate_tolerance`).
+
+    Raises
+    ------
+    InputError
+        A tolerance that is not finite and > 0, or a bad horizon or stride.
     """
 
     kind = "circular"
@@ -300,7 +216,28 @@ class CircularTolerance(Requirement):
                            "position circular", "m")
 
 class SquareTolerance(Requirement):
-    """|δr₁(t_i)| ≤ a and |δr₂(t_i)| ≤ a (model-frame axes), metres: two 1-row blocks."""
+    """|δr₁(t_i)| ≤ a and |δr₂(t_i)| ≤ a (model-frame axes), metres: two 1-row blocks.
+
+    Parameters
+    ----------
+    halfwidth_m : float, optional
+        The constant half-width a of the square, in m (required unless ``radius_fn``).
+    horizon_s : float or None
+        Constrain only epochs with t ≤ horizon_s, in s from the flight's start (None: every
+        epoch of the maps).
+    stride_s : float or None
+        Constrain only epochs on the grid 0, stride_s, 2 stride_s, … in s (None or 0: every
+        epoch).
+    radius_fn : callable or array_like, shape (n, 2), optional
+        A time-dependent tolerance instead of the constant: a function of the times
+        (ndarray, s) returning the half-width in m, or a table of rows (time_s, value), linear
+        in between and constant beyond its ends (:func:`interpolate_tolerance`).
+
+    Raises
+    ------
+    InputError
+        A tolerance that is not finite and > 0, or a bad horizon or stride.
+    """
 
     kind = "square"
 
@@ -339,7 +276,28 @@ class SquareTolerance(Requirement):
 
 
 class VelocityTolerance(Requirement):
-    """Horizontal velocity error ||δV(t_i)|| ≤ radius_mps: G_i = V_i D⁻¹ / radius."""
+    """Horizontal velocity error ||δV(t_i)|| ≤ radius_mps: G_i = V_i D⁻¹ / radius.
+
+    Parameters
+    ----------
+    radius_mps : float, optional
+        The constant radius, in m/s (required unless ``radius_fn`` is given).
+    horizon_s : float or None
+        Constrain only epochs with t ≤ horizon_s, in s from the flight's start (None: every
+        epoch of the maps).
+    stride_s : float or None
+        Constrain only epochs on the grid 0, stride_s, 2 stride_s, … in s (None or 0: every
+        epoch).
+    radius_fn : callable or array_like, shape (n, 2), optional
+        A time-dependent tolerance instead of the constant: a function of the times
+        (ndarray, s) returning the radius in m/s, or a table of rows (time_s, value), linear
+        in between and constant beyond its ends (:func:`interpolate_tolerance`).
+
+    Raises
+    ------
+    InputError
+        A tolerance that is not finite and > 0, or a bad horizon or stride.
+    """
 
     kind = "velocity"
 
@@ -375,7 +333,26 @@ class VelocityTolerance(Requirement):
 
 
 class AttitudeTolerance(Requirement):
-    """Tilt ||(α₁, α₂)|| ≤ tilt_rad and/or azimuth |β₃| ≤ azimuth_rad: G_i = A_i D⁻¹ / tol."""
+    """Tilt ||(α₁, α₂)|| ≤ tilt_rad and/or azimuth |β₃| ≤ azimuth_rad: G_i = A_i D⁻¹ / tol.
+
+    Parameters
+    ----------
+    tilt_rad : float, optional
+        Limit of the tilt error ||(α₁, α₂)||, in rad.
+    azimuth_rad : float, optional
+        Limit of the azimuth error |β₃|, in rad.
+    horizon_s : float or None
+        Constrain only epochs with t ≤ horizon_s, in s from the flight's start (None: every
+        epoch of the maps).
+    stride_s : float or None
+        Constrain only epochs on the grid 0, stride_s, 2 stride_s, … in s (None or 0: every
+        epoch).
+
+    Raises
+    ------
+    InputError
+        Neither limit given, a limit that is not finite and > 0, or a bad horizon or stride.
+    """
 
     kind = "attitude"
 
@@ -422,7 +399,23 @@ class AttitudeTolerance(Requirement):
 
 
 def as_requirements(req: Reqs) -> list[Requirement]:
-    """A requirement or a sequence of them → list (all must hold simultaneously)."""
+    """A requirement or a sequence of them → list (all must hold simultaneously).
+
+    Parameters
+    ----------
+    req : Requirement or sequence of Requirement
+        One requirement or a non-empty sequence of them.
+
+    Returns
+    -------
+    list of Requirement
+        The requirements, in order.
+
+    Raises
+    ------
+    InputError
+        Anything else (the message names the accepted types).
+    """
     if isinstance(req, Requirement):
         return [req]
     if isinstance(req, Sequence) and req and all(isinstance(r, Requirement) for r in req):
@@ -439,6 +432,24 @@ def build_rows(mapset: MapSet, req: Reqs) -> Rows:
     certification, extreme points, their checks), each a full pass over the maps. The
     cached arrays are read-only; a pair is the same when it is the same MapSet object with
     the same arrays and requirements of the same type and attribute values.
+
+    Parameters
+    ----------
+    mapset : MapSet
+        The stacked maps of the flights (E epochs, m parameters).
+    req : Requirement or sequence of Requirement
+        The requirements (all must hold).
+
+    Returns
+    -------
+    Rows
+        The rows of every requirement in order, ``G`` (K, 2, m) dimensionless (read-only
+        when cached).
+
+    Raises
+    ------
+    InputError
+        No epoch within the horizon and stride, or maps with NaN or inf values.
     """
     reqs = as_requirements(req)
     key = _rows_key(mapset, reqs)
@@ -492,33 +503,3 @@ def _rows_key(mapset: MapSet, reqs: list[Requirement]) -> tuple | None:
 
 #: One requirement or several (their cones are intersected), as the solvers accept them.
 Reqs = Requirement | Sequence[Requirement]
-
-
-def section_2d(G: np.ndarray, i: int, j: int, n_angles: int = 361, chunk: int = 4096
-               ) -> np.ndarray:
-    """Exact section of the row set {κ : ||G_k κ|| ≤ 1 ∀k} by the (κ_i, κ_j) plane through 0.
-
-    Parameters
-    ----------
-    G : ndarray, shape (K, 2, m)
-        Rows (dimensionless, e.g. :attr:`Rows.G`).
-    i, j : int
-        Parameter indices spanning the plane.
-    n_angles : int
-        Directions on [0, 2π].
-
-    Returns
-    -------
-    ndarray, shape (n_angles, 2)
-        Boundary points (κ_i, κ_j); along a direction no row constrains, ±inf in its
-        nonzero components and 0 in a zero one (e.g. (inf, 0) along +κ_i).
-    """
-    ang = np.linspace(0.0, 2.0 * np.pi, n_angles)
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    nr = np.zeros(n_angles)
-    for a in range(0, G.shape[0], chunk):
-        gij = G[a:a + chunk][:, :, [i, j]]
-        nr = np.maximum(nr, np.linalg.norm(np.einsum("krc,ac->akr", gij, d), axis=2).max(1))
-    bounded = nr > 0
-    unbounded = np.where(d == 0.0, 0.0, np.copysign(np.inf, d))   # no 0·inf
-    return np.where(bounded[:, None], d / np.where(bounded, nr, 1.0)[:, None], unbounded)

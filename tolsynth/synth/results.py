@@ -8,188 +8,67 @@ of paper eq. 3.1).
 
 from __future__ import annotations
 
-import math
-import textwrap
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
+from tolsynth.synth.certificate import Certificate, _f
+from tolsynth.synth.paramtable import (
+    SI_UNIT,
+    _g,
+    _KappaResult,
+    _requirement_entry,
+    _short_repr,
+    _values_text,
+    _where,
+    parameter_table,
+)
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from tolsynth.core.errormodel import ErrorModel
+__all__ = ["SI_UNIT", "Certificate", "parameter_table", "BallResult", "BoxResult",
+           "WorstCaseResult", "EllipsoidResult", "tolerance_sheet", "certificate_sheet",
+           "write_tables", "SolverResult"]
 
 
-SI_UNIT = {"rate": "rad/s", "acceleration": "m/s^2", "ratio": "1", "angle": "rad",
-           "rate_per_g": "rad/s/(m/s^2)"}
-
-
-def _f(x: Any) -> Any:
-    """JSON-safe float (None for NaN/inf)."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-@dataclass
-class Certificate:
-    """What was proved and how well.
-
-    ``status`` solver status of the last reduced problem; ``primal_objective`` /
-    ``dual_objective`` Clarabel's objectives of that conic problem (minimisation form) and
-    ``duality_gap`` = |p − d| / max(1, |p|); ``gap`` = (upper − lower)/|upper| of the
-    constraint-generation bounds in objective terms; ``max_violation`` = max over ALL
-    epochs of (error/tolerance − 1) for the reported result, from the exact NumPy check;
-    ``guaranteed`` True only if that full check passed and the linearisation holds at the
-    result's extreme points (:mod:`tolsynth.synth.linearity`): ``within_validity`` (inside the
-    linear model's validity limits), ``nonlinear_check`` ('passed', 'failed' or 'not run':
-    the extreme points flown through the nonlinear INS), ``nonlinear_ratio_max`` (the
-    INS's max error/tolerance there) and ``linearisation_tolerance`` (the linear model's
-    measured accuracy the INS is allowed beyond the tolerance). ``epochs_covered`` the number
-    of distinct epochs the exact check covered, ``stride_s`` the epoch grid it used [s] (None:
-    every epoch up to the horizon) and ``coverage`` a one-line description of those epochs;
-    :func:`tolsynth.synth.certify.certify` extends a stride-grid certificate to every epoch.
-    """
-
-    status: str
-    primal_objective: float | None = None
-    dual_objective: float | None = None
-    duality_gap: float | None = None
-    gap: float = 0.0
-    max_violation: float = 0.0
-    rounds: int = 0
-    active_epochs: int = 0
-    active_cones: int = 0
-    n_epochs: int = 0
-    guaranteed: bool = False
-    timings: dict = field(default_factory=dict)
-    within_validity: bool | None = None
-    nonlinear_check: str = "not run"
-    nonlinear_ratio_max: float | None = None
-    linearisation_tolerance: float | None = None
-    epochs_covered: int | None = None
-    stride_s: float | None = None
-    coverage: str = ""
-
-    def to_dict(self) -> dict:
-        """The certificate as summary.json ``certificates`` holds it.
-
-        Returns
-        -------
-        dict
-            Every field, floats rounded for JSON (None for a missing value).
-        """
-        d = asdict(self)
-        for k in ("primal_objective", "dual_objective", "duality_gap", "gap", "max_violation",
-                  "nonlinear_ratio_max", "linearisation_tolerance", "stride_s"):
-            d[k] = _f(d[k])
-        d["timings"] = {k: _f(v) for k, v in self.timings.items()}
-        return d
-
-
-def parameter_table(model: ErrorModel, kappa: np.ndarray, prefix: str) -> pd.DataFrame:
-    """One row per parameter: value in κ, SI and navigation units (column names carry units)."""
-    kappa = np.asarray(kappa, float)
-    si = kappa / model.scale
-    return pd.DataFrame({
-        "parameter": list(model.names),
-        "group": [p.group for p in model.params],
-        f"{prefix}_si": si,
-        "si_unit": [SI_UNIT[p.dimension] for p in model.params],
-        f"{prefix}_nav": model.to_display(si),
-        "nav_unit": [p.display_unit for p in model.params],
-        f"{prefix}_dimensionless": kappa,
-    })
-
-
-def _g(x: Any) -> str:
-    """A number in 4 significant digits ('nan' for None)."""
-    return "nan" if x is None else f"{float(x):.4g}"
-
-
-def _where(trajectory: Any, time_s: Any) -> str:
-    """'binds at synthetic_000 t=3600 s' ('' when unknown)."""
-    if not trajectory or time_s is None or not math.isfinite(float(time_s)):
-        return ""
-    return f"{trajectory} t={float(time_s):.0f} s"
-
-
-def _values_text(result: Any, kappa: Any, what: str, shown: int = 4) -> str:
-    """'21 half-widths: nu0_1=0.0104 deg/h, nu0_2=…, …' in navigation units (at most
-    ``shown`` values; '' without a map set)."""
-    ms = getattr(result, "mapset", None)
-    if ms is None or kappa is None:
-        return ""
-    items = [f"{p.name}={v:.4g} {p.display_unit}"
-             for p, v in zip(ms.model.params, result._nav(kappa), strict=True)]
-    more = ", …" if len(items) > shown else ""
-    return f"{len(items)} {what}: " + ", ".join(items[:shown]) + more
-
-
-def _short_repr(name: str, head: list[str], tail: list[str]) -> str:
-    """``Name(a=1, b=2, …; tail)`` wrapped to lines of ≤ 100 characters (≤ 5 lines)."""
-    text = f"{name}(" + ", ".join(head) + ("; " + "; ".join(t for t in tail if t)
-                                           if any(tail) else "") + ")"
-    lines = textwrap.wrap(text, 100, subsequent_indent="    ", break_long_words=False)
-    return "\n".join(lines[:5])
-
-
-class _Result:
-    """What every result has: the certificate's answer, and a parameter table of one κ
-    vector (m,) in κ, SI and navigation units (:func:`parameter_table`)."""
-
-    kind = "result"
-    #: The result's table: (attribute holding its κ vector, column-name prefix).
-    _table: tuple[str, str] = ("", "")
-
-    def _si(self, kappa: Any) -> np.ndarray:
-        """κ (m,) → SI units (m,)."""
-        return np.asarray(kappa, float) / self.mapset.model.scale
-
-    def _nav(self, kappa: Any) -> np.ndarray:
-        """κ (m,) → navigation units (m,) (deg/h, µg, ppm, arcsec)."""
-        return self.mapset.model.to_display(self._si(kappa))
-
-    def _named(self, values: Any) -> dict[str, float | None]:
-        """{parameter name: JSON-safe value} of a vector (m,) (summary.json entries)."""
-        return {n: _f(v) for n, v in zip(self.mapset.model.names, values, strict=True)}
-
-    def to_pandas(self) -> pd.DataFrame:
-        """One row per parameter: the result's κ vector (``tangent``, ``halfwidth``,
-        ``combination`` or ``extent``) in κ, SI and navigation units."""
-        field_name, prefix = self._table
-        return parameter_table(self.mapset.model, getattr(self, field_name), prefix)
-
-    @property
-    def guaranteed(self) -> bool:
-        """The certificate's answer: the result holds on every epoch of every flight and
-        for the nonlinear INS (:class:`Certificate` ``guaranteed``)."""
-        cert = getattr(self, "certificate", None)
-        return bool(cert is not None and cert.guaranteed)
+class _Result(_KappaResult):
+    """A result with its ``.plot()`` (:mod:`tolsynth.viz.plots`, imported when used)."""
 
     def _plot(self, fn: str, ax: Axes | None = None):
         from tolsynth.viz import plots
 
         return getattr(plots, fn)(self, ax=ax)
 
-    def to_excel(self, path: str | Path, sheet_name: str | None = None) -> Path:
-        """Write :meth:`to_pandas` to an .xlsx file (one sheet)."""
-        path = Path(path)
-        self.to_pandas().to_excel(path, sheet_name=sheet_name or self.kind, index=False)
-        return path
-
 
 @dataclass(eq=False)
 class BallResult(_Result):
     """Largest ball |κ| ≤ r inside the guaranteed set (paper §3–4).
 
-    ``radius`` closed form r = ρ*/max σ₁(N_i) (κ-space); ``radius_cvx`` the CVXPY free-centre
-    cross-check and ``radius_difference`` = radius_cvx − radius; ``tangent_kappa`` = r v₁ at
-    the maximising epoch (sign: largest-magnitude component positive).
+    Attributes
+    ----------
+    radius : float
+        Closed form r = ρ*/max σ₁(N_i) (κ-space, dimensionless).
+    radius_cvx, radius_difference : float or None
+        The CVXPY free-centre cross-check and radius_cvx − radius (None without it).
+    tangent_kappa : ndarray, shape (m,)
+        The tangent point r v₁ at the maximising epoch (sign: largest-magnitude component
+        positive), κ.
+    trajectory, time_s, epoch
+        Where the ball touches: the flight's name, the time in s and the MapSet epoch.
+    per_trajectory : dict
+        {flight: {radius, time_s, epoch}} of each flight alone.
+    certificate : Certificate
+        What was proved.
+    mapset : MapSet
+        The maps the result was solved on.
+    requirement : Requirement or list of Requirement
+        The requirement(s) it satisfies.
+    options : dict
+        The solver options that produced it (the certification re-solves with them).
     """
 
     radius: float
@@ -236,7 +115,18 @@ class BallResult(_Result):
                 "certificate": self.certificate.to_dict()}
 
     def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot the tangent point per parameter (:mod:`tolsynth.viz.plots`)."""
+        """Plot the per-flight ball radii with the overall one (:mod:`tolsynth.viz.plots`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The axes drawn into.
+        """
         return self._plot("plot_ball", ax)
 
     def __repr__(self) -> str:
@@ -252,12 +142,34 @@ class BallResult(_Result):
 class BoxResult(_Result):
     """Axis-aligned box |κ_j| ≤ h_j inside the guaranteed set (exact via sign patterns).
 
-    ``halfwidth_kappa`` the reported, exactly feasible half-widths (κ); ``upper_kappa`` the
-    relaxation's optimum; ``objective`` the objective name; ``objective_value`` /
-    ``objective_upper`` its value at the reported box / the relaxation bound (uniform: scale
-    t; logvolume: weighted geometric mean of the free half-widths in their scaled units);
-    ``uniform_closed_form`` t from the closed form (uniform objective without fixed values).
-    ``binding`` DataFrame of active cones (row, epoch, trajectory, time_s, dual).
+    Attributes
+    ----------
+    halfwidth_kappa : ndarray, shape (m,)
+        The reported, exactly feasible half-widths (κ).
+    upper_kappa : ndarray, shape (m,)
+        The relaxation's optimum (κ).
+    objective : str
+        The objective's name.
+    objective_value, objective_upper : float
+        Its value at the reported box and the relaxation bound (uniform: scale t;
+        logvolume: weighted geometric mean of the free half-widths in their scaled units).
+    uniform_closed_form : float or None
+        t from the closed form (uniform objective without fixed values).
+    scale_t : float or None
+        The scale t of a scaling objective (uniform), else None.
+    certificate : Certificate
+        What was proved.
+    binding : pandas.DataFrame or None
+        Active cones of the last reduced problem, largest dual first (columns ``row``,
+        ``epoch``, ``trajectory``, ``time_s`` in s, ``dual``, ``block``).
+    worst_trajectory, worst_time_s
+        Flight and time in s of the row the box binds on.
+    mapset : MapSet
+        The maps the result was solved on.
+    requirement : Requirement or list of Requirement
+        The requirement(s) it satisfies.
+    options : dict
+        The solver options that produced it (the certification re-solves with them).
     """
 
     halfwidth_kappa: np.ndarray
@@ -314,7 +226,18 @@ class BoxResult(_Result):
                 "certificate": c.to_dict()}
 
     def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot the half-widths (:mod:`tolsynth.viz.plots`)."""
+        """Plot the half-widths per parameter, κ on a log scale (:mod:`tolsynth.viz.plots`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The axes drawn into.
+        """
         return self._plot("plot_box", ax)
 
     def __repr__(self) -> str:
@@ -331,19 +254,42 @@ class BoxResult(_Result):
 class WorstCaseResult(_Result):
     """Exact worst error of a spec (box, ball or point) over all epochs and trajectories.
 
-    ``max_ratio`` max over the rows of (error / the row's tolerance): the tolerance the
-    constant errors are checked against — R(t) itself, or at a confidence level the reduced
-    radius R_i − c_p √λ_max(P_i) (summary.json ``max_ratio``); summary.json
-    ``ratio_to_tolerance`` is max (error at the confidence level, constant + random) / R(t),
-    equal to ``max_ratio`` without a confidence level (set by
-    :mod:`tolsynth.app.noisestage` with one). ``max_error`` the physical error at that row in
-    ``error_unit``; ``requirements`` {kind: answer} per requirement in its own unit
-    (:func:`tolsynth.synth.reqanswers.requirement_answers`); ``max_error_m`` the largest position error [m] (position rows only; NaN
-    if the requirement has none); ``combination_kappa`` the maximising κ; ``curves`` dict of
-    arrays along the maximising trajectory: ``time_s``, ``error_m`` (circular position error
-    of the combination), ``error_axis1_m``, ``error_axis2_m``, ``envelope_m`` (max over the
-    spec at each epoch), ``tolerance`` (the block's tolerance), ``ratio`` (combination's
-    error/tolerance on the block). ``bound_upper`` (≥ true max) when only a grid bound exists.
+    Attributes
+    ----------
+    spec_kind : str
+        'box', 'ball' or 'point'.
+    max_ratio : float
+        Max over the rows of error / the row's tolerance: R(t) itself, or at a confidence
+        level the reduced radius R_i − c_p √λ_max(P_i) (summary.json ``max_ratio``;
+        ``ratio_to_tolerance`` there is set by :mod:`tolsynth.app.noisestage` with one).
+    max_error, error_unit, block
+        The physical error at that row, its unit (m, m/s or rad) and the row's block.
+    max_error_m : float
+        The largest position error in m (position rows only; NaN if there are none).
+    combination_kappa : ndarray, shape (m,)
+        The maximising κ (a vertex of a box spec).
+    trajectory, time_s, epoch
+        Where the maximum is: the flight's name, the time in s and the MapSet epoch.
+    curves : dict
+        Arrays along the maximising flight: ``time_s``, ``error_m`` (circular position
+        error of the combination), ``error_axis1_m``, ``error_axis2_m``, ``envelope_m`` (max
+        over the spec at each epoch), and on the block's epochs ``block_time_s``,
+        ``tolerance`` and ``ratio`` (the combination's error/tolerance).
+    certificate : Certificate
+        What was proved (``guaranteed``: the spec meets the tolerance).
+    bound_upper : float or None
+        An upper bound (≥ true max, in ``error_unit``) when only a grid bound exists.
+    spec_kappa : ndarray or None
+        The half-widths (m,) of a box spec in κ (None for a ball or point).
+    mapset : MapSet
+        The maps the result was solved on.
+    requirement : Requirement or list of Requirement
+        The requirement(s) it satisfies.
+    options : dict
+        The solver options that produced it (the certification re-solves with them).
+    requirements : dict
+        {kind: answer} per requirement in its own unit
+        (:func:`tolsynth.synth.reqanswers.requirement_answers`).
     """
 
     spec_kind: str
@@ -418,7 +364,18 @@ class WorstCaseResult(_Result):
         return bool(self.certificate.guaranteed)
 
     def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot the maximising combination (:mod:`tolsynth.viz.plots`)."""
+        """Plot the error against time of the maximising combination (:mod:`tolsynth.viz.plots`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The axes drawn into.
+        """
         return self._plot("plot_worst_case", ax)
 
     def __repr__(self) -> str:
@@ -430,20 +387,30 @@ class WorstCaseResult(_Result):
              _values_text(self, self.combination_kappa, "values of the worst combination")])
 
 
-def _requirement_entry(v: dict) -> dict:
-    """summary.json ``worst_case.requirements[kind]`` (JSON-safe, without the row index)."""
-    out = {k: (_f(x) if isinstance(x, float) else x) for k, x in v.items() if k != "row"}
-    out["drivers"] = [{"parameter": d["parameter"], "contribution": _f(d["contribution"]),
-                       "share_percent": _f(d["share_percent"])} for d in v.get("drivers", [])]
-    return out
-
-
 @dataclass(eq=False)
 class EllipsoidResult(_Result):
     """Max-volume centred ellipsoid {B u : ||u|| ≤ 1} ⊂ guaranteed set, κ-space.
 
-    ``shape_kappa`` X = B Bᵀ (m, m); ``semi_axes`` (m,) and ``axes`` (m, m) columns = principal
-    directions (κ); ``geo_mean_radius`` = det(B)^{1/m}; ``geo_mean_upper`` the relaxation bound.
+    Attributes
+    ----------
+    shape_kappa : ndarray, shape (m, m)
+        X = B Bᵀ.
+    semi_axes : ndarray, shape (m,)
+        The semi-axes (κ).
+    axes : ndarray, shape (m, m)
+        Columns = the principal directions (κ).
+    geo_mean_radius : float
+        det(B)^{1/m}.
+    geo_mean_upper : float
+        The relaxation bound of it.
+    certificate : Certificate
+        What was proved.
+    mapset : MapSet
+        The maps the result was solved on.
+    requirement : Requirement or list of Requirement
+        The requirement(s) it satisfies.
+    options : dict
+        The solver options that produced it (the certification re-solves with them).
     """
 
     shape_kappa: np.ndarray
@@ -490,7 +457,18 @@ class EllipsoidResult(_Result):
                 "certificate": self.certificate.to_dict()}
 
     def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot the semi-axes (:mod:`tolsynth.viz.plots`)."""
+        """Plot the semi-axes, largest first, on a log scale (:mod:`tolsynth.viz.plots`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The axes drawn into.
+        """
         return self._plot("plot_ellipsoid", ax)
 
     def __repr__(self) -> str:
@@ -504,9 +482,22 @@ class EllipsoidResult(_Result):
 
 
 def tolerance_sheet(results: dict) -> pd.DataFrame | None:
-    """The sheet a requirement engineer sends on: one row per parameter, the guaranteed
-    half-width of every box result (± value, navigation unit), the reference spec of the
-    worst case and whether each box is guaranteed. ``None`` when there is no box."""
+    """The sheet a requirement engineer sends on: one row per parameter.
+
+    The guaranteed half-width of every box result (± value, navigation unit), the reference
+    spec of the worst case and whether each box is guaranteed.
+
+    Parameters
+    ----------
+    results : dict
+        {problem name: result} of the pipeline (any :data:`SolverResult`).
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        m rows (``parameter``, ``group``, ``description``, ``nav_unit`` and one column per
+        box and spec); None when there is no box.
+    """
     boxes = {n: r for n, r in results.items() if isinstance(r, BoxResult)}
     if not boxes:
         return None
@@ -528,7 +519,19 @@ def tolerance_sheet(results: dict) -> pd.DataFrame | None:
 
 
 def certificate_sheet(results: dict) -> pd.DataFrame:
-    """One row per problem: the certificate (status, gap, exact-check violation, …)."""
+    """One row per problem: the certificate (status, gap, exact-check violation, …).
+
+    Parameters
+    ----------
+    results : dict
+        {problem name: result} of the pipeline (any :data:`SolverResult`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        A ``problem`` column and the fields of :meth:`Certificate.to_dict` but ``timings``
+        (results without a certificate skipped).
+    """
     rows = []
     for name, r in results.items():
         c = getattr(r, "certificate", None)
@@ -541,12 +544,28 @@ def certificate_sheet(results: dict) -> pd.DataFrame:
 
 
 def write_tables(results: dict, out_dir: str | Path, *, xlsx: bool = True) -> tuple[Path, Path]:
-    """Write ``tolerances.csv`` (all problems, a ``problem`` column) and ``tolerances.xlsx``:
-    a front sheet ``tolerances`` (the guaranteed per-parameter tolerances in navigation
-    units, :func:`tolerance_sheet`), one sheet per problem (column names carry the units:
-    ``*_si`` with ``si_unit``, ``*_nav`` with ``nav_unit``, ``*_dimensionless``) and a sheet
-    ``certificates``. Returns the two paths. ``xlsx=False``: the CSV only (the pipeline
-    writes the workbook with :func:`tolsynth.synth.sheets.write_workbook`)."""
+    """Write ``tolerances.csv`` (all problems, a ``problem`` column) and ``tolerances.xlsx``.
+
+    The workbook: a front sheet ``tolerances`` (the guaranteed per-parameter tolerances in
+    navigation units, :func:`tolerance_sheet`), one sheet per problem (column names carry
+    the units: ``*_si`` with ``si_unit``, ``*_nav`` with ``nav_unit``, ``*_dimensionless``)
+    and a sheet ``certificates``.
+
+    Parameters
+    ----------
+    results : dict
+        {problem name: result} of the pipeline (any :data:`SolverResult`).
+    out_dir : str or Path
+        Directory to write into (created if missing).
+    xlsx : bool
+        False: the CSV only (the pipeline writes the workbook with
+        :func:`tolsynth.synth.sheets.write_workbook`).
+
+    Returns
+    -------
+    tuple of Path
+        The CSV and the workbook paths (the latter not written when ``xlsx`` is False).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     frames = {}

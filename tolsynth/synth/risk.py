@@ -38,17 +38,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from tolsynth.synth import scenario
-from tolsynth.synth.checks import GUARANTEE_TOL, result_ratio
-from tolsynth.synth.requirements import build_rows
-
-if TYPE_CHECKING:
-    from tolsynth.core.maps import MapSet
-    from tolsynth.synth.requirements import Reqs
+from tolsynth.synth.checks import GUARANTEE_TOL
+from tolsynth.synth.flightratios import BINDING_RTOL, FlightRatios, flight_ratios, group_max
+from tolsynth.synth.riskplan import RISK_NS, epsilon_at, epsilon_table, flights_for
 
 __all__ = ["FlightRatios", "SupportCount", "flight_ratios", "count_support",
            "decision_dimension", "objective_of", "scenario_certificate", "spec_certificate",
@@ -56,16 +53,10 @@ __all__ = ["FlightRatios", "SupportCount", "flight_ratios", "count_support",
            "discard_flights", "statement", "epsilon_table", "epsilon_at", "flights_for", "BINDING_RTOL", "CHANGE_RTOL",
            "RISK_NS"]
 
-#: A flight is *binding* when its max ratio error/tolerance is ≥ 1 − BINDING_RTOL. The
-#: solvers return results feasible to ~1e-9 with binding constraints at ~1e-8 of 1; a
-#: generous margin only adds flights to the compression set (safe).
-BINDING_RTOL = 1e-4
 #: A removal that changes the objective (:func:`objective_of`, a mean log: relative) by
 #: more than this makes the flight a support flight; the solvers' optimality gaps are
 #: ~1e-10 and their objectives repeat to ~1e-8 on the same constraints.
 CHANGE_RTOL = 1e-6
-#: Flight counts of the "what more flights would buy" table (:func:`epsilon_table`).
-RISK_NS = (12, 30, 100, 300, 1000, 3000, 10000, 30000, 100000)
 #: Most re-solves spent on the exact support count of one result (beyond: the bound).
 MAX_RESOLVES = 40
 
@@ -73,68 +64,26 @@ MAX_RESOLVES = 40
 Resolver = Callable[[np.ndarray], Any]
 
 
-@dataclass(frozen=True)
-class FlightRatios:
-    """Per flight: ``ratio`` (F,) the exact max over its epochs of error/tolerance,
-    ``time_s`` (F,) where it is reached [s], ``names`` the flight names."""
-
-    names: tuple[str, ...]
-    ratio: np.ndarray
-    time_s: np.ndarray
-
-    @property
-    def n(self) -> int:
-        """Number of flights N."""
-        return len(self.names)
-
-    def binding(self) -> np.ndarray:
-        """Indices of the binding flights (ratio ≥ 1 − :data:`BINDING_RTOL`)."""
-        return np.flatnonzero(self.ratio >= 1.0 - BINDING_RTOL)
-
-    def violating(self) -> np.ndarray:
-        """Indices of the flights the result violates (ratio > 1 + GUARANTEE_TOL)."""
-        return np.flatnonzero(self.ratio > 1.0 + GUARANTEE_TOL)
-
-
-def flight_ratios(result: Any, mapset: MapSet, reqs: Reqs) -> FlightRatios:
-    """Exact per-flight max of error/tolerance of a result over every epoch of ``mapset``.
-
-    Parameters
-    ----------
-    result : BallResult | BoxResult | EllipsoidResult | WorstCaseResult
-    mapset : MapSet
-        E epochs of F flights (``mapset.traj`` (E,) indexes ``mapset.names``).
-    reqs : requirement or list of them
-
-    Returns
-    -------
-    FlightRatios
-        ratio (F,), time_s (F,) of each flight's maximum (−inf, NaN for a flight without
-        epochs).
-    """
-    rows = build_rows(mapset, reqs)
-    r = result_ratio(result, rows)
-    return group_max(r, np.asarray(mapset.traj)[rows.epoch], np.asarray(mapset.t)[rows.epoch],
-                     tuple(mapset.names))
-
-
-def group_max(r: np.ndarray, flight: np.ndarray, t: np.ndarray, names: tuple[str, ...]
-              ) -> FlightRatios:
-    """Per-flight maximum of ``r`` (K,) with the time of the first maximising row."""
-    F = len(names)
-    ratio, time = np.full(F, -np.inf), np.full(F, np.nan)
-    if len(r):
-        order = np.lexsort((-r, flight))                 # by flight, largest first
-        lead = order[np.r_[True, flight[order][1:] != flight[order][:-1]]]
-        ratio[flight[lead]] = r[lead]
-        time[flight[lead]] = t[lead]
-    return FlightRatios(names, ratio, time)
-
-
 def decision_dimension(result: Any) -> int:
     """d, the number of decision variables of the program that gave ``result``: 1 for the
     ball radius and the uniform box scale, the free half-widths (tied groups count once,
-    fixed values none) of a log-volume box or a tightening, m(m+1)/2 for an ellipsoid."""
+    fixed values none) of a log-volume box or a tightening, m(m+1)/2 for an ellipsoid.
+
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult
+        A result solved on the flights.
+
+    Returns
+    -------
+    int
+        d ≥ 1.
+
+    Raises
+    ------
+    TypeError
+        Another kind of result (e.g. a worst case: a fixed spec decides nothing).
+    """
     kind = getattr(result, "kind", "")
     m = result.mapset.model.m
     if kind == "ball":
@@ -176,7 +125,18 @@ def objective_of(result: Any) -> float:
     values are normalised by the flights): log of the ball radius; the weighted mean log
     half-width Σ w_j log h_j / Σ w_j of a box over its non-zero half-widths (the
     log-volume objective, weights of ``options['weights']``, default 1); the mean log
-    semi-axis log det X / 2m of an ellipsoid."""
+    semi-axis log det X / 2m of an ellipsoid.
+
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult
+        A result solved on the flights.
+
+    Returns
+    -------
+    float
+        The mean log size (−inf for an empty box or a singular ellipsoid).
+    """
     kind = getattr(result, "kind", "")
     if kind == "ellipsoid":
         sign, logdet = np.linalg.slogdet(np.asarray(result.shape_kappa, float))
@@ -197,9 +157,23 @@ def objective_of(result: Any) -> float:
 
 @dataclass
 class SupportCount:
-    """The support flights of a result: ``k`` the size of the compression set used for ε,
-    ``method`` how it was found, ``binding``/``support`` flight names, ``resolves`` the
-    re-solves spent, ``verified`` whether the support flights alone reproduce the result."""
+    """The support flights of a result (:func:`count_support`).
+
+    Attributes
+    ----------
+    k : int
+        The size of the compression set used for ε.
+    method : str
+        How it was found (one sentence).
+    binding, support : list of str
+        Names of the binding flights and of the support flights.
+    resolves : int
+        The re-solves spent.
+    verified : bool
+        Whether the counted flights alone were checked to reproduce the result.
+    exact : bool
+        Whether k is the exact support count (else an upper bound).
+    """
 
     k: int
     method: str
@@ -220,8 +194,23 @@ def count_support(result: Any, ratios: FlightRatios, resolve: Resolver | None = 
                   mode: str = "exact") -> SupportCount:
     """Support flights of ``result`` (module docstring).
 
-    ``resolve(mask)`` solves the same problem on the flights of ``mask`` (F,) bool; None or
-    ``mode = "bound"``: the binding flights are counted (an upper bound).
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult
+        A result solved on the flights.
+    ratios : FlightRatios
+        Its per-flight ratios (:func:`flight_ratios`).
+    resolve : callable, optional
+        ``resolve(mask)`` solves the same problem on the flights of ``mask`` (F,) bool.
+        None: the binding flights are counted (an upper bound).
+    mode : str
+        'exact' (re-solve, at most :data:`MAX_RESOLVES` times) or 'bound' (count the
+        binding flights).
+
+    Returns
+    -------
+    SupportCount
+        k, how it was found and the flights involved.
     """
     bind = ratios.binding()
     names = [ratios.names[i] for i in bind]
@@ -268,7 +257,23 @@ def count_support(result: Any, ratios: FlightRatios, resolve: Resolver | None = 
 
 def statement(epsilon: float, beta: float, recorded: bool, what: str = "holds") -> str:
     """One sentence: the share of flights the result holds for, the confidence, the
-    assumption."""
+    assumption.
+
+    Parameters
+    ----------
+    epsilon, beta : float
+        The certificate's ε and β.
+    recorded : bool
+        The flights are recorded ones (else drawn from a mission profile).
+    what : str
+        The verb phrase of the sentence.
+
+    Returns
+    -------
+    str
+        E.g. "holds for at least 95.00 % of flights of this kind, with confidence 1 − 1e-06;
+        assumes independent flights of one profile".
+    """
     share = 100.0 * (1.0 - epsilon)
     digits = 2 if share < 99.99 else 4
     kind = ("assumes the flights to come are independent draws like the recorded ones"
@@ -279,7 +284,29 @@ def statement(epsilon: float, beta: float, recorded: bool, what: str = "holds") 
 
 def scenario_certificate(result: Any, ratios: FlightRatios, support: SupportCount,
                          beta: float, recorded: bool) -> dict[str, Any]:
-    """summary.json ``risk.<result>`` of a result solved on the flights."""
+    """summary.json ``risk.<result>`` of a result solved on the flights.
+
+    ε is the a-priori bound for a one-dimensional decision, the risk-and-complexity bound
+    at k support flights otherwise (the method is chosen by d alone, before the flights).
+
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult
+        A result solved on the flights.
+    ratios : FlightRatios
+        Its per-flight ratios.
+    support : SupportCount
+        Its support flights (:func:`count_support`).
+    beta : float
+        Confidence parameter in (0, 1).
+    recorded : bool
+        The flights are recorded ones (worded in the statement).
+
+    Returns
+    -------
+    dict
+        The ``risk.<result>`` entry (flights, support_flights, epsilon, method, statement …).
+    """
     n, k, d = ratios.n, support.k, decision_dimension(result)
     # chosen before the flights are seen (by d alone, so the confidence stays 1 − β): a
     # one-dimensional decision is fully supported and its a-priori bound is exact
@@ -301,7 +328,26 @@ def binding_certificate(ratios: FlightRatios, d: int, beta: float, recorded: boo
                         what: str) -> dict[str, Any]:
     """summary.json ``risk.<result>`` of a result whose support flights are bounded by its
     binding flights (a compression set of a convex program with a unique solution: the
-    non-binding flights can be removed without changing it); no re-solves."""
+    non-binding flights can be removed without changing it); no re-solves.
+
+    Parameters
+    ----------
+    ratios : FlightRatios
+        The result's per-flight ratios.
+    d : int
+        Its number of decision variables.
+    beta : float
+        Confidence parameter in (0, 1).
+    recorded : bool
+        The flights are recorded ones (worded in the statement).
+    what : str
+        Name of the result in ``support_method``.
+
+    Returns
+    -------
+    dict
+        The ``risk.<result>`` entry (risk-and-complexity ε at k = binding flights).
+    """
     n, bind = ratios.n, ratios.binding()
     k = int(len(bind))
     eps = scenario.risk_complexity_epsilon(n, k, beta)
@@ -319,7 +365,25 @@ def spec_certificate(ratios: FlightRatios, beta: float, recorded: bool,
                      max_error_m: float | None = None) -> dict[str, Any]:
     """summary.json ``risk.worst_case`` of a fixed spec: v violating flights of N bound the
     probability that a new flight exceeds the tolerance (Clopper–Pearson); the spec's worst
-    error over the N flights is a one-dimensional scenario decision (k = 1)."""
+    error over the N flights is a one-dimensional scenario decision (k = 1).
+
+    Parameters
+    ----------
+    ratios : FlightRatios
+        The spec's per-flight ratios.
+    beta : float
+        Confidence parameter in (0, 1).
+    recorded : bool
+        The flights are recorded ones (worded in the statement).
+    max_error_m : float, optional
+        The spec's worst position error over the flights, in m: adds ``epsilon_max_error``
+        and ``max_error_statement``.
+
+    Returns
+    -------
+    dict
+        The ``risk.worst_case`` entry (method 'binomial').
+    """
     n = ratios.n
     v = int(len(ratios.violating()))
     eps = scenario.binomial_upper(n, v, beta)
@@ -356,8 +420,26 @@ def discard_flights(result: Any, ratios_of: Callable[[Any], FlightRatios],
     smallest margin); the result on the rest is certified on it and must violate every
     removed flight (else fewer were discarded: those it satisfies are put back).
 
-    Returns the enlarged result, the removed flights and ``risk`` record with ε from the
-    sampling-and-discarding bound (Campi & Garatti 2011, d decision variables).
+    Parameters
+    ----------
+    result : BallResult | BoxResult | EllipsoidResult
+        A result solved on every flight.
+    ratios_of : callable
+        A result → its :class:`FlightRatios` over every flight.
+    resolve : callable
+        ``resolve(mask)`` solves the same problem on the flights of ``mask`` (F,) bool.
+    q : int
+        Flights to discard, ≥ 0.
+    beta : float
+        Confidence parameter in (0, 1).
+    recorded : bool
+        The flights are recorded ones (worded in the statement).
+
+    Returns
+    -------
+    Discarded
+        The enlarged result, the removed flights and its ``risk`` record with ε from the
+        sampling-and-discarding bound (Campi & Garatti 2011, d decision variables).
     """
     cur = result
     keep = np.ones(ratios_of(result).n, bool)
@@ -398,54 +480,3 @@ def discard_flights(result: Any, ratios_of: Callable[[Any], FlightRatios],
     return Discarded(cur, cert["discarded_flights"], cert, fr)
 
 
-def epsilon_at(cert: dict[str, Any], n: int) -> float:
-    """ε of a certificate's theorem at n flights, the support flights (or, for a fixed
-    spec, the violating share) held at their present value."""
-    beta, n0, method = float(cert["beta"]), int(cert["flights"]), cert["method"]
-    if method == "binomial":
-        v = int(round(int(cert["violating_flights"]) * n / max(n0, 1)))
-        return scenario.binomial_upper(n, min(v, n), beta)
-    if method == "discarding":
-        return scenario.discarding_epsilon(n, int(cert["decision_variables"]),
-                                           int(cert["discarded"]), beta)
-    k = int(cert.get("support_flights") or 0)
-    if k > n:
-        return 1.0
-    return scenario.epsilon(method, n, beta, k=k, d=int(cert.get("decision_variables") or 1))
-
-
-def flights_for(cert: dict[str, Any], epsilon: float) -> int | None:
-    """Flights the certificate's theorem needs for ``epsilon`` at its present support
-    flights (None for a spec failing on a share ≥ ε)."""
-    beta, method = float(cert["beta"]), cert["method"]
-    if method == "binomial":
-        share = int(cert["violating_flights"]) / max(int(cert["flights"]), 1)
-        if share >= epsilon:
-            return None
-        if share == 0:
-            return scenario.flights_needed(epsilon, beta, method="binomial", k=0)
-        n = 16
-        while epsilon_at(cert, n) > epsilon and n < 10**8:
-            n = int(n * 1.25) + 1
-        return n
-    if method == "a_priori":
-        return scenario.flights_needed(epsilon, beta, method="a_priori",
-                                       d=int(cert["decision_variables"]))
-    return scenario.flights_needed(epsilon, beta, method="risk_and_complexity",
-                                   k=int(cert.get("support_flights") or 0))
-
-
-def epsilon_table(risk: dict[str, Any], ns: tuple[int, ...] = RISK_NS) -> list[dict]:
-    """Rows {result, method, support_flights, flights, epsilon, N=…: ε} of ε against the
-    number of flights at the present support count (violating share for a spec): what
-    more flights would buy."""
-    rows = []
-    for name, v in risk.items():
-        if not isinstance(v, dict) or "epsilon" not in v:
-            continue
-        row: dict[str, Any] = {"result": name, "method": v["method"],
-                               "support_flights": v.get("support_flights"),
-                               "flights": int(v["flights"]), "epsilon": v["epsilon"]}
-        row.update({f"N={n}": epsilon_at(v, n) for n in ns})
-        rows.append(row)
-    return rows

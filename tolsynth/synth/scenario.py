@@ -180,7 +180,25 @@ def binomial_upper(n: int, v: int, beta: float) -> float:
 def binomial_lower(n: int, v: int, beta: float) -> float:
     """One-sided Clopper–Pearson lower bound: p with P{Bin(n, p) ≥ v} = β (0 for v = 0).
 
-    Parameters and return as :func:`binomial_upper`; P{p < p_} ≤ β.
+    Parameters
+    ----------
+    n : int
+        Number of independent trials (validation flights), ≥ 1.
+    v : int
+        Number of events observed (violating flights), 0 ≤ v ≤ n.
+    beta : float
+        Confidence parameter in (0, 1).
+
+    Returns
+    -------
+    float
+        p_ with P{Bin(n, p_) ≥ v} = β (0 for v = 0, β^{1/n} for v = n), so that
+        P{p < p_} ≤ β whatever the true p.
+
+    Raises
+    ------
+    ValueError
+        n, v or beta out of range.
     """
     n = _integer("n", n, 1)
     v = _integer("v", v, 0, n)
@@ -225,9 +243,19 @@ def discarding_epsilon(n: int, d: int, q: int, beta: float) -> float:
 
     Parameters
     ----------
-    n, d, beta : as :func:`a_priori_epsilon`.
+    n : int
+        Number of flights N ≥ 1.
+    d : int
+        Number of decision variables, ≥ 1.
     q : int
         Number of discarded flights, 0 ≤ q < n.
+    beta : float
+        Confidence parameter in (0, 1).
+
+    Returns
+    -------
+    float
+        ε in (0, 1].
     """
     n = _integer("n", n, 1)
     d = _integer("d", d, 1)
@@ -298,9 +326,22 @@ def wait_and_judge_epsilon(n: int, k: int, beta: float) -> float:
 def risk_complexity_epsilon(n: int, k: int, beta: float) -> float:
     """Garatti–Campi (2022) upper bound ε̄(k), k = size of a compression (support) set.
 
-    Valid without non-degeneracy. Parameters and return as :func:`wait_and_judge_epsilon`;
-    ε̄(k) = 1 − t(k), t(k) the root in (0, 1) of β/N Σ_{m=k}^{N−1} C(m,k) t^{m−k} =
-    C(N,k) t^{N−k}; ε̄(N) = 1.
+    Valid without non-degeneracy.
+
+    Parameters
+    ----------
+    n : int
+        Number of flights N ≥ 1.
+    k : int
+        Size of the compression set, 0 ≤ k ≤ n.
+    beta : float
+        Confidence parameter in (0, 1).
+
+    Returns
+    -------
+    float
+        ε̄(k) = 1 − t(k), t(k) the root in (0, 1) of β/N Σ_{m=k}^{N−1} C(m,k) t^{m−k} =
+        C(N,k) t^{N−k}; ε̄(N) = 1.
     """
     n = _integer("n", n, 1)
     k = _integer("k", k, 0, n)
@@ -323,12 +364,25 @@ def risk_complexity_lower(n: int, k: int, beta: float) -> float:
 
     ε_(k) = max{0, 1 − t̄(k)}, t̄(k) the larger root in (0, ∞) of the two-sided polynomial
     (module docstring); P^N{V(x*) < ε_(k*)} ≤ β. O(N) work per evaluation (4N terms).
-    Parameters as :func:`wait_and_judge_epsilon`. Returns 0 where the polynomial is
-    already negative at t = 1 (the usual case for k ≪ N).
 
     f(u) = ln(Σ_m e^{a_m + (m−N)u}) is convex in u = ln t, so Newton's method started at
     u = 0 (right of the larger root when f(0) ≥ 0 and f'(0) > 0) decreases monotonically to
     it: every iterate gives t ≥ t̄, i.e. a lower bound no larger than ε_(k).
+
+    Parameters
+    ----------
+    n : int
+        Number of flights N ≥ 1.
+    k : int
+        Number of support constraints, 0 ≤ k ≤ n.
+    beta : float
+        Confidence parameter in (0, 1).
+
+    Returns
+    -------
+    float
+        ε_(k) in [0, 1); 0 where the polynomial is already negative at t = 1 (the usual
+        case for k ≪ N).
     """
     n = _integer("n", n, 1)
     k = _integer("k", k, 0, n)
@@ -368,9 +422,31 @@ def epsilon(method: str, n: int, beta: float, *, k: int | None = None, d: int | 
             q: int = 0) -> float:
     """ε of the named bound (a key of :data:`METHODS`) for n flights at confidence 1 − β.
 
-    ``a_priori`` uses d; ``wait_and_judge`` and ``risk_and_complexity`` use k (support /
-    compression size); ``discarding`` uses d and q; ``binomial`` uses k as the number of
-    violations v among n validation flights.
+    Parameters
+    ----------
+    method : str
+        'a_priori' (uses d), 'wait_and_judge' or 'risk_and_complexity' (use k, the support
+        or compression-set size), 'discarding' (uses d and q) or 'binomial' (uses k as the
+        number of violations v among n validation flights).
+    n : int
+        Number of flights N ≥ 1.
+    beta : float
+        Confidence parameter in (0, 1).
+    k, d : int, optional
+        Support (or violation) count and number of decision variables, as the method needs.
+    q : int
+        Number of discarded flights (``discarding``).
+
+    Returns
+    -------
+    float
+        ε in [0, 1]: with confidence 1 − β a new flight violates the result with
+        probability at most ε.
+
+    Raises
+    ------
+    ValueError
+        An unknown method, a count it needs missing, or an argument out of range.
     """
     if method == "a_priori":
         return a_priori_epsilon(n, _required(method, "d", d), beta)
@@ -399,7 +475,31 @@ def flights_needed(epsilon_target: float, beta: float, *, method: str, k: int | 
     """Smallest number of flights N with ε(N) ≤ ``epsilon_target`` (k, d, q held fixed).
 
     ε(N) is non-increasing in N: an exponential search brackets N, bisection finds it.
-    Raises ValueError if ε(n_max) is still above the target.
+
+    Parameters
+    ----------
+    epsilon_target : float
+        The ε wanted, in (0, 1).
+    beta : float
+        Confidence parameter in (0, 1).
+    method : str
+        A key of :data:`METHODS` (as :func:`epsilon`).
+    k, d : int, optional
+        Support (or violation) count and number of decision variables, as the method needs.
+    q : int
+        Number of discarded flights (``discarding``).
+    n_max : int
+        Largest N searched.
+
+    Returns
+    -------
+    int
+        The smallest N ≤ n_max with ε(N) ≤ ``epsilon_target``.
+
+    Raises
+    ------
+    ValueError
+        ε(n_max) still above the target, an unknown method or an argument out of range.
     """
     target = _probability("epsilon_target", epsilon_target)
     n_max = _integer("n_max", n_max, 1)
@@ -428,6 +528,25 @@ def flights_needed(epsilon_target: float, beta: float, *, method: str, k: int | 
 
 def epsilon_curve(ns: Sequence[int], beta: float, *, method: str, k: int | None = None,
                   d: int | None = None, q: int = 0) -> np.ndarray:
-    """ε(N) for every N in ``ns``; shape (len(ns),), same order."""
+    """ε(N) for every N in ``ns`` (k, d, q held fixed).
+
+    Parameters
+    ----------
+    ns : sequence of int
+        Numbers of flights.
+    beta : float
+        Confidence parameter in (0, 1).
+    method : str
+        A key of :data:`METHODS` (as :func:`epsilon`).
+    k, d : int, optional
+        Support (or violation) count and number of decision variables, as the method needs.
+    q : int
+        Number of discarded flights (``discarding``).
+
+    Returns
+    -------
+    ndarray, shape (len(ns),)
+        ε at each N, in the order of ``ns``.
+    """
     bound: Callable[[int], float] = lambda n: epsilon(method, n, beta, k=k, d=d, q=q)  # noqa: E731
     return np.array([bound(int(n)) for n in np.asarray(ns).ravel()], dtype=float)

@@ -47,7 +47,21 @@ class TightenResult(BoxResult):
     required half-widths h ≤ spec, certified like any box) with the spec ``spec_kappa``
     (κ, (m,)) and the ``keep`` parameters held at their spec value.
 
-    ``factor`` (m,) = spec / required (1 where nothing is tightened or the spec is 0)."""
+    ``factor`` (m,) = spec / required (1 where nothing is tightened or the spec is 0).
+
+    Attributes
+    ----------
+    halfwidth_kappa, upper_kappa, objective, objective_value, objective_upper
+        As :class:`BoxResult` (``halfwidth_kappa`` (m,): the required half-widths, κ).
+    uniform_closed_form, scale_t, certificate, binding, worst_trajectory, worst_time_s
+        As :class:`BoxResult`.
+    mapset, requirement, options
+        As :class:`BoxResult`.
+    spec_kappa : ndarray, shape (m,)
+        The spec's half-widths in κ.
+    keep : tuple of str
+        The parameters held at their spec value.
+    """
 
     spec_kappa: np.ndarray = field(default_factory=lambda: np.zeros(0))
     keep: tuple[str, ...] = ()

@@ -21,11 +21,26 @@ __all__ = ["Verdict", "verdicts", "certificate_of"]
 
 @dataclass(frozen=True)
 class Verdict:
-    """``name`` the summary.json key; ``ok`` the certificate's answer; ``text`` one line
-    ('guaranteed', 'NOT guaranteed: …', 'meets the tolerance', 'does NOT meet …', with the
-    margin and where it binds); ``ratio`` max error / tolerance over all epochs (None when
-    unknown); ``trajectory``, ``time_s`` where it binds; ``headline`` the verdict in
-    engineering units for the report's first lines."""
+    """The verdict on one result: is it guaranteed (or does the spec meet the tolerance)?
+
+    Attributes
+    ----------
+    name : str
+        The summary.json key of the result.
+    ok : bool
+        The certificate's answer.
+    text : str
+        One line ('guaranteed', 'NOT guaranteed: …', 'meets the tolerance', 'does NOT
+        meet …', with the margin and where it binds).
+    ratio : float or None
+        Max error / tolerance over all epochs (None when unknown).
+    trajectory : str or None
+        The flight where it binds.
+    time_s : float or None
+        The time where it binds, in s.
+    headline : str
+        The verdict in engineering units for the report's first lines.
+    """
 
     name: str
     ok: bool
