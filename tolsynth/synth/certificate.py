@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["Certificate"]
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["Certificate", "certificate_sheet"]
 
 
 def _f(x: Any) -> Any:
@@ -101,3 +104,36 @@ class Certificate:
             d[k] = _f(d[k])
         d["timings"] = {k: _f(v) for k, v in self.timings.items()}
         return d
+
+
+def certificate_sheet(results: dict) -> pd.DataFrame:
+    """One row per problem: the certificate (status, gap, exact-check violation, …).
+
+    Parameters
+    ----------
+    results : dict
+        {problem name: result} of the pipeline (any :data:`tolsynth.synth.results.SolverResult`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        A ``problem`` column and the fields of :meth:`Certificate.to_dict` but ``timings``
+        (results without a certificate skipped).
+    """
+    import pandas as pd
+
+    rows = []
+    for name, r in results.items():
+        c = getattr(r, "certificate", None)
+        if c is None:
+            continue
+        d = c.to_dict()
+        d.pop("timings", None)
+        if "nonlinear_check" in d:      # what the raw value means, beside it
+            from tolsynth.synth.linearity import NONLINEAR_LABEL, nonlinear_text
+
+            words = {NONLINEAR_LABEL: nonlinear_text(d["nonlinear_check"])}
+            k = list(d).index("nonlinear_check") + 1
+            d = dict(list(d.items())[:k] + list(words.items()) + list(d.items())[k:])
+        rows.append({"problem": str(name), **d})
+    return pd.DataFrame(rows)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from tolsynth.synth.certificate import Certificate, _f
+from tolsynth.synth.certificate import Certificate, _f, certificate_sheet
 from tolsynth.synth.paramtable import (
     SI_UNIT,
     _g,
@@ -516,37 +516,6 @@ def tolerance_sheet(results: dict) -> pd.DataFrame | None:
             df[f"spec ± [nav_unit] ({verdict} the tolerance: {r.max_error_m:.6g} m)"] = (
                 model.to_display(np.asarray(r.spec_kappa) / model.scale))
     return df
-
-
-def certificate_sheet(results: dict) -> pd.DataFrame:
-    """One row per problem: the certificate (status, gap, exact-check violation, …).
-
-    Parameters
-    ----------
-    results : dict
-        {problem name: result} of the pipeline (any :data:`SolverResult`).
-
-    Returns
-    -------
-    pandas.DataFrame
-        A ``problem`` column and the fields of :meth:`Certificate.to_dict` but ``timings``
-        (results without a certificate skipped).
-    """
-    rows = []
-    for name, r in results.items():
-        c = getattr(r, "certificate", None)
-        if c is None:
-            continue
-        d = c.to_dict()
-        d.pop("timings", None)
-        if "nonlinear_check" in d:      # what the raw value means, beside it
-            from tolsynth.synth.linearity import NONLINEAR_LABEL, nonlinear_text
-
-            words = {NONLINEAR_LABEL: nonlinear_text(d["nonlinear_check"])}
-            k = list(d).index("nonlinear_check") + 1
-            d = dict(list(d.items())[:k] + list(words.items()) + list(d.items())[k:])
-        rows.append({"problem": str(name), **d})
-    return pd.DataFrame(rows)
 
 
 def write_tables(results: dict, out_dir: str | Path, *, xlsx: bool = True) -> tuple[Path, Path]:
