@@ -16,6 +16,7 @@ from tolsynth.app import pipeline
 from tolsynth.app.memory import ENV_BUDGET, auto_compute
 from tolsynth.app.problem import Problem
 from tolsynth.core import noise as nz
+from tolsynth.errors import InputError
 from tolsynth.synth.checks import GUARANTEE_TOL
 from tolsynth.synth.solve import GENERATION_TOL
 
@@ -274,3 +275,174 @@ def test_memory_estimate_counts_the_covariance_maps() -> None:
     assert with_noise.epochs == without.epochs == 3 * 901
     assert with_noise.nbytes - without.nbytes == pytest.approx(
         NOISE_BYTES_PER_EPOCH * 3 * 901, abs=1.0)
+
+
+# ------------------------------------------------- position + velocity at confidence
+
+VELOCITY_MPS = 2.0
+
+
+def _kinds_problem(velocity_mps: float = VELOCITY_MPS, **kw) -> Problem:
+    d = _dict(**kw)
+    d["tolerance"]["velocity_mps"] = velocity_mps
+    return Problem.from_dict(d, source="<noise kinds engine test>")
+
+
+def _same_answers_per_kind(s: dict, c: dict) -> None:
+    """Streamed ``s`` against in-memory ``c`` with position and velocity rows: the ball and
+    every kind's worst case at confidence to round-off (the deciding epochs of each kind are
+    candidates), the box to the constraint-generation tolerance, certified on every epoch,
+    and the random part alone of every kind."""
+    rel = 1e-9
+    assert s["ball"]["radius"] == pytest.approx(c["ball"]["radius"], rel=rel)
+    assert (s["ball"]["trajectory"], s["ball"]["time_s"]) == (c["ball"]["trajectory"],
+                                                              c["ball"]["time_s"])
+    w, wc = s["worst_case"], c["worst_case"]
+    assert set(w["requirements"]) == set(wc["requirements"]) == {"position", "velocity"}
+    for kind, e in w["requirements"].items():
+        ec = wc["requirements"][kind]
+        for key in ("max_error", "constant_part", "random_part", "reduced_tolerance",
+                    "ratio_to_tolerance", "largest_error"):
+            assert e[key] == pytest.approx(ec[key], rel=rel), (kind, key)
+        assert (e["trajectory"], e["time_s"], e["meets"]) == (ec["trajectory"], ec["time_s"],
+                                                              ec["meets"]), kind
+    for key in ("max_error_m", "noise_m", "constant_m", "ratio_to_tolerance"):
+        assert w[key] == pytest.approx(wc[key], rel=rel), key
+    assert (w["meets_tolerance"], w["binding_requirement"]) == (wc["meets_tolerance"],
+                                                                wc["binding_requirement"])
+    sa, ca = s["noise"]["random_alone"], c["noise"]["random_alone"]
+    assert (sa["kind"], sa["exceeds"]) == (ca["kind"], ca["exceeds"])
+    for kind in ("position", "velocity"):
+        a, b = sa["requirements"][kind], ca["requirements"][kind]
+        assert a["ratio"] == pytest.approx(b["ratio"], rel=rel), kind
+        assert a["random"] == pytest.approx(b["random"], rel=rel), kind
+        assert (a["trajectory"], a["time_s"]) == (b["trajectory"], b["time_s"]), kind
+    assert s["noise"]["max_sigma_m"] == pytest.approx(c["noise"]["max_sigma_m"], rel=rel)
+    ob, obc = s["box_uniform"]["objective_value"], c["box_uniform"]["objective_value"]
+    assert abs(ob - obc) <= len(s["box_uniform"]["halfwidth_si"]) * GENERATION_TOL * max(
+        1.0, abs(obc))
+    for name in ("ball", "box_uniform"):
+        assert s["certificates"][name]["guaranteed"]
+    assert s["box_uniform"]["all_epochs_check"]["max_violation"] <= GUARANTEE_TOL
+
+
+@pytest.fixture(scope="module")
+def kinds_in_memory(tmp_path_factory):
+    return pipeline.run(_kinds_problem(), tmp_path_factory.mktemp("kinds"), quiet=True)
+
+
+def test_chunk_reduces_each_row_by_its_own_kind() -> None:
+    """A chunk's velocity rows are against V − c_p √λmax(P_V) and its position rows against
+    R − c_p √λmax(P), σ from the eigenvalues of the propagated covariances (independent of
+    the engine's arithmetic); the candidate epochs of the random part cover both kinds."""
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.core.covariance import covariance_many
+    from tolsynth.synth.reqanswers import requirement_of_block
+
+    prob = _kinds_problem()
+    src = flight_source(prob)
+    assert src.noise_kinds == ("position", "velocity")
+    ch = src.chunk([0, 1])
+    assert ch.noise is not None and ch.noise.reduced
+    assert ch.noise_sigma.shape == (len(ch.mapset), 2)
+    covs = covariance_many([src.cut(k) for k in range(2)], prob.noise, "ground",
+                           prob.model.step, prob.model.equations,
+                           outputs=("position", "velocity"))
+    c_p = nz.confidence_factor(0.95)
+    sig = {k: np.concatenate([np.sqrt(np.linalg.eigvalsh(c.covariance(k))[:, -1])
+                              for c in covs]) for k in ("position", "velocity")}
+    rows = ch.rows
+    keys = np.array([requirement_of_block(lab) for lab in rows.labels])[rows.block]
+    for kind, tol in (("position", 1000.0), ("velocity", VELOCITY_MPS)):
+        sel = keys == kind
+        assert sel.any()
+        np.testing.assert_allclose(rows.tol[sel], tol - c_p * sig[kind][rows.epoch[sel]],
+                                   rtol=1e-9)
+
+
+def test_client_radius_answers_per_kind() -> None:
+    """FleetRadius: the radius of each kind at the epochs that travelled, and at every epoch
+    of a flight filled on demand, equals the in-memory NoiseRadius of the same covariances."""
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.app.fleetnoise import radius_of
+    from tolsynth.compute.reduce import EpochMaps
+    from tolsynth.compute.source import _stack
+    from tolsynth.core.covariance import covariance_many
+    from tolsynth.synth.confidence import noise_radius
+
+    prob = _kinds_problem(count=2)
+    src = flight_source(prob)
+    ch = src.chunk([0, 1])
+    radius = radius_of(src)
+    some = np.array([3, 500, 901 + 7])
+    radius.learn(EpochMaps.take(ch, some))
+    covs = covariance_many([src.cut(k) for k in range(2)], prob.noise, "ground",
+                           prob.model.step, prob.model.equations,
+                           outputs=("position", "velocity"))
+    ref = noise_radius(covs, 0.95)
+    for kind in ("position", "velocity"):
+        np.testing.assert_allclose(radius.at(ch.mapset, some, kind),
+                                   ref.at(ch.mapset, some, kind), rtol=1e-12)
+    assert radius.full == set()
+    ms = _stack(src.maps([1], outputs="position"), DURATION)
+    every = np.arange(len(ms))
+    np.testing.assert_allclose(radius.at(ms, every, "velocity"), ref.at(ms, every, "velocity"),
+                               rtol=1e-12)
+    assert radius.full == {src.names[1]}
+    with pytest.raises(InputError, match="tilt error was not propagated"):
+        radius.at(ms, every, "tilt")
+
+
+def test_local_engine_equals_in_memory_per_kind(in_memory, kinds_in_memory, tmp_path) -> None:
+    """Position and velocity tolerances at confidence: the local engine (chunks of one
+    flight, candidates only) gives the in-memory ball, box and worst case of each kind."""
+    c = kinds_in_memory
+    # the velocity tolerance binds: the ball is smaller than with the position alone
+    assert c["ball"]["radius"] < in_memory["ball"]["radius"] * (1 - 1e-6)
+    assert c["worst_case"]["requirements"]["velocity"]["random_part"] > 0
+    s = pipeline.run(_kinds_problem(compute={"engine": "local", "chunk_flights": 1}),
+                     tmp_path / "s", quiet=True)
+    assert not s["compute"]["all_epochs_in_memory"]
+    assert s["compute"]["candidate_epochs"] < s["compute"]["epochs"] / 5
+    _same_answers_per_kind(s, c)
+
+
+def test_random_velocity_alone_exceeding_is_answered_alike(tmp_path) -> None:
+    """The random velocity error alone above its tolerance (the position's far below): the
+    local engine answers as in memory — ball and box "no constant-error tolerance", the
+    velocity's worst case not met, the position's judged on its own bound."""
+    kw = {"velocity_mps": 0.05, "noise": {"accel_vrw": "0.3 m/s/sqrt(h)"}}
+    c = pipeline.run(_kinds_problem(**kw), tmp_path / "m", quiet=True)
+    s = pipeline.run(_kinds_problem(**kw, compute={"engine": "local", "chunk_flights": 2}),
+                     tmp_path / "s", quiet=True)
+    sa, ca = s["noise"]["random_alone"], c["noise"]["random_alone"]
+    assert ca["exceeds"] and ca["kind"] == "velocity"
+    assert not ca["requirements"]["position"]["exceeds"]
+    assert s["compute"]["noise_rescan"]
+    assert (sa["kind"], sa["exceeds"], sa["trajectory"], sa["time_s"]) == (
+        ca["kind"], ca["exceeds"], ca["trajectory"], ca["time_s"])
+    for key in ("ratio", "random", "tolerance"):
+        assert sa[key] == pytest.approx(ca[key], rel=1e-9), key
+    for name in ("ball", "box_uniform"):
+        assert s[name]["answered"] is False and c[name]["answered"] is False
+        assert s["verdicts"][name]["text"] == c["verdicts"][name]["text"]
+    assert "velocity tolerance" in s["verdicts"]["ball"]["text"]
+    w, wc = s["worst_case"], c["worst_case"]
+    assert w["meets_tolerance"] is False and wc["meets_tolerance"] is False
+    for kind in ("position", "velocity"):
+        e, ec = w["requirements"][kind], wc["requirements"][kind]
+        assert e["max_error"] == pytest.approx(ec["max_error"], rel=1e-9), kind
+        assert e["meets"] == ec["meets"], kind
+    assert w["requirements"]["velocity"]["meets"] is False
+    assert w["requirements"]["position"]["meets"] is True
+
+
+def test_dask_engine_equals_in_memory_per_kind(kinds_in_memory, cluster, tmp_path) -> None:
+    """Position and velocity at confidence on a real Dask LocalCluster of 2 worker
+    processes (chunks made again every round): the in-memory answers of each kind."""
+    s = pipeline.run(_kinds_problem(compute={"engine": "dask",
+                                             "scheduler": cluster.scheduler_address,
+                                             "persist": False, "chunk_flights": 1}),
+                     tmp_path / "d", quiet=True)
+    assert s["compute"]["engine"] == "dask"
+    _same_answers_per_kind(s, kinds_in_memory)

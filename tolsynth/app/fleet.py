@@ -29,7 +29,8 @@ With ``memory_epochs`` ≥ the number of epochs the scan returns every epoch and
 is exactly the in-memory one (stride grid, then every epoch, :mod:`tolsynth.synth.certify`).
 
 Random errors ([noise]) are made per chunk with the maps; at a confidence level the chunk's
-rows are against the reduced radius R_i − r_i and the candidate epochs carry r_i
+rows are against the reduced tolerance R_i − r_i of their own kind (position, velocity,
+tilt, azimuth) and the candidate epochs carry the σ of every kind
 (:mod:`tolsynth.app.fleetnoise`, :mod:`tolsynth.compute.noisereduce`).
 """
 
@@ -501,12 +502,13 @@ def _epochs_per_flight(problem: Problem) -> float:
 def chunk_bytes_estimate(problem: Problem, source: FlightSource) -> float:
     """Bytes the maps and rows of every chunk take where they are made [bytes]: per epoch
     up to the horizon 8·m·(F rows + requirement rows) + 64 (times, indices, σ₁, block
-    bounds), F rows 2 (positions only) or 7 (:attr:`Chunk.nbytes`)."""
+    bounds) + 8 per random σ kind, F rows 2 (positions only) or 7 (:attr:`Chunk.nbytes`)."""
     from tolsynth.app.memory import estimate_in_memory, rows_per_epoch
 
     est = estimate_in_memory(problem)
     f_rows = 2 if source.outputs == "position" else 7
-    sigma = 8.0 if problem.noise is not None else 0.0         # σ_i of the random part
+    # σ_i of the random part, one per epoch and requirement kind
+    sigma = 8.0 * len(source.noise_kinds) if problem.noise is not None else 0.0
     return float(est.epochs) * (8.0 * est.parameters * (f_rows + rows_per_epoch(problem))
                                 + 64.0 + sigma)
 

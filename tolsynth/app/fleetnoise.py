@@ -1,11 +1,12 @@
 """Random errors ([noise]) in a streamed solve (:mod:`tolsynth.app.fleet`).
 
 The covariance maps of the flights are made where their maps are made (per chunk, by the
-engine) and dropped there; the chunk keeps σ_i = √λ_max(P_i) per epoch and, at a
-confidence level p, its rows against R_i − c_p σ_i (:mod:`tolsynth.compute.noisereduce`).
+engine) and dropped there; the chunk keeps per epoch the σ of every requirement kind
+(position σ_i = √λ_max(P_i), velocity, tilt, azimuth) and, at a confidence level p, each
+row against R_i − r_i of its own kind (:mod:`tolsynth.compute.noisereduce`).
 Here, on the client:
 
-* :class:`FleetRadius` — the random radius r_i = c_p σ_i of the epochs the solvers see
+* :class:`FleetRadius` — the random radius r_i of every kind at the epochs the solvers see
   (learnt from the epochs that travel; a flight the verification or the figures need in
   full is computed on demand), used by the same
   :class:`~tolsynth.synth.confidence.ConfidenceTolerance` requirements as in memory;
@@ -18,10 +19,12 @@ Here, on the client:
 * :func:`summarise` — summary.json ``noise`` with the largest σ over every flight (from
   the engine's per-flight maxima) instead of over the bounded set.
 
-The map set of candidate epochs contains every chunk's epochs of the largest r_i/R_i, of
-the largest bound (constant + random) of the worst-case spec, of that bound against R_i and
-of the constant part against R_i − r_i, so :func:`tolsynth.synth.confidence.random_alone`
-and :func:`~tolsynth.synth.confidence.confidence_bound` on it give the all-epoch answers.
+The map set of candidate epochs contains every chunk's epochs (per requirement kind) of the
+largest r_i/R_i, of the largest bound (constant + random) of the worst-case spec, of that
+bound against R_i and of the constant part against R_i − r_i, so
+:func:`tolsynth.synth.confidence.random_alone` and
+:func:`~tolsynth.synth.confidence.confidence_bound` on it give the all-epoch answers of
+every kind.
 """
 
 from __future__ import annotations
@@ -46,31 +49,41 @@ MAX_BUDGET_FLIGHTS = 4
 
 
 class FleetRadius(NoiseRadius):
-    """r_i = c_p σ_i at the epochs seen so far (:meth:`learn`), and at every epoch of a
-    flight asked for beyond them (its σ made here from ``source``, kept)."""
+    """r_i = factor · σ_i of every kind of :attr:`FlightSource.noise_kinds` at the epochs
+    seen so far (:meth:`learn`), and at every epoch of a flight asked for beyond them (its σ
+    made here from ``source``, kept). ``factor`` the position's c_p; the other kinds' factors
+    :func:`~tolsynth.synth.confidence.kind_factor`."""
 
     def __init__(self, source: FlightSource, confidence: float, factor: float) -> None:
-        super().__init__({}, confidence, factor)
+        self.kinds = source.noise_kinds
+        super().__init__({}, confidence, factor, {k: {} for k in self.kinds[1:]})
         self.source = source
         self.full: set[str] = set()
-        self._seen: dict[str, dict[float, float]] = {}
+        self._seen: dict[str, dict[float, np.ndarray]] = {}
 
     def learn(self, em: EpochMaps | None) -> None:
-        """Add the radius at the epochs of ``em`` (their σ travelled with them)."""
+        """Add the radius of every kind at the epochs of ``em`` (their σ travelled with
+        them, one column per kind)."""
         if em is None or len(em) == 0 or em.sigma is None:
             return
         names = self.source.names
+        sigma = np.asarray(em.sigma, float).reshape(len(em), len(self.kinds))
         touched = set()
-        for f, t, s in zip(em.flight.tolist(), em.t.tolist(), em.sigma.tolist(), strict=True):
+        for f, t, s in zip(em.flight.tolist(), em.t.tolist(), sigma, strict=True):
             name = names[f]
             if name in self.full:
                 continue
-            self._seen.setdefault(name, {})[t] = self.factor * s
+            self._seen.setdefault(name, {})[t] = s
             touched.add(name)
         for name in touched:
             d = self._seen[name]
             tt = np.array(sorted(d))
-            self.table[name] = (tt, np.array([d[x] for x in tt.tolist()]))
+            self._set(name, tt, np.stack([d[x] for x in tt.tolist()]))
+
+    def _set(self, name: str, t: np.ndarray, sigma: np.ndarray) -> None:
+        """The radius of every kind of flight ``name`` at times ``t`` (n,) from σ (n, kinds)."""
+        for j, kind in enumerate(self.kinds):
+            self.tables[kind][name] = (t, self.factors[kind] * sigma[:, j])
 
     def _covered(self, name: str, t: np.ndarray) -> bool:
         if name not in self.table:
@@ -79,9 +92,9 @@ class FleetRadius(NoiseRadius):
         idx = np.clip(np.searchsorted(tt, t - 1e-6), 0, len(tt) - 1)
         return bool(np.all(np.abs(tt[idx] - t) <= 1e-6))
 
-    def at(self, mapset: Any, epochs: np.ndarray) -> np.ndarray:
-        """r at MapSet epochs (:meth:`NoiseRadius.at`); a flight with epochs not seen yet is
-        computed in full first."""
+    def at(self, mapset: Any, epochs: np.ndarray, kind: str = "position") -> np.ndarray:
+        """r of one requirement kind at MapSet epochs (:meth:`NoiseRadius.at`); a flight
+        with epochs not seen yet is computed in full first."""
         epochs = np.asarray(epochs, np.int64)
         traj = np.asarray(mapset.traj)[epochs]
         t = np.asarray(mapset.t, float)[epochs]
@@ -94,14 +107,14 @@ class FleetRadius(NoiseRadius):
             if name not in self.source.names:
                 raise InputError(f"confidence: no noise covariance for trajectory '{name}'")
             self.fill(self.source.names.index(name))
-        return super().at(mapset, epochs)
+        return super().at(mapset, epochs, kind)
 
     def fill(self, k: int) -> None:
-        """Every epoch of flight k (σ made here from the source)."""
+        """Every epoch of flight k, every kind (σ made here from the source)."""
         name = self.source.names[k]
         cut = self.source.cut(k)
-        sigma = self.source.noise_sigma([k])[0]
-        self.table[name] = (np.asarray(cut.time - cut.time[0], float), self.factor * sigma)
+        self._set(name, np.asarray(cut.time - cut.time[0], float),
+                  self.source.noise_sigma([k])[0])
         self.full.add(name)
 
 

@@ -1,45 +1,55 @@
 """Random errors ([noise]) where a chunk's maps are made (pure functions, picklable parts).
 
-A chunk of flights with a noise model keeps, besides its maps, the 1-σ radius
-σ_i = √λ_max(P_i) [m] of the random position error at every epoch (8 bytes per epoch; the
-covariance maps themselves, (n, 12, 2, 2) per flight, are dropped where they are made).
-With ``[tolerance] confidence = p`` the chunk's requirement rows are reduced by
-r_i = c_p σ_i exactly as :class:`tolsynth.synth.confidence.ConfidenceTolerance` reduces
-them in memory (:func:`reduce_rows`), so every probe the engine evaluates is against
-R_i − r_i; the epochs that travel (:class:`~tolsynth.compute.reduce.EpochMaps`) carry
-their σ_i.
+A chunk of flights with a noise model keeps, besides its maps, the 1-σ radius of the random
+error of every requirement kind the problem constrains at every epoch: σ_i = √λ_max(P_i)
+of the position [m], the horizontal velocity [m/s] and the tilt [rad], the azimuth's σ
+[rad] (8 bytes per epoch and kind, columns in the order of
+:attr:`tolsynth.compute.source.FlightSource.noise_kinds`, the position first; the
+covariance maps themselves, (n, 12, d, d) per flight and kind, are dropped where they are
+made). With ``[tolerance] confidence = p`` every requirement row of the chunk is reduced
+by the radius of its own kind, r_i = factor · σ_i (factor
+:func:`tolsynth.synth.confidence.kind_factor`), exactly as
+:class:`tolsynth.synth.confidence.ConfidenceTolerance` reduces it in memory (the same
+:func:`~tolsynth.synth.confidence.row_radius` and
+:func:`~tolsynth.synth.confidence.reduced_rows` on an :class:`EpochRadius`), so every
+probe the engine evaluates is against R_i − r_i; the epochs that travel
+(:class:`~tolsynth.compute.reduce.EpochMaps`) carry their σ_i of every kind.
 
 :func:`noise_part` gives what the client needs to answer the random part exactly over
-every epoch of every flight without the covariances: per flight the largest σ and when;
-per chunk the epochs where r_i/R_i (the random part alone), the bound max_z ||F_i z|| + r_i
-of the worst-case spec, that bound against R_i, and the constant part against R_i − r_i
-are largest (:func:`tolsynth.synth.confidence.random_alone` and
-:func:`~tolsynth.synth.confidence.confidence_bound` on the union of these epochs over all
-chunks give the in-memory answers, since each maximum is attained at one of them).
+every epoch of every flight without the covariances: per flight the largest position σ and
+when; per chunk and requirement kind the epochs where r_i/R_i (the random part alone), the
+bound max_z ||M_i z|| + r_i of the worst-case spec, that bound against R_i, and the
+constant part against R_i − r_i are largest (:func:`tolsynth.synth.confidence.random_alone`
+and :func:`~tolsynth.synth.confidence.confidence_bound` on the union of these epochs over
+all chunks give the in-memory answers of every kind, since each maximum — per kind, or over
+all rows — is attained at one of them).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from tolsynth.synth.confidence import NoiseRadius, kind_factor, reduced_rows, row_radius
 from tolsynth.synth.requirements import Rows
 
-__all__ = ["NoisePart", "noise_sigma", "reduce_rows", "noise_part"]
+__all__ = ["NoisePart", "EpochRadius", "noise_sigma", "reduce_rows", "noise_part"]
 
 
 @dataclass
 class NoisePart:
     """The random part of one chunk.
 
-    ``flights`` (c,) global flight indices; ``sigma_max`` (c,) the largest σ_i = √λ_max(P_i)
-    per flight [m] and ``sigma_t`` (c,) its time [s]; ``alone_ratio`` max r_i / R_i over the
-    chunk's position rows (NaN without a confidence level); ``reduced`` whether the chunk's
-    rows are against R_i − r_i; ``epoch_index`` the indices into the chunk's map set of the
-    epochs the exact answers need (module docstring; empty without a confidence level; the
-    scan sends their maps, :attr:`tolsynth.compute.reduce.ScanPart.noise_epochs`).
+    ``flights`` (c,) global flight indices; ``sigma_max`` (c,) the largest position
+    σ_i = √λ_max(P_i) per flight [m] and ``sigma_t`` (c,) its time [s]; ``alone_ratio``
+    max r_i / R_i over the chunk's rows of every kind (NaN without a confidence level);
+    ``reduced`` whether the chunk's rows are against R_i − r_i; ``epoch_index`` the indices
+    into the chunk's map set of the epochs the exact answers need (module docstring; empty
+    without a confidence level; the scan sends their maps,
+    :attr:`tolsynth.compute.reduce.ScanPart.noise_epochs`).
     """
 
     flights: np.ndarray
@@ -50,66 +60,90 @@ class NoisePart:
     epoch_index: np.ndarray | None = None
 
 
+class EpochRadius(NoiseRadius):
+    """The random radius of every kind at the epochs of one map set (a chunk's), from its
+    per-epoch σ: r = factor(kind) · σ[epoch, column of kind] (factor
+    :func:`~tolsynth.synth.confidence.kind_factor`).
+
+    ``sigma`` (n, len(kinds)) σ of each kind at every epoch of the map set (SI: m, m/s,
+    rad); ``kinds`` its columns, the position first; ``confidence`` p.
+    """
+
+    def __init__(self, sigma: np.ndarray, kinds: Sequence[str], confidence: float) -> None:
+        kinds = tuple(kinds)
+        super().__init__({}, confidence, kind_factor("position", confidence),
+                         {k: {} for k in kinds if k != "position"})
+        self.sigma = np.asarray(sigma, float).reshape(len(sigma), len(kinds))
+        self.columns = {k: j for j, k in enumerate(kinds)}
+
+    def at(self, mapset: Any, epochs: np.ndarray, kind: str = "position") -> np.ndarray:
+        """r (len(epochs),) of one kind at epochs of the map set the σ belong to."""
+        if kind not in self.columns:
+            return super().at(mapset, epochs, kind)     # the one-line refusal
+        return self.factors[kind] * self.sigma[np.asarray(epochs, np.int64),
+                                               self.columns[kind]]
+
+
 def noise_sigma(cut: Sequence, noise: object, alignment: str, step: str | None,
-                equations: str) -> list[np.ndarray]:
-    """σ_i = √max(λ_max(P_i), 0) (n_k,) [m] of each flight of ``cut`` (the trajectories up to
-    the horizon), the covariance maps made with the options of the constant-error maps
-    (:func:`tolsynth.core.covariance.covariance_many`) and dropped."""
+                equations: str, kinds: Sequence[str] = ("position",)) -> list[np.ndarray]:
+    """σ (n_k, len(kinds)) of each flight of ``cut`` (the trajectories up to the horizon):
+    per requirement kind √max(λ_max, 0) of its covariance (position [m], velocity [m/s],
+    tilt [rad]; the azimuth's σ [rad]), the covariance maps made with the options of the
+    constant-error maps (:func:`tolsynth.core.covariance.covariance_many`, the outputs
+    ``kinds``) and dropped. ``kinds`` starts with ``position``."""
     from tolsynth.core.covariance import covariance_many
 
-    covs = covariance_many(cut, noise, alignment, step, equations)
-    return [np.sqrt(np.maximum(c.lambda_max(), 0.0)) for c in covs]
+    covs = covariance_many(cut, noise, alignment, step, equations, outputs=tuple(kinds))
+    return [np.stack([np.sqrt(np.maximum(c.lambda_max(kind=k), 0.0)) for k in kinds], axis=1)
+            for c in covs]
 
 
 def reduce_rows(rows: Rows, r: np.ndarray) -> Rows:
-    """Position rows against the reduced radius R_i − r_i (``r`` (K,) [m] per row), the same
-    arithmetic as :meth:`tolsynth.synth.confidence.ConfidenceTolerance.rows` (every
-    R_i − r_i > 0: the caller checks)."""
-    reduced = rows.tol - r
-    return Rows(rows.G * (rows.tol / reduced)[:, None, None], rows.linear, rows.epoch,
-                rows.block, reduced, rows.labels, rows.units, rows.kinds)
+    """Rows against the reduced tolerance R_i − r_i (``r`` (K,) per row, SI unit of the row):
+    :func:`tolsynth.synth.confidence.reduced_rows`, the arithmetic of
+    :meth:`~tolsynth.synth.confidence.ConfidenceTolerance.rows` (every R_i − r_i > 0: the
+    caller checks)."""
+    return reduced_rows(rows, r)
 
 
-def noise_part(rows: Rows, sigma: np.ndarray, epoch_flight: np.ndarray, t: np.ndarray,
-               flights: np.ndarray, c_p: float | None, reduce: bool,
+def noise_part(rows: Rows, mapset: Any, sigma: np.ndarray, kinds: Sequence[str],
+               flights: np.ndarray, confidence: float | None, reduce: bool,
                spec_kappa: np.ndarray | None) -> tuple[Rows, NoisePart]:
-    """The chunk's rows (reduced by r_i = c_p σ_i when ``c_p`` is given, ``reduce`` and the
-    random part stays below R_i everywhere in the chunk) and its :class:`NoisePart`.
+    """The chunk's rows (each reduced by its kind's r_i = factor σ_i when ``confidence`` is
+    given, ``reduce`` and the random part stays below R_i everywhere in the chunk) and its
+    :class:`NoisePart`.
 
     Parameters
     ----------
     rows : Rows
         The chunk's rows against R_i (the base requirements, every epoch).
-    sigma : ndarray, shape (n,)
-        σ_i [m] at every epoch of the chunk's map set.
-    epoch_flight : ndarray, shape (n,)
-        Global flight index of every epoch.
-    t : ndarray, shape (n,)
-        Time of every epoch [s].
+    mapset : MapSet
+        The chunk's map set (``traj`` indexes ``flights``).
+    sigma : ndarray, shape (n, len(kinds))
+        σ of every kind at every epoch of ``mapset`` (:func:`noise_sigma`).
+    kinds : sequence of str
+        The columns of ``sigma``, ``position`` first.
     flights : ndarray, shape (c,)
         The chunk's flights (global indices, sorted).
-    c_p : float, optional
-        Confidence factor √(−2 ln(1 − p)); None: no confidence level (rows unchanged).
+    confidence : float, optional
+        The level p; None: no confidence level (rows unchanged).
     reduce : bool
         Reduce the rows (False: the client answers against R itself, the random part
         alone reaching R somewhere).
     spec_kappa : ndarray, shape (m,), optional
         Worst-case spec half-widths, κ-space (the epochs of its confidence bound).
     """
-    pos = np.searchsorted(flights, epoch_flight)
-    order = np.lexsort((-sigma, pos))
-    lead = order[np.r_[True, pos[order][1:] != pos[order][:-1]]] if len(order) else order
-    s_max, s_t = np.full(len(flights), -np.inf), np.full(len(flights), np.nan)
-    s_max[pos[lead]], s_t[pos[lead]] = sigma[lead], t[lead]
-    part = NoisePart(flights, s_max, s_t, epoch_index=np.zeros(0, np.int64))
-    if c_p is None or rows.K == 0:
+    sigma = np.asarray(sigma, float).reshape(len(mapset), len(kinds))
+    part = _sigma_part(sigma[:, 0], np.asarray(mapset.traj), np.asarray(mapset.t, float),
+                       flights)
+    if confidence is None or rows.K == 0:
         return rows, part
-    r = c_p * sigma[rows.epoch]
+    radius = EpochRadius(sigma, kinds, confidence)
+    r, keys = row_radius(rows, mapset, radius)
     R = np.asarray(rows.tol, float)
-    q = r / R
+    scores = [r / R]
+    part.alone_ratio = float(np.max(scores[0]))
     reduced = R - r
-    picks = [int(np.argmax(q))]
-    part.alone_ratio = float(q[picks[0]])
     if spec_kappa is not None:
         ratio, _ = rows.box_ratio(np.asarray(spec_kappa, float), with_vertex=False)
         const = ratio * R
@@ -117,10 +151,23 @@ def noise_part(rows: Rows, sigma: np.ndarray, epoch_flight: np.ndarray, t: np.nd
         with np.errstate(divide="ignore", invalid="ignore"):
             const_ratio = np.where(reduced > 0, const / np.where(reduced > 0, reduced, 1.0),
                                    np.inf)
-        picks += [int(np.argmax(bound)), int(np.argmax(bound / R)),
-                  int(np.argmax(const_ratio))]
+        scores += [bound, bound / R, const_ratio]
+    picks = []
+    for kind in dict.fromkeys(keys.tolist()):        # each kind's maxima (module docstring)
+        idx = np.flatnonzero(keys == kind)
+        picks += [int(idx[int(np.argmax(score[idx]))]) for score in scores]
     part.epoch_index = np.unique(rows.epoch[np.array(picks)])
     if reduce and bool(np.all(reduced > 0.0)):
         part.reduced = True
         return reduce_rows(rows, r), part
     return rows, part
+
+
+def _sigma_part(sigma: np.ndarray, traj: np.ndarray, t: np.ndarray, flights: np.ndarray
+                ) -> NoisePart:
+    """Per flight of the chunk the largest position σ (``sigma`` (n,) [m]) and its time."""
+    order = np.lexsort((-sigma, traj))
+    lead = order[np.r_[True, traj[order][1:] != traj[order][:-1]]] if len(order) else order
+    s_max, s_t = np.full(len(flights), -np.inf), np.full(len(flights), np.nan)
+    s_max[traj[lead]], s_t[traj[lead]] = sigma[lead], t[lead]
+    return NoisePart(flights, s_max, s_t, epoch_index=np.zeros(0, np.int64))

@@ -42,8 +42,10 @@ Probe = tuple[str, "np.ndarray | None"]
 @dataclass
 class EpochMaps:
     """Maps at some epochs: ``flight`` (n,) global flight index, ``t`` (n,) s, ``F``/``V``
-    (n, 2, m), ``A`` (n, 3, m) (NaN when the maps kept positions only); ``sigma`` (n,) the
-    random part's σ_i = √λ_max(P_i) [m] there (None without [noise])."""
+    (n, 2, m), ``A`` (n, 3, m) (NaN when the maps kept positions only); ``sigma`` (n, n_kinds) the
+    random part's σ of every kind there (columns
+    :attr:`~tolsynth.compute.source.FlightSource.noise_kinds`, the position's
+    σ_i = √λ_max(P_i) [m] first; None without [noise])."""
 
     flight: np.ndarray
     t: np.ndarray

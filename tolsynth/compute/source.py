@@ -68,9 +68,11 @@ class Chunk:
     ``flights`` (c,) global flight indices; ``mapset`` the chunk's maps (``traj`` indexes
     ``flights``); ``rows`` the normalised rows of the requirements over every epoch;
     ``row_flight`` (K,) global flight index of each row; with random errors ([noise])
-    ``noise_sigma`` (n,) σ_i = √λ_max(P_i) [m] at every epoch of ``mapset`` and ``noise`` the
-    chunk's :class:`~tolsynth.compute.noisereduce.NoisePart` (the rows are then against
-    R_i − c_p σ_i at a confidence level, :mod:`tolsynth.compute.noisereduce`).
+    ``noise_sigma`` (n, n_kinds) the random error's σ of every requirement kind
+    (:attr:`FlightSource.noise_kinds`, the position's σ_i = √λ_max(P_i) [m] first) at every
+    epoch of ``mapset`` and ``noise`` the chunk's
+    :class:`~tolsynth.compute.noisereduce.NoisePart` (each row is then against
+    R_i − r_i of its own kind at a confidence level, :mod:`tolsynth.compute.noisereduce`).
     """
 
     flights: np.ndarray
@@ -248,6 +250,18 @@ class FlightSource:
         """Number of flights."""
         return len(self.names)
 
+    @property
+    def noise_kinds(self) -> tuple[str, ...]:
+        """The kinds whose random σ a chunk keeps per epoch (the columns of
+        :attr:`Chunk.noise_sigma`): the position always (summary.json ``noise``), at a
+        confidence level every requirement kind of :attr:`reqs` too (``velocity``,
+        ``tilt``, ``azimuth``)."""
+        if self.confidence is None:
+            return ("position",)
+        from tolsynth.synth.confidence import requirement_kinds
+
+        return tuple(dict.fromkeys(("position", *requirement_kinds(list(self.reqs)))))
+
     def model(self) -> ErrorModel:
         """The error model (m parameters, paper order)."""
         return ErrorModel(self.parameters, label=self.label)
@@ -288,12 +302,14 @@ class FlightSource:
                                  outputs=outputs or self.outputs)
 
     def noise_sigma(self, flights: Sequence[int]) -> list[np.ndarray]:
-        """σ_i = √λ_max(P_i) (n_k,) [m] at every epoch up to the horizon of the given flights
-        (:func:`tolsynth.compute.noisereduce.noise_sigma`; requires :attr:`noise`)."""
+        """σ (n_k, len(:attr:`noise_kinds`)) of every kind at every epoch up to the horizon
+        of the given flights (:func:`tolsynth.compute.noisereduce.noise_sigma`; requires
+        :attr:`noise`)."""
         from tolsynth.compute.noisereduce import noise_sigma
 
         cut = [self.cut(int(k)) for k in flights]
-        return noise_sigma(cut, self.noise, self.alignment, self.step, self.equations)
+        return noise_sigma(cut, self.noise, self.alignment, self.step, self.equations,
+                           self.noise_kinds)
 
     def chunk(self, flights: Sequence[int]) -> Chunk:
         """Maps and rows of a chunk of flights over every epoch up to the horizon."""
@@ -307,7 +323,8 @@ class FlightSource:
         if self.noise is not None:
             from tolsynth.compute.noisereduce import noise_sigma
 
-            per = noise_sigma(cut, self.noise, self.alignment, self.step, self.equations)
+            per = noise_sigma(cut, self.noise, self.alignment, self.step, self.equations,
+                              self.noise_kinds)
             sigma = np.concatenate([s[select_epochs(mp.t, self.horizon_s)]
                                     for s, mp in zip(per, maps, strict=True)])
         del cut
@@ -325,15 +342,13 @@ class FlightSource:
 
     def _noise_rows(self, ms: MapSet, rows: Rows, sigma: np.ndarray, flights: np.ndarray
                     ) -> tuple[Rows, NoisePart]:
-        """The rows at the confidence level and the chunk's noise part
-        (:func:`tolsynth.compute.noisereduce.noise_part`)."""
+        """The rows at the confidence level (each by its kind's radius) and the chunk's
+        noise part (:func:`tolsynth.compute.noisereduce.noise_part`)."""
         from tolsynth.compute.noisereduce import noise_part
-        from tolsynth.core.noise import confidence_factor
 
-        c_p = None if self.confidence is None else confidence_factor(self.confidence)
         spec = None if self.spec_kappa is None else np.asarray(self.spec_kappa, float)
-        return noise_part(rows, sigma, flights[np.asarray(ms.traj)], np.asarray(ms.t, float),
-                          flights, c_p, self.reduce, spec)
+        return noise_part(rows, ms, sigma, self.noise_kinds, flights, self.confidence,
+                          self.reduce, spec)
 
     def stride_counts(self, mapset: MapSet) -> np.ndarray:
         """Epochs per flight of ``mapset`` on the stride grid (what a local run solves on)."""

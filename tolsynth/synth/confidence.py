@@ -214,8 +214,16 @@ class ConfidenceTolerance(Requirement):
             raise InfeasibleError(exceeds_message(
                 kind, self.noise.confidence, self.noise.factors[kind], float(r[k]),
                 float(rows.tol[k]), mapset.names[int(mapset.traj[e])], float(mapset.t[e])))
-        return Rows(rows.G * (rows.tol / reduced)[:, None, None], rows.linear, rows.epoch,
-                    rows.block, reduced, rows.labels, rows.units, rows.kinds)
+        return reduced_rows(rows, r)
+
+
+def reduced_rows(rows: Rows, r: np.ndarray) -> Rows:
+    """``rows`` against the reduced tolerance R_i − r_i (``r`` (K,) per row, the SI unit of
+    the row): G_k scaled by R_k / (R_k − r_k), so ||G_k z|| ≤ 1 ⇔ ||M_k z|| ≤ R_k − r_k
+    (every R_k − r_k > 0: the caller checks)."""
+    reduced = rows.tol - r
+    return Rows(rows.G * (rows.tol / reduced)[:, None, None], rows.linear, rows.epoch,
+                rows.block, reduced, rows.labels, rows.units, rows.kinds)
 
 
 def with_confidence(reqs: Requirement | Sequence[Requirement], noise: NoiseRadius
