@@ -279,7 +279,7 @@ def test_memory_estimate_counts_the_covariance_maps() -> None:
 
 # ------------------------------------------------- position + velocity at confidence
 
-VELOCITY_MPS = 2.0
+VELOCITY_MPS = 1.5
 
 
 def _kinds_problem(velocity_mps: float = VELOCITY_MPS, **kw) -> Problem:
