@@ -151,3 +151,10 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     plain = pickle.loads(pickle.dumps(chunk))                  # in memory: stays in memory
     assert not plain.spilled
     _same(check(chunk, probes, 20), check(plain, probes, 20))
+    # and its size: position-only maps keep V and A as NaN views, which a move must not
+    # materialise (NumPy pickles a broadcast view as a full array)
+    assert all(st == 0 for st in chunk.mapset.V.strides)
+    for moved_chunk in (moved, plain):
+        assert moved_chunk.nbytes == chunk.nbytes
+        for a in (moved_chunk.mapset.V, moved_chunk.mapset.A):
+            assert all(st == 0 for st in a.strides) and np.isnan(a).all()

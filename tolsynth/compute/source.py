@@ -115,9 +115,9 @@ class Chunk:
     def __reduce__(self) -> tuple:
         # a spilled chunk sent to another process (Dask moves data between workers) is
         # spilled again there, to that process's local disk, instead of held in its memory
-        fields = (self.flights, self.mapset, self.rows, self.row_flight, self.s1, self.bounds,
-                  self.noise_sigma, self.noise)
-        return (_respilled if self.spilled else Chunk), fields
+        fields = (self.flights, _pack_views(self.mapset), self.rows, self.row_flight, self.s1,
+                  self.bounds, self.noise_sigma, self.noise)
+        return (_respilled if self.spilled else _received), fields
 
     def release(self) -> None:
         """Drop the pages of the mapped arrays from this process (they stay in the page cache
@@ -163,9 +163,41 @@ def spill_dir() -> str:
         return tempfile.gettempdir()
 
 
-def _respilled(*fields: object) -> Chunk:
+_NAN_VIEW = "nan-view"
+
+
+def _pack_views(ms: MapSet) -> tuple:
+    """The fields of ``ms`` with a constant NaN view of V or A (all strides zero, what
+    :func:`_stack` makes for position-only maps) replaced by its shape: NumPy pickles a
+    broadcast view as a full array, so a chunk moved between processes would otherwise
+    arrive with V and A materialised (40·m bytes per epoch more)."""
+    def pack(a: np.ndarray) -> object:
+        constant = a.size and all(st == 0 for st in a.strides) and np.isnan(a.flat[0])
+        return (_NAN_VIEW, a.shape) if constant else a
+
+    return (ms.t, ms.traj, ms.F, pack(ms.V), pack(ms.A), ms.model, ms.names, ms.horizon_s,
+            ms.stride_s)
+
+
+def _unpack_views(packed: tuple) -> MapSet:
+    """The :class:`MapSet` of :func:`_pack_views`' fields (NaN views made again)."""
+    def unpack(a: object) -> object:
+        if isinstance(a, tuple) and len(a) == 2 and a[0] == _NAN_VIEW:
+            return np.broadcast_to(np.nan, a[1])
+        return a
+
+    t, traj, F, V, A, *rest = packed
+    return MapSet(t, traj, F, unpack(V), unpack(A), *rest)  # type: ignore[arg-type]
+
+
+def _received(flights: np.ndarray, packed: tuple, *fields: object) -> Chunk:
+    """A chunk received from another process (held in memory, as it was sent)."""
+    return Chunk(flights, _unpack_views(packed), *fields)  # type: ignore[arg-type]
+
+
+def _respilled(flights: np.ndarray, packed: tuple, *fields: object) -> Chunk:
     """A chunk received from another process, spilled to this one's local disk."""
-    return Chunk(*fields).spill(spill_dir())  # type: ignore[arg-type]
+    return _received(flights, packed, *fields).spill(spill_dir())
 
 
 def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, np.ndarray]:
