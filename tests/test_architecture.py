@@ -152,7 +152,7 @@ def test_public_api_documented_and_typed() -> None:
 #: Modules still over the size limits, with the size they may not grow beyond (each to be
 #: split; a new module or function gets no allowance).
 MODULE_LINES_ALLOWED: dict[str, int] = {}
-FUNCTION_LINES_ALLOWED = {("tolsynth/core/covariance.py", "covariance_many"): 96}
+FUNCTION_LINES_ALLOWED: dict[tuple[str, str], int] = {}
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 

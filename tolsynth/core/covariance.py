@@ -150,7 +150,6 @@ def covariance_many(trajs: Sequence[Trajectory], noise: NoiseModel, alignment: s
     white = np.flatnonzero(~gm)
     # COMPONENTS: the 6 white ones first, then the 6 Gauss–Markov ones (slices, no gathers)
     assert np.array_equal(white, np.arange(6)) and np.array_equal(gm_idx, np.arange(6, 12))
-    sw, sg = slice(0, 6), slice(6, 12)
     xs = np.ascontiguousarray(np.moveaxis(x, 2, 1).reshape(k_traj, 7, n_j * 7))  # [a, (j, c)]
     def build(start: int) -> tuple[np.ndarray, np.ndarray]:
         return _transitions(kin, dt, start, min(n_max - 1, start + chunk), equations, step,
@@ -164,39 +163,64 @@ def covariance_many(trajs: Sequence[Trajectory], noise: NoiseModel, alignment: s
         m_all, g_all = pending.pop(0).result()
         if n_chunk + 2 < len(starts):
             pending.append(pool.submit(build, starts[n_chunk + 2]))
-        m_tr = np.ascontiguousarray(np.swapaxes(m_all, -1, -2))         # Mᵀ (L, K, 7, 7)
-        g_all = g_all[..., ch]                                          # (L, K, 7, 12)
-        g_t = np.ascontiguousarray(np.swapaxes(g_all, -1, -2))          # (L, K, 12, 7)
-        # the noise terms that do not depend on the state: (q/Δt) g gᵀ and σ² g gᵀ
-        gw, gwt = g_all[..., white], g_t[:, :, white]
-        q_white = (inv_dt[start:stop, :, None, None, None] * gw[..., None]
-                   * gwt[:, :, None])                                   # (L, K, 7, W, 7)
-        gg, ggt = g_all[..., gm_idx], g_t[:, :, gm_idx]
-        q_gm = gg[..., None] * ggt[:, :, None]                          # (L, K, 7, G, 7)
+        terms = _noise_terms(m_all, g_all[..., ch], inv_dt[start:stop], white, gm_idx)
         if rec is not None:
             rec.begin(start, stop)
-        for i in range(stop - start):
-            k = start + i
-            m = m_all[i]
-            y = m @ xs                                                  # M P   [a, (j, c)]
-            y = y.reshape(k_traj, 7, n_j, 7).transpose(0, 3, 2, 1).reshape(k_traj, 7, n_j * 7)
-            xs = m @ y                                                  # M (M P)ᵀ = M P Mᵀ
-            x4 = xs.reshape(k_traj, 7, n_j, 7)                          # [a, j, c]
-            x4[:, :, sw, :] += q_white[i]
-            mc = cross @ m_tr[i]                                        # (M C)ᵀ (K, G, 7)
-            cg = np.swapaxes(mc, 1, 2)[..., None] * ggt[i][:, None]     # M C gᵀ [a, g, c]
-            cg += cg.transpose(0, 3, 2, 1)
-            cg += q_gm[i]
-            x4[:, :, sg, :] += cg
-            cross = phi_gm[k][:, :, None] * (mc + ggt[i])
-            out[k + 1] = x4[:, 0:2, :, 0:2]
-            if rec is not None:
-                rec.epoch(i, xs)
+        xs, cross = _propagate(xs, cross, m_all, terms, phi_gm, out, start, rec)
         if rec is not None:
             rec.end()
     pool.shutdown()
     return _to_model_frame(trajs, kin, out, noise, equations,
                            {} if rec is None else rec.blocks)
+
+
+def _noise_terms(m_all: np.ndarray, g_all: np.ndarray, inv_dt: np.ndarray, white: np.ndarray,
+                 gm_idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """What one chunk of L intervals adds besides the state: Mᵀ (L, K, 7, 7), the
+    Gauss–Markov channels' gᵀ (L, K, G, 7), (q/Δt) g gᵀ of the white channels
+    (L, K, 7, W, 7) and σ² g gᵀ of the Gauss–Markov ones (L, K, 7, G, 7), per unit q_j.
+    ``g_all`` (L, K, 7, 12) the noise channels' input columns, ``inv_dt`` (L, K) 1/Δt."""
+    m_tr = np.ascontiguousarray(np.swapaxes(m_all, -1, -2))         # Mᵀ (L, K, 7, 7)
+    g_t = np.ascontiguousarray(np.swapaxes(g_all, -1, -2))          # (L, K, 12, 7)
+    gw, gwt = g_all[..., white], g_t[:, :, white]
+    q_white = (inv_dt[:, :, None, None, None] * gw[..., None]
+               * gwt[:, :, None])                                   # (L, K, 7, W, 7)
+    gg, ggt = g_all[..., gm_idx], g_t[:, :, gm_idx]
+    q_gm = gg[..., None] * ggt[:, :, None]                          # (L, K, 7, G, 7)
+    return m_tr, ggt, q_white, q_gm
+
+
+def _propagate(xs: np.ndarray, cross: np.ndarray, m_all: np.ndarray, terms: tuple,
+               phi_gm: np.ndarray, out: np.ndarray, start: int, rec: _OutputRecorder | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance recursion over one chunk of intervals start … start + L − 1:
+    P ← M P Mᵀ + noise terms, the Gauss–Markov cross-covariances C ← Φ (M C + gᵀ); writes
+    the position blocks into ``out`` (n, K, 2, J, 2) and hands every state to ``rec``.
+
+    ``xs`` (K, 7, J·7) the per-component covariances [a, (j, c)], ``cross`` (K, G, 7),
+    ``m_all`` (L, K, 7, 7), ``terms`` from :func:`_noise_terms`, ``phi_gm`` (n − 1, K, G).
+    Returns the updated (xs, cross)."""
+    m_tr, ggt, q_white, q_gm = terms
+    k_traj, n_j = xs.shape[0], xs.shape[2] // 7
+    sw, sg = slice(0, 6), slice(6, 12)
+    for i in range(m_all.shape[0]):
+        k = start + i
+        m = m_all[i]
+        y = m @ xs                                                  # M P   [a, (j, c)]
+        y = y.reshape(k_traj, 7, n_j, 7).transpose(0, 3, 2, 1).reshape(k_traj, 7, n_j * 7)
+        xs = m @ y                                                  # M (M P)ᵀ = M P Mᵀ
+        x4 = xs.reshape(k_traj, 7, n_j, 7)                          # [a, j, c]
+        x4[:, :, sw, :] += q_white[i]
+        mc = cross @ m_tr[i]                                        # (M C)ᵀ (K, G, 7)
+        cg = np.swapaxes(mc, 1, 2)[..., None] * ggt[i][:, None]     # M C gᵀ [a, g, c]
+        cg += cg.transpose(0, 3, 2, 1)
+        cg += q_gm[i]
+        x4[:, :, sg, :] += cg
+        cross = phi_gm[k][:, :, None] * (mc + ggt[i])
+        out[k + 1] = x4[:, 0:2, :, 0:2]
+        if rec is not None:
+            rec.epoch(i, xs)
+    return xs, cross
 
 
 def _extra_kinds(outputs: Sequence[str]) -> tuple[str, ...]:
