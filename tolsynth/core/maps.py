@@ -95,7 +95,37 @@ __all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many
 def compute_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
                  step: str | None = None, equations: str = "complete", outputs: str = "all",
                  omit_terms: Sequence[str] = ()) -> Maps:
-    """Maps of one trajectory (see :func:`compute_maps_many`)."""
+    """Maps of one trajectory: :func:`compute_maps_many` of ``[traj]``.
+
+    Parameters
+    ----------
+    traj
+        The flight (at rest at its start for ``alignment='ground'``).
+    model
+        The error model: the m parameters z, SI.
+    alignment
+        ``'ground'`` (self-alignment at rest) or ``'none'`` (perfect initial attitude).
+    step
+        Discretisation (:data:`STEPS`; None: :func:`default_step` of ``equations``).
+    equations
+        ``'complete'``, ``'paper'`` (alias ``'corrected'``) or ``'printed'``
+        (:data:`EQUATIONS`).
+    outputs
+        ``'all'`` (position, velocity and attitude rows) or ``'position'`` (Δr only).
+    omit_terms
+        Couplings of the complete model to leave out (:data:`COMPLETE_TERMS`).
+
+    Returns
+    -------
+    Maps
+        The maps of ``traj``, states of shape (n, 7, m), or (n, 2, m) with
+        ``outputs='position'``.
+
+    Raises
+    ------
+    InputError
+        As :func:`compute_maps_many`.
+    """
     return compute_maps_many([traj], model, alignment, step, equations, outputs=outputs,
                              omit_terms=omit_terms)[0]
 
@@ -116,26 +146,60 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
                       omit_terms: Sequence[str] = ()) -> list[Maps]:
     """Per-epoch maps F_i (paper 2.5), velocity and attitude maps for many trajectories.
 
-    ``equations``: ``'complete'`` (default) — the tangent-linear model of the nonlinear
-    strapdown INS (:func:`_matrices_complete`), right in every direction of z; ``'paper'``
-    (alias ``'corrected'``) — the paper's (1.2) with its misprints fixed; ``'printed'``.
-    ``omit_terms`` (complete model only, for measurements) leaves out couplings by name
-    (:data:`COMPLETE_TERMS`).
-
     The recursion y_{i+1} = M_i y_i + Gd_i z, y₀ = B z (paper 2.2–2.4) runs once over epochs
     with all K trajectories stacked (padded to the longest; M = I on padding), so the Python
     loop is over epochs only and each step is one batched (K, 7, 7) @ (K, 7, m) product; the
-    matrices are built vectorised over (epochs of a chunk) × trajectories.
-    ``step``: ``None`` → :func:`default_step`; ``'increments'`` (complete model,
-    :func:`_discrete_increments`); ``'heun'``, the second-order trapezoidal transition
-    M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
-    ``outputs='position'`` keeps only Δr (2/7 of the memory), ``'all'`` keeps y entirely.
-    ``chunk``: epochs per block of transitions (results do not depend on it; None:
-    :data:`DEFAULT_CHUNK` of the step — small enough for the allocator to reuse the
-    builders' temporaries: at 10 Hz, 40 × 1 h, the increments step had 1.7 M page faults
-    and 3.3 s of system time at 256, 0.25 M and 0.6 s at 64). The transitions are built in :data:`BUILDER_THREADS` threads ahead of the
-    recursion, into reused buffers (:func:`_paper_transitions`, :func:`_discrete_increments`),
-    with NumPy's huge-page advice off (:func:`_small_pages`).
+    matrices are built vectorised over (epochs of a chunk) × trajectories. The transitions
+    are built in :data:`BUILDER_THREADS` threads ahead of the recursion, into reused buffers
+    (:func:`_paper_transitions`, :func:`_discrete_increments`), with NumPy's huge-page
+    advice off (:func:`_small_pages`).
+
+    Parameters
+    ----------
+    trajs
+        The flights (at least one; each clear of the poles, and at rest at its start for
+        ``alignment='ground'``).
+    model
+        The error model: the m parameters z, SI.
+    alignment
+        ``'ground'`` (self-alignment at rest from the corrupted sensors, the initial state
+        of :func:`initial_state`) or ``'none'`` (perfect initial attitude).
+    step
+        None → :func:`default_step`; ``'increments'`` (complete model only,
+        :func:`_discrete_increments`); ``'heun'``, the second-order trapezoidal transition
+        M = I + h(A_i + A_{i+1})/2 + h² A_{i+1} A_i / 2; ``'euler'``, the paper's (2.2).
+    equations
+        ``'complete'`` (default) — the tangent-linear model of the nonlinear strapdown INS
+        (:func:`_matrices_complete`), right in every direction of z; ``'paper'`` (alias
+        ``'corrected'``) — the paper's (1.2) with its misprints fixed; ``'printed'``.
+    chunk
+        Epochs per block of transitions (results do not depend on it; None:
+        :data:`DEFAULT_CHUNK` of the step — small enough for the allocator to reuse the
+        builders' temporaries: at 10 Hz, 40 × 1 h, the increments step had 1.7 M page
+        faults and 3.3 s of system time at 256, 0.25 M and 0.6 s at 64).
+    progress
+        Show a progress bar over the epochs.
+    outputs
+        ``'all'`` keeps every row of y; ``'position'`` keeps only Δr (2/7 of the memory).
+    omit_terms
+        Complete model only, for measurements: couplings left out by name
+        (:data:`COMPLETE_TERMS`).
+
+    Returns
+    -------
+    list of Maps
+        One per trajectory, in order: ``t`` (n,) s from its first epoch and ``states``
+        (n, 7, m), or (n, 2, m) with ``outputs='position'`` — Δr in m, ΔV in m/s and the
+        attitude errors in rad, per SI unit of z, model-frame axes.
+
+    Raises
+    ------
+    InputError
+        No trajectories; an unknown ``alignment``, ``step``, ``equations``, ``outputs`` or
+        omitted term; ``'increments'`` with the paper's equations. Its subclasses
+        :class:`~tolsynth.errors.TrajectoryError` (a flight too close to a pole for its
+        sampling) and :class:`~tolsynth.errors.AlignmentError` (``'ground'`` for a flight
+        that does not start at rest).
     """
     for traj in trajs:                  # the ENU error equations are singular at a pole
         require_clear_of_poles(traj)

@@ -17,17 +17,30 @@ from tolsynth.errors import InputError
 
 @dataclass(eq=False)
 class Maps:
-    """Maps of one trajectory.
+    """Maps of one trajectory (built by :func:`tolsynth.core.maps.compute_maps_many`).
 
-    ``t`` (n,) s from the trajectory's first epoch; ``F`` (n, 2, m) position error per SI
-    unit of z [m per unit], model-frame axes 1, 2 (paper 2.5); ``N`` (n, 2, m) = F D⁻¹ / R*
-    (dimensionless, paper 3.2); ``V`` (n, 2, m) velocity error ΔV (computed − true, model
-    axes) [m/s per unit]; ``A`` (n, 3, m) attitude errors (α₁, α₂, β₃) [rad per unit]:
-    tilts about model axes 1, 2 and the azimuth error relative to the geographic frame at
-    the computed position (the conventions of :class:`tolsynth.sim.ins.FlightResult`).
-    ``states`` (n, r, m) holds the rows :data:`~tolsynth.core.errorequations.OUTPUTS` =
-    (Δr₁, Δr₂, ΔV₁, ΔV₂, α₁, α₂, β₃) (r = 7, or 2 when only positions were kept); F, V, A
-    are views of it.
+    The position, velocity and attitude errors at every epoch per SI unit of each error
+    parameter z_j, in model-frame axes; :attr:`F`, :attr:`V`, :attr:`A` are views of
+    ``states`` and :attr:`N` = F D⁻¹ / R* (dimensionless, paper 3.2).
+
+    Attributes
+    ----------
+    t
+        Epoch times from the trajectory's first epoch, shape (n,), in s.
+    states
+        The output rows :data:`~tolsynth.core.errorequations.OUTPUTS` = (Δr₁, Δr₂, ΔV₁,
+        ΔV₂, α₁, α₂, β₃) per SI unit of z, shape (n, r, m): r = 7, or r = 2 (Δr only) when
+        the maps were built with ``outputs='position'``. Δr in m, ΔV (computed − true) in
+        m/s, the attitude errors in rad (tilts about model axes 1, 2 and the azimuth error
+        relative to the geographic frame at the computed position, the conventions of
+        :class:`tolsynth.sim.ins.FlightResult`).
+    model
+        The error model of the m columns (names, scales D).
+    trajectory
+        Name of the trajectory.
+    options
+        The options the maps were built with (``alignment``, ``step``, ``equations`` and,
+        if any, ``omit_terms``).
     """
 
     t: np.ndarray
@@ -76,10 +89,32 @@ class Maps:
 
 @dataclass(eq=False)
 class MapSet:
-    """Maps of many trajectories stacked along epochs (E = total number of epochs).
+    """Maps of many trajectories stacked along epochs (E = total number of epochs kept).
 
-    ``N`` (E, 2, m) dimensionless; ``F`` (E, 2, m) m per SI unit; ``V`` (E, 2, m);
-    ``A`` (E, 3, m); ``t`` (E,) s; ``traj`` (E,) int index into ``names``.
+    Built by :meth:`stack`; :attr:`N` gives the dimensionless maps (E, 2, m).
+
+    Attributes
+    ----------
+    t
+        Epoch times from the first epoch of each epoch's own trajectory, shape (E,), in s.
+    traj
+        Index into ``names`` of each epoch's trajectory, shape (E,), int.
+    F
+        Position-error maps Δr per SI unit of z, model-frame axes 1, 2, shape (E, 2, m),
+        in m per unit.
+    V
+        Velocity-error maps ΔV (computed − true), shape (E, 2, m), in m/s per unit; NaN for
+        trajectories whose maps kept positions only.
+    A
+        Attitude-error maps (α₁, α₂, β₃), shape (E, 3, m), in rad per unit; NaN like ``V``.
+    model
+        The error model of the m columns.
+    names
+        Trajectory names, one per flight (the flight index is the position in it).
+    horizon_s
+        The horizon :meth:`stack` kept epochs up to, in s (None: not restricted).
+    stride_s
+        The stride grid :meth:`stack` kept epochs on, in s (None: every epoch).
     """
 
     t: np.ndarray
@@ -89,7 +124,6 @@ class MapSet:
     A: np.ndarray
     model: ErrorModel
     names: tuple[str, ...]
-    #: The epoch selection :meth:`stack` applied (None: not restricted).
     horizon_s: float | None = None
     stride_s: float | None = None
 
@@ -107,8 +141,20 @@ class MapSet:
         return int(self.t.shape[0])
 
     def flights(self, keep: np.ndarray) -> MapSet:
-        """The epochs of the flights where ``keep`` (n_flights,) bool is True; the names
-        (and so the flight indices) stay those of this set."""
+        """The epochs of a subset of the flights.
+
+        Parameters
+        ----------
+        keep
+            True for the flights to keep, shape (n_flights,) with n_flights =
+            ``len(names)``, bool.
+
+        Returns
+        -------
+        MapSet
+            The kept flights' epochs, in their order here; ``names`` (and so the flight
+            indices ``traj``) and the epoch selection stay those of this set.
+        """
         sel = np.asarray(keep, bool)[self.traj]
         return MapSet(self.t[sel], self.traj[sel], self.F[sel], self.V[sel], self.A[sel],
                       self.model, self.names, self.horizon_s, self.stride_s)
@@ -116,10 +162,30 @@ class MapSet:
     @classmethod
     def stack(cls, maps: Sequence[Maps], horizon_s: float | None = None,
               stride_s: float | None = None) -> MapSet:
-        """Stack per-trajectory maps, keeping epochs 0 < t <= horizon on a stride grid.
+        """Stack per-trajectory maps, keeping the epochs :func:`select_epochs` selects.
 
-        Written in 4 KiB pages (:func:`_small_pages`: the first touch of fresh huge pages
-        cost 1.35 s against 0.21 s for the 152 MB of 36 flight-hours on the 2-core VM)."""
+        Written in 4 KiB pages (:func:`~tolsynth.core.pagesize._small_pages`: the first
+        touch of fresh huge pages cost 1.35 s against 0.21 s for the 152 MB of 36
+        flight-hours on the 2-core VM).
+
+        Parameters
+        ----------
+        maps
+            Maps of the trajectories, all of the same error model (that of ``maps[0]`` is
+            kept); at least one.
+        horizon_s
+            Keep epochs with t ≤ horizon_s, in s from each trajectory's first epoch (None:
+            no limit).
+        stride_s
+            Keep only epochs on the grid 0, stride_s, 2 stride_s, … s (None or 0: every
+            epoch).
+
+        Returns
+        -------
+        MapSet
+            The kept epochs of every trajectory, in order (``traj`` = index in ``maps``);
+            ``V`` and ``A`` NaN for maps built with ``outputs='position'``.
+        """
         with _small_pages():
             ts, trs, fs, vs, as_ = [], [], [], [], []
             for k, mp in enumerate(maps):
