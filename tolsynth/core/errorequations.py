@@ -38,7 +38,23 @@ EQUATION_ALIASES = {"corrected": "paper"}
 
 
 def resolve_equations(equations: str) -> str:
-    """The canonical name of an equations option (``corrected`` → ``paper``)."""
+    """The canonical name of an equations option (``corrected`` → ``paper``).
+
+    Parameters
+    ----------
+    equations
+        One of :data:`EQUATIONS` or an alias of :data:`EQUATION_ALIASES`.
+
+    Returns
+    -------
+    str
+        The name in :data:`EQUATIONS`.
+
+    Raises
+    ------
+    InputError
+        An unknown name (the message lists the choices).
+    """
     name = EQUATION_ALIASES.get(equations, equations)
     if name not in EQUATIONS:
         raise InputError(f"unknown equations '{equations}' (use one of: {', '.join(EQUATIONS)}; "
@@ -281,8 +297,33 @@ def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "compl
 
     ``equations='complete'`` (default): x = :data:`STATE_COMPLETE`, see
     :func:`_matrices_complete`. ``'paper'``: y = (Δr₁, Δr₂, δV₁, δV₂, α₁, α₂, β₃), the
-    paper's (1.2) with the misprints fixed (corrections E1–E4): δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁, δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂,
+    paper's (1.2) with the misprints fixed (corrections E1–E4):
+    δV̇₁ = −g α₂ + 2u'₃ δV₂ − V'₂ ν₃ + Δf₁, δV̇₂ = g α₁ − 2u'₃ δV₁ + V'₁ ν₃ + Δf₂,
     ν = −C'ν_z, Δf = C'Δf_z; ``'printed'`` reproduces (1.2) as printed (E1, E2).
+
+    Parameters
+    ----------
+    traj
+        The flight (n epochs).
+    model
+        The error model: the m parameters z, SI.
+    equations
+        ``'complete'``, ``'paper'`` (alias ``'corrected'``) or ``'printed'``.
+
+    Returns
+    -------
+    a : np.ndarray
+        The state matrix A at every epoch, shape (n, 7, 7), SI: it maps the state (m,
+        m/s, rad) to its rates (m/s, m/s², rad/s).
+    g : np.ndarray
+        The forcing G per SI unit of each parameter, shape (n, 7, m): the rates of the
+        state rows (m/s, m/s², rad/s) per unit of z_j (zero for initial-attitude
+        parameters, which enter the initial state only).
+
+    Raises
+    ------
+    InputError
+        An unknown ``equations``.
     """
     equations = resolve_equations(equations)
     kin = _kinematics(traj, equations)
@@ -292,7 +333,24 @@ def system_matrices(traj: Trajectory, model: ErrorModel, equations: str = "compl
 
 
 def default_step(equations: str) -> str:
-    """``increments`` for the complete model, ``heun`` for the paper's equations."""
+    """The default discrete step of a choice of equations.
+
+    Parameters
+    ----------
+    equations
+        One of :data:`EQUATIONS` or an alias (``'corrected'``).
+
+    Returns
+    -------
+    str
+        ``'increments'`` for the complete model, ``'heun'`` for the paper's (and the
+        printed) equations.
+
+    Raises
+    ------
+    InputError
+        An unknown ``equations``.
+    """
     return "increments" if resolve_equations(equations) == "complete" else "heun"
 
 

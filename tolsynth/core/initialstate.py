@@ -24,6 +24,32 @@ def initial_state(traj: Trajectory, model: ErrorModel, alignment: str = "ground"
     α₁ = −Δf₂/g, α₂ = Δf₁/g, β₃ = ν₁/(u cos φ) + Δf₁ tg φ / g with ν = −C'ν_z (E3) — the
     same at rest; ``printed``: biases only and the printed sign of the gyro entries.
     ``none``: perfect initial attitude.
+
+    Parameters
+    ----------
+    traj
+        The flight; for ``'ground'`` it must start at rest (its IMU at t = 0 is used).
+    model
+        The error model: the m parameters z, SI.
+    alignment
+        ``'ground'`` or ``'none'``.
+    equations
+        ``'complete'``, ``'paper'`` (alias ``'corrected'``) or ``'printed'``.
+
+    Returns
+    -------
+    np.ndarray
+        The state y₀ = B z per SI unit of each parameter, shape (7, m), rows
+        :data:`~tolsynth.core.errorequations.OUTPUTS`: rows 0–3 (position in m, velocity
+        in m/s) zero, rows 4–6 the attitude errors in rad per unit.
+
+    Raises
+    ------
+    InputError
+        An unknown ``alignment`` or ``equations``.
+    AlignmentError
+        ``'ground'`` for a flight that does not start at rest
+        (:func:`~tolsynth.core.trajdata.require_rest`).
     """
     equations = resolve_equations(equations)
     b = np.zeros((7, model.m))
