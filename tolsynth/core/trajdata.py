@@ -39,9 +39,40 @@ if TYPE_CHECKING:               # pandas is imported where used (start-up time)
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A flight: true kinematics and the ideal IMU along it, every array indexed by epoch (n,).
+    """A flight: true kinematics and the ideal IMU along it, every array indexed by epoch.
 
-    ``time`` s; ``lat``, ``lon`` rad; ``alt`` m (WGS-84 ellipsoid); ``v_enu`` (n, 3) m/s; ``heading`` (clockwise from North), ``pitch``, ``roll`` rad; ``f_body`` (n, 3) m/s² specific force and ``omega_body`` (n, 3) rad/s angular rate in the body frame (x forward, y up, z right wing; see the package docstring)."""
+    Read from a file by :func:`~tolsynth.core.trajio.read_trajectory`, built from a frame by
+    :func:`trajectory_from_frame` or generated (:mod:`tolsynth.sim.flights`). SI inside:
+    angles in rad, lengths in m.
+
+    Attributes
+    ----------
+    time
+        Epoch times, strictly increasing, shape (n,), in s.
+    lat, lon
+        Geodetic latitude and longitude (WGS-84), shape (n,), in rad.
+    alt
+        Height above the WGS-84 ellipsoid, shape (n,), in m.
+    v_enu
+        Ground velocity, east, north, up components, shape (n, 3), in m/s.
+    heading, pitch, roll
+        Euler angles of the body frame, shape (n,), in rad (heading clockwise from North).
+    f_body
+        Specific force in the body frame (x forward, y up, z right wing), shape (n, 3), in
+        m/s².
+    omega_body
+        Absolute angular rate (including the Earth rate) in the body frame, shape (n, 3),
+        in rad/s.
+    name
+        Name of the flight (file stem by default).
+    source
+        The file it was read from (None: built in memory).
+    imu_source
+        ``'given'`` (IMU columns in the file, or the exact synthetic IMU) or
+        ``'kinematics'`` (derived by :func:`~tolsynth.core.trajimu.imu_from_kinematics`).
+    meta
+        Free-form provenance (e.g. the generator and its settings, or the ADS-B import).
+    """
     time: np.ndarray
     lat: np.ndarray
     lon: np.ndarray
@@ -54,7 +85,6 @@ class Trajectory:
     omega_body: np.ndarray
     name: str = "trajectory"
     source: str | None = None
-    #: 'given' (IMU columns in the file / exact synthetic IMU) or 'kinematics' (derived).
     imu_source: str = "given"
     meta: dict = field(default_factory=dict)
 
@@ -73,7 +103,13 @@ class Trajectory:
         return float(self.time[-1] - self.time[0])
 
     def c_body_to_enu(self) -> np.ndarray:
-        """(n, 3, 3) body → ENU."""
+        """The true attitude as a rotation matrix.
+
+        Returns
+        -------
+        np.ndarray
+            C body → ENU at every epoch, shape (n, 3, 3) (columns: the body axes in ENU).
+        """
         return attitude.body_to_enu(self.heading, self.pitch, self.roll)
 
     def _frame(self) -> tuple[np.ndarray, np.ndarray]:
@@ -90,23 +126,54 @@ class Trajectory:
         return cached
 
     def wander(self) -> np.ndarray:
-        """Wander angle ε (n,) rad of the model frame: ε(0) = 0, dε/dt = −V_E tan φ/(R_E+h)."""
+        """Wander angle of the model frame, ε(0) = 0, dε/dt = −V_E tan φ/(R_E+h).
+
+        Returns
+        -------
+        np.ndarray
+            ε at every epoch (trapezoid integral of the rate), shape (n,), in rad (a copy).
+        """
         return self._frame()[0].copy()
 
     def enu_to_model(self) -> np.ndarray:
-        """(n, 3, 3) ENU → model frame (computed once per trajectory)."""
+        """The rotation from the local ENU axes to the model frame (computed once).
+
+        Returns
+        -------
+        np.ndarray
+            ENU → model rotation at every epoch, the turn by the wander angle ε about Up
+            (model axis 1 = cos ε E + sin ε N), shape (n, 3, 3) (a copy).
+        """
         return self._frame()[1].copy()
 
     def c_body_to_model(self) -> np.ndarray:
-        """C' (n, 3, 3): body → model frame ('geographic, relatively free azimuth')."""
+        """The attitude C' relative to the model frame ('geographic, relatively free azimuth').
+
+        Returns
+        -------
+        np.ndarray
+            C' body → model frame at every epoch, shape (n, 3, 3).
+        """
         return self._frame()[1] @ self.c_body_to_enu()
 
     def v_model(self) -> np.ndarray:
-        """V' (n, 3): velocity in model-frame axes."""
+        """The velocity V' in model-frame axes.
+
+        Returns
+        -------
+        np.ndarray
+            V' at every epoch, shape (n, 3), in m/s.
+        """
         return np.einsum("nij,nj->ni", self._frame()[1], self.v_enu)
 
     def earth_rate_model(self) -> np.ndarray:
-        """u' (n, 3): Earth rate in model-frame axes."""
+        """The Earth rate u' in model-frame axes.
+
+        Returns
+        -------
+        np.ndarray
+            u' at every epoch, shape (n, 3), in rad/s.
+        """
         return np.einsum("nij,nj->ni", self._frame()[1], earth.earth_rate_enu(self.lat))
 
     def omega_model(self) -> np.ndarray:
@@ -114,6 +181,11 @@ class Trajectory:
 
         u + horizontal transport rate (the model frame does not turn about the vertical
         relative to the Earth).
+
+        Returns
+        -------
+        np.ndarray
+            ω' at every epoch, shape (n, 3), in rad/s.
         """
         rho = earth.transport_rate_enu(self.lat, self.alt, self.v_enu)
         rho[:, 2] = 0.0
@@ -122,11 +194,37 @@ class Trajectory:
 
     def with_imu(self, f_body: np.ndarray, omega_body: np.ndarray, imu_source: str
                  ) -> Trajectory:
-        """A copy with the IMU arrays replaced (``imu_source`` 'given' or 'kinematics')."""
+        """A copy with the IMU arrays replaced.
+
+        Parameters
+        ----------
+        f_body
+            Specific force in body axes, shape (n, 3), in m/s².
+        omega_body
+            Absolute angular rate in body axes, shape (n, 3), in rad/s.
+        imu_source
+            ``'given'`` or ``'kinematics'``.
+
+        Returns
+        -------
+        Trajectory
+            The same flight with the new IMU (nothing is checked).
+        """
         return replace(self, f_body=f_body, omega_body=omega_body, imu_source=imu_source)
 
     def until(self, t_end: float) -> Trajectory:
-        """The part with time − time[0] <= t_end."""
+        """The first part of the flight.
+
+        Parameters
+        ----------
+        t_end
+            Keep the epochs with ``time - time[0] <= t_end``, in s.
+
+        Returns
+        -------
+        Trajectory
+            The epochs up to ``t_end`` (all of them when ``t_end`` ≥ the duration).
+        """
         k = int(np.searchsorted(self.time - self.time[0], t_end + 1e-9, side="right"))
         return self._take(slice(0, k))
 
@@ -138,7 +236,15 @@ class Trajectory:
 
     # ------------------------------------------------------------------ I/O helpers
     def to_frame(self) -> pd.DataFrame:
-        """The trajectory as a DataFrame with the contract columns (degrees) + IMU columns."""
+        """The trajectory as a frame of the file contract.
+
+        Returns
+        -------
+        pandas.DataFrame
+            n rows, the columns :data:`~tolsynth.core.trajcheck.COLUMNS` (time in s, angles
+            in degrees, altitude in m, velocities in m/s) then
+            :data:`~tolsynth.core.trajcheck.IMU_COLUMNS` (m/s², rad/s).
+        """
         data = {
             "time_s": self.time, "lat_deg": np.degrees(self.lat),
             "lon_deg": np.degrees(self.lon), "alt_m": self.alt,
@@ -159,7 +265,24 @@ class Trajectory:
                    ) -> Trajectory:
         """Validate a DataFrame with the contract columns and build a Trajectory.
 
-        See :func:`trajectory_from_frame`.
+        Parameters
+        ----------
+        df
+            The frame (see :func:`trajectory_from_frame`).
+        source
+            The file it came from, for messages and :attr:`source` (None: in memory).
+        name
+            Name of the flight (None: the file stem of ``source``, else ``'trajectory'``).
+
+        Returns
+        -------
+        Trajectory
+            The validated flight.
+
+        Raises
+        ------
+        TrajectoryError
+            The first failed check, in one line (see :func:`trajectory_from_frame`).
         """
         return trajectory_from_frame(df, source=source, name=name)
 
@@ -168,8 +291,33 @@ def trajectory_from_frame(df: pd.DataFrame, source: str | None = None, name: str
                           line_offset: int | None = None) -> Trajectory:
     """Validate ``df`` (contract columns; strings or numbers) and build a Trajectory.
 
-    ``line_offset``: file line of data row 1 minus 1 (1 for a CSV with one header line), used
-    only to add "(line N)" to messages; ``None`` for non-text sources.
+    Runs the checks of :mod:`tolsynth.core.trajectory` in order; without IMU columns the
+    IMU is derived from the kinematics (``imu_source='kinematics'``).
+
+    Parameters
+    ----------
+    df
+        One row per epoch with the columns :data:`~tolsynth.core.trajcheck.COLUMNS` (time
+        in s, angles in degrees, altitude in m, velocities in m/s) and optionally all six
+        :data:`~tolsynth.core.trajcheck.IMU_COLUMNS` (m/s², rad/s); names are stripped.
+    source
+        The file it came from, named in messages (None: ``'trajectory'``).
+    name
+        Name of the flight (None: the file stem of ``source``, else ``'trajectory'``).
+    line_offset
+        File line of data row 1 minus 1 (1 for a CSV with one header line), used only to
+        add "(line N)" to messages; ``None`` for non-text sources.
+
+    Returns
+    -------
+    Trajectory
+        The flight in SI (angles in rad).
+
+    Raises
+    ------
+    TrajectoryError
+        The first failed check, in one line naming the source, the data row (from 1) and
+        the column.
     """
     src = source or "trajectory"
     df = df.rename(columns=lambda c: str(c).strip())
@@ -230,9 +378,22 @@ def _rest_deviation(traj: Trajectory, k: int) -> tuple[float, float]:
 
 
 def is_at_rest(traj: Trajectory, t_s: float = 0.0) -> bool:
-    """True when at ``time[0] + t_s`` (nearest epoch) the vehicle is at rest.
+    """Whether the vehicle is at rest at one epoch.
 
-    Speed < :data:`REST_SPEED_MPS` and |ω_body − Cᵀu| < :data:`REST_RATE_RADPS` (5 deg/h).
+    At rest: speed < :data:`REST_SPEED_MPS` and |ω_body − Cᵀu| < :data:`REST_RATE_RADPS`
+    (5 deg/h), u the Earth rate.
+
+    Parameters
+    ----------
+    traj
+        The flight.
+    t_s
+        Time from the first epoch, in s; the nearest epoch is tested.
+
+    Returns
+    -------
+    bool
+        True when the vehicle is at rest there.
     """
     k = int(np.argmin(np.abs(traj.time - traj.time[0] - t_s)))
     speed, dw = _rest_deviation(traj, k)
@@ -240,8 +401,18 @@ def is_at_rest(traj: Trajectory, t_s: float = 0.0) -> bool:
 
 
 def require_rest(traj: Trajectory) -> None:
-    """Raise :class:`~tolsynth.errors.AlignmentError` (one line) unless the trajectory starts
-    at rest — ground self-alignment (paper 1.4) needs it."""
+    """Refuse a flight that does not start at rest — ground self-alignment (paper 1.4) needs it.
+
+    Parameters
+    ----------
+    traj
+        The flight; its first epoch is tested as in :func:`is_at_rest`.
+
+    Raises
+    ------
+    AlignmentError
+        In one line: the speed and the angular rate at the first epoch against their limits.
+    """
     speed, dw = _rest_deviation(traj, 0)
     if speed >= REST_SPEED_MPS or dw >= REST_RATE_RADPS:
         raise AlignmentError(
