@@ -121,7 +121,21 @@ def check_plausible(vals: dict[str, np.ndarray], present: bool
     within :data:`HEADING_RANGE_DEG`; with IMU columns |f| <= :data:`MAX_SPECIFIC_FORCE_MPS2`,
     |ω| <= :data:`MAX_RATE_RADPS`, and at rest (speed < :data:`REST_SPEED_MPS` on this row and
     the next) |f| = g within :data:`REST_F_TOLERANCE` (free fall at rest is impossible).
-    Returns (message, row index, column) of the first offence, or None.
+
+    Parameters
+    ----------
+    vals
+        Column name → values, each of shape (n,): at least ``time_s`` (s), ``lat_deg``,
+        ``lon_deg``, ``heading_deg`` (degrees), ``alt_m`` (m), ``ve_mps``, ``vn_mps``,
+        ``vu_mps`` (m/s) and, if ``present``, the six IMU columns (m/s², rad/s).
+    present
+        Whether the IMU columns are there (and checked).
+
+    Returns
+    -------
+    tuple of (str, int, str) or None
+        (message, data-row index counted from 0, column) of the first offence, or None
+        when every check passes.
     """
     def first(mask: np.ndarray) -> int:
         return int(np.flatnonzero(mask)[0])

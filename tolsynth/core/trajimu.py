@@ -30,8 +30,29 @@ def imu_from_rates(lat: np.ndarray, alt: np.ndarray, v_enu: np.ndarray, dv_enu: 
         ω_rel  = −ψ̇ e_U + ϑ̇ (cos ψ, −sin ψ, 0) + γ̇ C e_x
 
     (heading turns about −Up, pitch about the horizontal right-wing axis, roll about the
-    body x axis). ``dv_enu`` is the time derivative of the ENU velocity components.
-    Shapes: (n,) and (n, 3); returns ((n, 3), (n, 3)).
+    body x axis).
+
+    Parameters
+    ----------
+    lat
+        Geodetic latitude, shape (n,), in rad.
+    alt
+        Height above the ellipsoid, shape (n,), in m.
+    v_enu
+        Ground velocity, ENU components, shape (n, 3), in m/s.
+    dv_enu
+        Time derivative of the ENU velocity components, shape (n, 3), in m/s².
+    heading, pitch, roll
+        Euler angles of the body frame, shape (n,), in rad (heading clockwise from North).
+    heading_rate, pitch_rate, roll_rate
+        Their time derivatives ψ̇, ϑ̇, γ̇, shape (n,), in rad/s.
+
+    Returns
+    -------
+    f_body : np.ndarray
+        Specific force in the body frame, shape (n, 3), in m/s².
+    omega_body : np.ndarray
+        Absolute angular rate in the body frame, shape (n, 3), in rad/s.
     """
     lat, alt = np.asarray(lat, float), np.asarray(alt, float)
     v = np.asarray(v_enu, float)
@@ -64,6 +85,31 @@ def imu_from_kinematics(time: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt:
     A flight that comes within 90° − :data:`POLAR_LAT_DEG` of a pole (where the ENU axes,
     the heading and the transport rate V_E tan φ/(R_N + h) turn fast, and flip across the
     pole) is derived in ECEF instead, for all its epochs: :func:`imu_from_kinematics_ecef`.
+
+    Parameters
+    ----------
+    time
+        Sample times, strictly increasing, shape (n,), in s.
+    lat, lon
+        Geodetic latitude and longitude, shape (n,), in rad.
+    alt
+        Height above the ellipsoid, shape (n,), in m.
+    v_enu
+        Ground velocity, ENU components, shape (n, 3), in m/s.
+    heading, pitch, roll
+        Euler angles of the body frame, shape (n,), in rad (heading clockwise from North).
+
+    Returns
+    -------
+    f_body : np.ndarray
+        Specific force in the body frame, shape (n, 3), in m/s².
+    omega_body : np.ndarray
+        Absolute angular rate in the body frame, shape (n, 3), in rad/s.
+
+    Raises
+    ------
+    TrajectoryError
+        Fewer than 2 epochs.
     """
     t = np.asarray(time, float) - float(time[0])
     v = np.asarray(v_enu, float)
