@@ -34,6 +34,24 @@ def read_trajectory(path: str | Path, name: str | None = None) -> Trajectory:
     Without IMU columns the IMU comes from :func:`imu_from_kinematics`
     (``imu_source='kinematics'``), otherwise from the file (``'given'``). The reader is picked
     by :func:`tolsynth.core.readers.find` (kind ``"trajectory"``; formats registered below).
+
+    Parameters
+    ----------
+    path
+        The file.
+    name
+        Name of the flight (None: the file name up to its first dot).
+
+    Returns
+    -------
+    Trajectory
+        The validated flight in SI (angles in rad), ``source`` = ``str(path)``.
+
+    Raises
+    ------
+    TrajectoryError
+        In one line naming the file (and the data row and column when one is at fault):
+        not found, unreadable, or a failed check.
     """
     p = Path(path)
     src = str(p)
@@ -46,8 +64,26 @@ def read_trajectory_frame(path: str | Path, columns: list[str] | None = None
                           ) -> tuple[pd.DataFrame, readers.Format]:
     """The raw frame of a trajectory file (not validated) and the format that read it.
 
-    ``columns``: read only these (e.g. ``["time_s"]``). Raises :class:`TrajectoryError` with a
-    one-line reason (file not found, empty, unparsable, corrupt)."""
+    Parameters
+    ----------
+    path
+        The file (``.csv``, ``.csv.gz``, ``.parquet`` or a registered tool format).
+    columns
+        Read only these (e.g. ``["time_s"]``; None: every column).
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        The rows as read: a CSV's cells as floats when all are finite numbers, else as
+        text; a Parquet file's columns as stored.
+    format : tolsynth.core.readers.Format
+        The registered format that read it (``format.text``: messages may name file lines).
+
+    Raises
+    ------
+    TrajectoryError
+        A one-line reason: file not found, empty, unparsable, corrupt.
+    """
     p = Path(path)
     if not p.is_file():
         raise TrajectoryError("file not found", source=str(p))
@@ -101,7 +137,32 @@ from tolsynth.core import toolformats  # noqa: E402,F401  (registers its formats
 def write_trajectory(traj: Trajectory, path: str | Path, *, command: str = "write",
                      inputs: tuple[str | Path, ...] = (), overwrite: bool = True) -> Path:
     """Write the contract columns + IMU columns to ``.csv`` (``%.12g``) or ``.parquet``,
-    atomically (temporary sibling, then rename; see :mod:`tolsynth.outputs`)."""
+    atomically (temporary sibling, then rename; see :mod:`tolsynth.outputs`).
+
+    Parameters
+    ----------
+    traj
+        The flight (written in the file units: degrees, m, m/s; IMU in m/s², rad/s).
+    path
+        The output file; ``.parquet`` or ``.pq`` writes Parquet, anything else CSV.
+    command
+        The command recorded for the file in the directory's manifest.
+    inputs
+        The files the command reads: ``path`` must not be one of them.
+    overwrite
+        Replace an existing file tolsynth did not write (False: refuse it).
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    OutputError
+        In one line naming ``--out`` and the path: a bad target, an existing file that may
+        not be replaced, an I/O failure, or no Parquet engine.
+    """
     from tolsynth.outputs import write_file
 
     p = Path(path)
@@ -130,13 +191,34 @@ PARQUET_ENGINES = ("pyarrow", "fastparquet")
 
 
 def is_parquet(path: str | Path) -> bool:
-    """Whether ``path`` names a Parquet file (``.parquet`` or ``.pq``)."""
+    """Whether a path names a Parquet file, by its suffix.
+
+    Parameters
+    ----------
+    path
+        The file name (need not exist).
+
+    Returns
+    -------
+    bool
+        True for the suffixes ``.parquet`` and ``.pq`` (any case).
+    """
     return Path(path).suffix.lower() in (".parquet", ".pq")
 
 
 def require_parquet_engine(shown: str) -> None:
-    """Refuse (one line, exit 2) before any work when no Parquet engine can be imported;
-    ``shown`` is the option and path for the message, e.g. ``"--out x.parquet"``."""
+    """Refuse (one line, exit 2) before any work when no Parquet engine can be imported.
+
+    Parameters
+    ----------
+    shown
+        The option and path for the message, e.g. ``"--out x.parquet"``.
+
+    Raises
+    ------
+    OutputError
+        Neither of :data:`PARQUET_ENGINES` can be imported.
+    """
     import importlib
 
     for name in PARQUET_ENGINES:
@@ -155,6 +237,16 @@ def csv_bytes(df: pd.DataFrame) -> bytes:
     A frame of finite float64 columns with plain names (every trajectory tolsynth writes)
     is formatted one whole row per C-level ``%`` operation (~20× faster than pandas, which
     formats value by value in Python); anything else goes through pandas.
+
+    Parameters
+    ----------
+    df
+        The frame to write (any columns).
+
+    Returns
+    -------
+    bytes
+        The CSV text: a header line then one line per row, lines ended by ``os.linesep``.
     """
     names = [str(c) for c in df.columns]
     vals = df.to_numpy()
