@@ -32,12 +32,41 @@ from tolsynth.sim.inssensors import _as_batch, _setup
 class FlightResult:
     """Output of :func:`fly` for K runs over n epochs (SI, radians).
 
-    ``time`` (n,) s from the first epoch; ``lat``, ``lon`` (K, n) rad; ``alt`` (n,) m (aided);
-    ``v_enu`` (K, n, 3) m/s (V_U aided); ``c_body_to_enu`` (K, n, 3, 3) computed attitude;
-    ``pos_err_enu`` (K, n, 2) m and ``pos_err`` (K, n, 2) m in model-frame axes;
-    ``circular_error`` (K, n) m; ``vel_err`` (K, n, 2) m/s model axes; ``att_err`` (K, n, 3)
-    rad: the paper's (α₁, α₂, β₃); ``phi_err`` (K, n, 3) rad: total attitude error φ in
-    model axes (see :mod:`tolsynth.sim.ins`); ``z`` (K, m) SI.
+    The computed states of the INS and their errors (computed − true; conventions in
+    :mod:`tolsynth.sim.ins`).
+
+    Attributes
+    ----------
+    time
+        Epoch times from the first epoch, shape (n,), in s.
+    lat, lon
+        Computed latitude and longitude, shape (K, n), in rad.
+    alt
+        Altitude (aided: the true one), shape (n,), in m.
+    v_enu
+        Computed velocity, ENU components, shape (K, n, 3), in m/s (V_U aided).
+    c_body_to_enu
+        Computed attitude, body → computed ENU frame, shape (K, n, 3, 3).
+    pos_err_enu
+        Horizontal position error (east, north), shape (K, n, 2), in m.
+    pos_err
+        The same in model-frame axes, shape (K, n, 2), in m.
+    circular_error
+        Horizontal distance of the computed from the true point, shape (K, n), in m.
+    vel_err
+        Velocity error ΔV, model-frame axes 1, 2, shape (K, n, 2), in m/s.
+    att_err
+        The paper's attitude errors (α₁, α₂, β₃), shape (K, n, 3), in rad.
+    phi_err
+        Total attitude error φ in model-frame axes, shape (K, n, 3), in rad.
+    z
+        The constant instrument errors of the runs, shape (K, m), SI.
+    model
+        The error model of z's m columns.
+    trajectory
+        Name of the flown trajectory.
+    options
+        The options of the run (``alignment``, ``substeps``, ``interp``).
     """
 
     time: np.ndarray
@@ -59,11 +88,17 @@ class FlightResult:
 
     @property
     def K(self) -> int:  # noqa: N802 - the paper's/brief's symbol
-        """Number of epochs K."""
+        """Number of runs K (rows of ``z``)."""
         return int(self.lat.shape[0])
 
     def euler(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Computed (heading, pitch, roll), each (K, n), radians."""
+        """The computed attitude as Euler angles.
+
+        Returns
+        -------
+        heading, pitch, roll : np.ndarray
+            Each of shape (K, n), in rad (heading clockwise from North).
+        """
         return attitude.euler_from_body_to_enu(self.c_body_to_enu)
 
 
@@ -86,6 +121,37 @@ def fly(traj: Trajectory, model: ErrorModel, z: np.ndarray, alignment: str = "gr
     samples between epochs (see :func:`_interp_weights`) with ``substeps`` RK4 steps per
     epoch interval (ignored by 'increments').
     See :mod:`tolsynth.sim.ins` for the equations and error conventions.
+
+    Parameters
+    ----------
+    traj
+        The flight; its ``f_body``, ``omega_body`` are the true IMU.
+    model
+        The error model: the m parameters of z.
+    z
+        Constant instrument errors, SI, shape (m,) or (K, m).
+    alignment
+        ``'ground'`` (TRIAD self-alignment at rest from the corrupted sensors; the flight
+        must start at rest) or ``'none'`` (perfect initial attitude).
+    substeps
+        RK4 steps per epoch interval of ``'cubic'`` / ``'linear'`` (a positive integer).
+    interp
+        ``'increments'``, ``'cubic'`` or ``'linear'`` (:data:`INTERPOLATIONS`).
+    noise
+        Random sensor errors of the K runs (``'increments'`` only), or None.
+
+    Returns
+    -------
+    FlightResult
+        The K runs (K = 1 for z of shape (m,)), every array with a leading K axis.
+
+    Raises
+    ------
+    InputError
+        An unknown ``interp`` or ``alignment``, ``substeps`` < 1, ``z`` not of shape (m,)
+        or (K, m), a ``noise`` sample of the wrong shape or with another scheme.
+    AlignmentError
+        ``'ground'`` for a flight that does not start at rest.
     """
     if interp not in INTERPOLATIONS:
         raise InputError(f"unknown interp '{interp}' (use one of: {', '.join(INTERPOLATIONS)})")
@@ -115,7 +181,33 @@ def fly_many(trajs: list[Trajectory], model: ErrorModel, zs: list[np.ndarray],
     Python loop over epochs, which dominates the cost of a few runs, is paid once instead of
     once per trajectory); every run sees only its own trajectory's increments, so each
     result equals ``fly(trajs[t], model, zs[t], alignment)`` exactly (same operations per
-    run; tests/test_ins.py). Returns one :class:`FlightResult` per trajectory, in order.
+    run; tests/test_ins.py).
+
+    Parameters
+    ----------
+    trajs
+        The flights.
+    model
+        The error model: the m parameters of z.
+    zs
+        One batch of constant instrument errors per flight, SI, each of shape (m,) or
+        (K_t, m).
+    alignment
+        ``'ground'`` or ``'none'`` (as :func:`fly`).
+
+    Returns
+    -------
+    list of FlightResult
+        One per trajectory, in order, with K_t runs each.
+
+    Raises
+    ------
+    InputError
+        An unknown ``alignment`` or a ``z`` of the wrong shape; its subclass
+        :class:`~tolsynth.errors.AlignmentError` for ``'ground'`` and a flight that does not
+        start at rest.
+    ValueError
+        ``zs`` and ``trajs`` of different lengths.
     """
     if alignment not in ALIGNMENTS:
         raise InputError(f"unknown alignment '{alignment}' (use one of: {', '.join(ALIGNMENTS)})")
@@ -185,14 +277,36 @@ def _result(traj: Trajectory, model: ErrorModel, zb: np.ndarray, lat: np.ndarray
 def error_history(traj: Trajectory, model: ErrorModel, z: np.ndarray,
                   alignment: str = "ground", substeps: int = 1, interp: str = "increments",
                   subtract_nominal: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Fly one error combination z (m,) SI: ``(t (n,) s, circular error (n,) m)``.
+    """Fly one error combination z and return the circular error over time.
 
-    For a batch z (K, m) the circular error has shape (K, n). ``subtract_nominal`` (default)
-    flies z = 0 in the same batch and returns ||Δr(z) − Δr(0)||: the error caused by the
-    instrument errors alone, without the error-free run's own drift (round-off with the
-    default 'increments'; km per hour on 1-s manoeuvring flights with 'cubic' interpolation
-    of the IMU samples, see :mod:`tolsynth.sim.ins`).
-    ``False`` returns the raw computed − true circular error.
+    Parameters
+    ----------
+    traj
+        The flight.
+    model
+        The error model: the m parameters of z.
+    z
+        Constant instrument errors, SI, shape (m,) or a batch (K, m).
+    alignment, substeps, interp
+        As :func:`fly`.
+    subtract_nominal
+        True (default): fly z = 0 in the same batch and return ||Δr(z) − Δr(0)||, the
+        error caused by the instrument errors alone, without the error-free run's own
+        drift (round-off with the default 'increments'; km per hour on 1-s manoeuvring
+        flights with 'cubic' interpolation of the IMU samples, see
+        :mod:`tolsynth.sim.ins`). False: the raw computed − true circular error.
+
+    Returns
+    -------
+    t : np.ndarray
+        Epoch times from the first epoch, shape (n,), in s.
+    circular_error : np.ndarray
+        Horizontal position error, shape (n,) for z of shape (m,), (K, n) for a batch, in m.
+
+    Raises
+    ------
+    InputError
+        As :func:`fly`.
     """
     zb = _as_batch(model, z)
     if subtract_nominal:

@@ -23,6 +23,19 @@ def triad_alignment(f_meas: np.ndarray, w_meas: np.ndarray) -> np.ndarray:
 
     Up = f'/|f'| (at rest the specific force points up), north = horizontal part of ω'
     (Earth rate), east = north × up; the rows of C are east, north, up in body axes.
+
+    Parameters
+    ----------
+    f_meas
+        Measured specific force in body axes, shape (…, 3), in m/s².
+    w_meas
+        Measured angular rate in body axes, shape (…, 3), in rad/s (not parallel to
+        ``f_meas``: undefined at the poles).
+
+    Returns
+    -------
+    np.ndarray
+        C body → ENU, shape (…, 3, 3), orthonormal.
     """
     up = f_meas / np.linalg.norm(f_meas, axis=-1, keepdims=True)
     wh = w_meas - np.sum(w_meas * up, axis=-1, keepdims=True) * up
