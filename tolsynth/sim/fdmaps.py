@@ -31,10 +31,31 @@ DEFAULT_KAPPA_STEP = 5e-7
 class FDMaps:
     """Finite-difference maps of one trajectory (same meaning as :class:`tolsynth.core.maps.Maps`).
 
-    ``t`` (n,) s; ``F`` (n, 2, m) position error [m per SI unit], model-frame axes;
-    ``V`` (n, 2, m) velocity error ΔV [m/s per SI unit]; ``A`` (n, 3, m) total attitude
-    errors (α₁, α₂, β₃) of the paper [rad per SI unit]; ``PHI`` (n, 3, m) total attitude
-    error φ (:mod:`tolsynth.sim.ins`); ``N`` = F D⁻¹ / R* (paper 3.2).
+    Built by :func:`fd_maps`; :attr:`N` = F D⁻¹ / R* (paper 3.2) gives the dimensionless
+    maps.
+
+    Attributes
+    ----------
+    t
+        Epoch times from the first epoch, shape (n,), in s.
+    F
+        Position error Δr per SI unit of each parameter, model-frame axes 1, 2, shape
+        (n, 2, m), in m per unit.
+    V
+        Velocity error ΔV (computed − true), model-frame axes, shape (n, 2, m), in m/s per
+        unit.
+    A
+        The paper's attitude errors (α₁, α₂, β₃), shape (n, 3, m), in rad per unit.
+    PHI
+        Total attitude error φ in model-frame axes (:mod:`tolsynth.sim.ins`), shape
+        (n, 3, m), in rad per unit.
+    model
+        The error model of the m columns.
+    trajectory
+        Name of the trajectory.
+    options
+        How the maps were made: ``alignment``, ``substeps``, ``interp``, ``method``
+        (``'fd'``) and ``steps_si`` (the steps δ_j, shape (m,), SI).
     """
 
     t: np.ndarray
@@ -58,10 +79,25 @@ class FDMaps:
 
 
 def fd_steps(model: ErrorModel, rel_step: float | np.ndarray | None = None) -> np.ndarray:
-    """Finite-difference steps (m,) in SI: ``rel_step`` in κ units divided by D_jj.
+    """Finite-difference steps in SI: ``rel_step`` in κ units divided by D_jj.
 
-    ``rel_step`` is the step in the paper's dimensionless units κ = D z (eq. 3.1), a scalar
-    or (m,); ``None`` → :data:`DEFAULT_KAPPA_STEP`.
+    Parameters
+    ----------
+    model
+        The error model (gives the scales D_jj).
+    rel_step
+        The step in the paper's dimensionless units κ = D z (eq. 3.1), a scalar or shape
+        (m,); None → :data:`DEFAULT_KAPPA_STEP`.
+
+    Returns
+    -------
+    np.ndarray
+        The step δ_j of each parameter, shape (m,), in its SI unit.
+
+    Raises
+    ------
+    InputError
+        A step that is not positive and finite.
     """
     step = DEFAULT_KAPPA_STEP if rel_step is None else rel_step
     step = np.broadcast_to(np.asarray(step, dtype=float), (model.m,))
@@ -75,10 +111,32 @@ def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
             interp: str = "increments") -> FDMaps:
     """Position, velocity and attitude maps by central differences of :func:`fly`.
 
-    All 2m runs (z = ±δ_j e_j) are flown in ONE vectorised batch. Returns
-    :class:`FDMaps` with ``F`` (n, 2, m) m per SI unit (model-frame axes),
-    ``V`` (n, 2, m) velocity error ΔV per SI unit, ``A`` (n, 3, m) the paper's attitude
-    errors (α₁, α₂, β₃), ``PHI`` (n, 3, m) total attitude error φ (see :mod:`tolsynth.sim.ins`).
+    All 2m runs (z = ±δ_j e_j, δ = :func:`fd_steps`) are flown in ONE vectorised batch;
+    column j is (x(+δ_j e_j) − x(−δ_j e_j)) / (2 δ_j).
+
+    Parameters
+    ----------
+    traj
+        The flight.
+    model
+        The error model: the m parameters.
+    alignment, substeps, interp
+        As :func:`tolsynth.sim.insflight.fly`.
+    rel_step
+        Steps in κ units (scalar or shape (m,); None: :data:`DEFAULT_KAPPA_STEP`).
+
+    Returns
+    -------
+    FDMaps
+        ``F`` (n, 2, m) in m per SI unit (model-frame axes), ``V`` (n, 2, m) velocity
+        error ΔV in m/s per SI unit, ``A`` (n, 3, m) the paper's attitude errors
+        (α₁, α₂, β₃) and ``PHI`` (n, 3, m) total attitude error φ, in rad per SI unit (see
+        :mod:`tolsynth.sim.ins`).
+
+    Raises
+    ------
+    InputError
+        A step that is not positive and finite, or as :func:`tolsynth.sim.insflight.fly`.
     """
     m = model.m
     h = fd_steps(model, rel_step)
@@ -98,17 +156,55 @@ def fd_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
 def finite_difference_maps(traj: Trajectory, model: ErrorModel, alignment: str = "ground",
                            rel_step: float | np.ndarray | None = None, substeps: int = 1,
                            interp: str = "increments") -> np.ndarray:
-    """F (n, 2, m): position-error maps [m per SI unit], model-frame axes, by central
-    differences of the nonlinear INS (see :func:`fd_maps` for V and A as well)."""
+    """Position-error maps F by central differences of the nonlinear INS.
+
+    See :func:`fd_maps` (which gives V and A as well).
+
+    Parameters
+    ----------
+    traj
+        The flight.
+    model
+        The error model: the m parameters.
+    alignment, substeps, interp
+        As :func:`tolsynth.sim.insflight.fly`.
+    rel_step
+        Steps in κ units (scalar or shape (m,); None: :data:`DEFAULT_KAPPA_STEP`).
+
+    Returns
+    -------
+    np.ndarray
+        F, shape (n, 2, m), in m per SI unit of each parameter, model-frame axes.
+
+    Raises
+    ------
+    InputError
+        As :func:`fd_maps`.
+    """
     return fd_maps(traj, model, alignment, rel_step, substeps, interp).F
 
 
 def map_discrepancy(n_ref: np.ndarray, n_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-epoch relative differences of two map stacks (n, 2, m), rotation invariant.
 
-    Returns ``(ftf, sigma)``, each (n,): ||FᵀF_other − FᵀF_ref||_F / ||FᵀF_ref||_F and
-    |σ₁_other − σ₁_ref| / σ₁_ref. Use dimensionless maps N so that all parameters weigh
-    as in the paper's κ-space (FᵀF in SI would be dominated by the gyro columns).
+    Use dimensionless maps N so that all parameters weigh as in the paper's κ-space
+    (FᵀF in SI would be dominated by the gyro columns).
+
+    Parameters
+    ----------
+    n_ref
+        The reference maps, shape (n, 2, m) (an epoch where they are all zero, such as
+        t = 0 of position maps, gives NaN).
+    n_other
+        The maps compared with them, shape (n, 2, m).
+
+    Returns
+    -------
+    ftf : np.ndarray
+        ||FᵀF_other − FᵀF_ref||_F / ||FᵀF_ref||_F per epoch, shape (n,), dimensionless.
+    sigma : np.ndarray
+        |σ₁_other − σ₁_ref| / σ₁_ref per epoch (σ₁ the largest singular value), shape
+        (n,), dimensionless.
     """
     g_ref = np.einsum("nim,nik->nmk", n_ref, n_ref)
     g_oth = np.einsum("nim,nik->nmk", n_other, n_other)
