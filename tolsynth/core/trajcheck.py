@@ -116,26 +116,22 @@ def check_plausible(vals: dict[str, np.ndarray], present: bool
                     ) -> tuple[str, int, str] | None:
     """Physical plausibility of a trajectory's columns (degrees, metres, m/s, IMU SI).
 
-    Altitude within :data:`ALT_RANGE_M`, speed <= :data:`MAX_SPEED_MPS`, vertical speed
-    <= :data:`MAX_VSPEED_MPS`, acceleration between rows <= :data:`MAX_ACCEL_MPS2`, heading
-    within :data:`HEADING_RANGE_DEG`; with IMU columns |f| <= :data:`MAX_SPECIFIC_FORCE_MPS2`,
-    |ω| <= :data:`MAX_RATE_RADPS`, and at rest (speed < :data:`REST_SPEED_MPS` on this row and
-    the next) |f| = g within :data:`REST_F_TOLERANCE` (free fall at rest is impossible).
+    Altitude in :data:`ALT_RANGE_M`, heading in :data:`HEADING_RANGE_DEG`; at most: speed
+    :data:`MAX_SPEED_MPS`, vertical speed :data:`MAX_VSPEED_MPS`, acceleration between rows
+    :data:`MAX_ACCEL_MPS2`, IMU |f| :data:`MAX_SPECIFIC_FORCE_MPS2`, |ω| :data:`MAX_RATE_RADPS`;
+    at rest (speed < :data:`REST_SPEED_MPS`, two rows) |f| = g within :data:`REST_F_TOLERANCE`.
 
     Parameters
     ----------
     vals
-        Column name → values, each of shape (n,): at least ``time_s`` (s), ``lat_deg``,
-        ``lon_deg``, ``heading_deg`` (degrees), ``alt_m`` (m), ``ve_mps``, ``vn_mps``,
-        ``vu_mps`` (m/s) and, if ``present``, the six IMU columns (m/s², rad/s).
+        Column → values (n,), file units: :data:`COLUMNS`, if ``present`` :data:`IMU_COLUMNS`.
     present
         Whether the IMU columns are there (and checked).
 
     Returns
     -------
     tuple of (str, int, str) or None
-        (message, data-row index counted from 0, column) of the first offence, or None
-        when every check passes.
+        (message, data-row index from 0, column) of the first offence, or None.
     """
     def first(mask: np.ndarray) -> int:
         return int(np.flatnonzero(mask)[0])
