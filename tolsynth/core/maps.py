@@ -46,7 +46,7 @@ from tolsynth.core.errorequations import (
     resolve_equations,
     system_matrices,
 )
-from tolsynth.core.errormodel import ErrorModel
+from tolsynth.core.errormodel import ALIGNMENTS, ErrorModel
 from tolsynth.core.initialstate import _paper_alignment, _triad_errors, initial_state
 from tolsynth.core.mapoutputs import _output_transform, _to_outputs
 from tolsynth.core.maprecursion import (
@@ -76,7 +76,7 @@ from tolsynth.core.transitions import (
 )
 from tolsynth.errors import InputError
 
-__all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many",
+__all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many", "ALIGNMENTS",
            "initial_state", "system_matrices", "resolve_equations", "default_step",
            "STATE", "STATE_COMPLETE", "OUTPUTS", "STEPS", "EQUATIONS", "EQUATION_ALIASES",
            "COMPLETE_TERMS", "DEFAULT_CHUNK", "BUILDER_THREADS",

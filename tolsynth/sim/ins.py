@@ -108,6 +108,7 @@ This module is a facade over the modules by concept (every name is re-exported f
 
 from __future__ import annotations
 
+from tolsynth.core.errormodel import ALIGNMENTS
 from tolsynth.sim.fdmaps import (
     DEFAULT_KAPPA_STEP,
     FDMaps,
@@ -138,7 +139,7 @@ from tolsynth.sim.insincrements import (
 from tolsynth.sim.insrk4 import _derivatives, _fly_rk4, _interp_weights, _start
 from tolsynth.sim.inssensors import _as_batch, _check_noise, _setup, triad_alignment
 
-__all__ = ["fly", "fly_many", "error_history", "FlightResult", "INTERPOLATIONS",
+__all__ = ["ALIGNMENTS", "fly", "fly_many", "error_history", "FlightResult", "INTERPOLATIONS",
            "triad_alignment", "fd_maps", "fd_steps", "finite_difference_maps",
            "map_discrepancy", "FDMaps", "DEFAULT_KAPPA_STEP", "_CORRECTOR_PASSES",
            "_IncrementInputs", "_as_batch", "_check_noise", "_derivatives", "_finish",
