@@ -42,8 +42,9 @@ Units
     N_i = F_i D⁻¹ / R*. Every table column names its unit.
 
 Error equations (default: the complete tangent-linear model of the INS)
-    ``equations='complete'`` (:func:`tolsynth.maps._matrices_complete`): the linearisation
-    of the strapdown mechanisation that :mod:`tolsynth.ins` flies (ENU, altitude aided),
+    ``equations='complete'`` (:func:`tolsynth.core.errorequations._matrices_complete`): the
+    linearisation of the strapdown mechanisation that :mod:`tolsynth.sim.ins` flies (ENU,
+    altitude aided),
     state x = (δr_E, δr_N, δV_E, δV_N, φ_E, φ_N, φ_U), C_computed = (I − [φ×]) C::
 
         δV̇ = f_n × φ + C Δf_z − (2u + Ω) × δV − (2δu + δΩ) × V
@@ -64,7 +65,7 @@ Error equations (default: the complete tangent-linear model of the INS)
 
 Array shapes
     Trajectory arrays: (n,) or (n, 3). Maps of one trajectory: ``F``, ``N``, ``V``
-    (n, 2, m), ``A`` (n, 3, m). A :class:`~tolsynth.maps.MapSet` stacks E epochs of many
+    (n, 2, m), ``A`` (n, 3, m). A :class:`~tolsynth.core.maps.MapSet` stacks E epochs of many
     trajectories: ``N`` (E, 2, m), ``t`` (E,), ``traj`` (E,). Sign patterns of the box
     problem: (E, P, m). Epoch 0 is the first row of a trajectory file.
 
@@ -74,14 +75,14 @@ Guarantees
     ``stride_s`` grid the constraints were generated on (the pipeline re-solves on all
     epochs when an epoch between grid points violates the tolerance). The box check is
     exact through the sign patterns of the 2-D zonotopes N_i·box. And it must hold for the
-    nonlinear INS, not only for its linearisation (:mod:`tolsynth.linearity`): results stay
+    nonlinear INS, not only for its linearisation (:mod:`tolsynth.synth.linearity`): results stay
     inside the linear model's validity limits (``ErrorModel.validity_caps``: 0.1 deg/h,
     1 mg, 1000 ppm, 1 mrad) and every result's extreme points (ball tangent point, box
     binding vertex, ellipsoid semi-axis ends, worst-case vertex) are flown through the INS,
     which must stay within the tolerance to the linear model's accuracy (1 %).
 
 Verification
-    :mod:`tolsynth.ins` is a nonlinear strapdown INS (altitude aided, self-aligned at rest
+    :mod:`tolsynth.sim.ins` is a nonlinear strapdown INS (altitude aided, self-aligned at rest
     from its own corrupted sensors) that integrates exact per-interval increments of the
     trajectory; central finite differences of it agree with the complete linear maps to
     0.02 % in FᵀF and within [0.9998, 1.0002] in amplitude in every direction carrying
