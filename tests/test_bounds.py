@@ -133,7 +133,7 @@ def test_check_with_bounds_equals_every_row_evaluated(chunk) -> None:
 def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     spilled = chunk.spill(tmp_path)
     assert os.listdir(tmp_path) == []                          # unlinked at once
-    assert isinstance(spilled.rows.G, np.memmap)
+    assert isinstance(spilled.mapset.F, np.memmap)
     assert spilled.resident_bytes < chunk.resident_bytes / 20
     assert np.array_equal(spilled.rows.G, chunk.rows.G)
     r = 1.0 / chunk.s1.max()
@@ -146,7 +146,7 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     import pickle
 
     moved = pickle.loads(pickle.dumps(spilled))
-    assert moved.spilled and moved.rows.G._mmap is not spilled.rows.G._mmap
+    assert moved.spilled and moved.mapset.F._mmap is not spilled.mapset.F._mmap
     _same(check(chunk, probes, 20), check(moved, probes, 20))
     plain = pickle.loads(pickle.dumps(chunk))                  # in memory: stays in memory
     assert not plain.spilled

@@ -21,7 +21,7 @@ from tolsynth.core.maps import Maps, MapSet, compute_maps_many, select_epochs
 from tolsynth.core.trajectory import Trajectory
 from tolsynth.core.trajset import FlightRef
 from tolsynth.errors import ProblemError
-from tolsynth.synth.requirements import Requirement, Rows, build_rows
+from tolsynth.synth.requirements import Requirement, Rows, build_rows, concat_rows
 
 if TYPE_CHECKING:
     from tolsynth.compute.bounds import BlockBounds
@@ -70,33 +70,59 @@ class Chunk:
     ``row_flight`` (K,) global flight index of each row; with random errors ([noise])
     ``noise_sigma`` (n,) σ_i = √λ_max(P_i) [m] at every epoch of ``mapset`` and ``noise`` the
     chunk's :class:`~tolsynth.compute.noisereduce.NoisePart` (the rows are then against
-    R_i − c_p σ_i at a confidence level, :mod:`tolsynth.compute.noisereduce`).
+    R_i − c_p σ_i at a confidence level, :mod:`tolsynth.compute.noisereduce`). ``reqs`` the
+    requirements the rows were made of, when they can be made again from ``mapset`` alone
+    (no [noise]): a spilled chunk then keeps only the maps in its file and makes the rows
+    again where they are used (:attr:`rows`), the same bits as when it was made.
     """
 
     flights: np.ndarray
     mapset: MapSet
-    rows: Rows
+    #: The rows held (None: made again from ``mapset`` and ``reqs`` on use, :attr:`rows`).
+    held_rows: Rows | None
     row_flight: np.ndarray
     #: σ₁(G_k) of every row (K,), and the block bounds of the rows (None: not made).
     s1: np.ndarray | None = None
     bounds: BlockBounds | None = None
     noise_sigma: np.ndarray | None = None
     noise: NoisePart | None = None
+    reqs: tuple[Requirement, ...] = ()
+
+    @property
+    def rows(self) -> Rows:
+        """The rows over every epoch: those held, else made again from the (mapped) maps —
+        :func:`~tolsynth.synth.requirements.build_rows` without its cache, so nothing of
+        them outlives the caller's use."""
+        if self.held_rows is not None:
+            return self.held_rows
+        return concat_rows([r.rows(self.mapset) for r in self.reqs])
 
     @property
     def nbytes(self) -> int:
-        """Bytes the chunk's maps and rows occupy (views of constants count 0)."""
+        """Bytes the chunk's maps and rows occupy where they are used (views of constants
+        count 0; rows made again on use count as held)."""
         ms = self.mapset
-        arrays = (ms.F, ms.V, ms.A, self.rows.G)
+        arrays = (ms.F, ms.V, ms.A)
         extra = 0 if self.noise_sigma is None else self.noise_sigma.nbytes
+        extra += self._g_nbytes()
         return int(sum(a.nbytes for a in arrays if 0 not in a.strides)) + extra  # views: 0
 
+    def _g_nbytes(self) -> int:
+        """Bytes of the rows' G (K, 2, m), without making them."""
+        if self.held_rows is not None:
+            return int(self.held_rows.G.nbytes)
+        return int(len(self.row_flight)) * 2 * int(self.mapset.model.m) * 8
+
     def _epoch_arrays(self) -> dict[str, np.ndarray | None]:
-        """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out)."""
-        ms, r = self.mapset, self.rows
-        return {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
-                "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
-                "row_flight": self.row_flight, "s1": self.s1, "sigma": self.noise_sigma}
+        """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out; the
+        rows only when they are held and cannot be made again from the maps)."""
+        ms, r = self.mapset, self.held_rows
+        out = {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A,
+               "row_flight": self.row_flight, "s1": self.s1, "sigma": self.noise_sigma}
+        if r is not None and not self.reqs:
+            out |= {"G": r.G, "linear": r.linear, "epoch": r.epoch, "block": r.block,
+                    "tol": r.tol}
+        return out
 
     @property
     def resident_bytes(self) -> int:
@@ -108,13 +134,13 @@ class Chunk:
     @property
     def spilled(self) -> bool:
         """Whether the per-epoch arrays live in a mapped file (:meth:`spill`)."""
-        return isinstance(self.rows.G, np.memmap)
+        return isinstance(self.mapset.t, np.memmap)
 
     def __reduce__(self) -> tuple:
         # a spilled chunk sent to another process (Dask moves data between workers) is
         # spilled again there, to that process's local disk, instead of held in its memory
-        fields = (self.flights, self.mapset, self.rows, self.row_flight, self.s1, self.bounds,
-                  self.noise_sigma, self.noise)
+        fields = (self.flights, self.mapset, self.held_rows, self.row_flight, self.s1,
+                  self.bounds, self.noise_sigma, self.noise, self.reqs)
         return (_respilled if self.spilled else Chunk), fields
 
     def release(self) -> None:
@@ -135,18 +161,23 @@ class Chunk:
         read-only (the page cache holds what the blocks in use touch; the file is unlinked
         at once where the OS allows it, so nothing is left behind even if the process dies).
 
-        Only the block bounds, the flight indices and the labels stay in memory.
+        Only the block bounds, the flight indices and the labels stay in memory. Rows that
+        can be made again from the maps (:attr:`reqs`) are not written: a position
+        tolerance's rows G = F D⁻¹/R would double the file (they are made again, the same
+        bits, by whatever reads the chunk).
         """
-        ms, r = self.mapset, self.rows
+        ms, r = self.mapset, self.held_rows
         named = self._epoch_arrays()
         keep = {k: a for k, a in named.items() if a is not None and 0 not in a.strides}
         mapped = _spill_arrays(keep, Path(directory))
         get = {k: mapped.get(k, a) for k, a in named.items()}
         ms2 = replace(ms, t=get["t"], traj=get["traj"], F=get["F"], V=get["V"], A=get["A"])
-        r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"], r.labels,
-                  r.units, r.kinds)
+        r2 = None
+        if r is not None and not self.reqs:
+            r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"],
+                      r.labels, r.units, r.kinds)
         return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds,
-                     get["sigma"], self.noise)
+                     get["sigma"], self.noise, self.reqs)
 
 
 def spill_dir() -> str:
@@ -320,8 +351,11 @@ class FlightSource:
                 rows, part = self._noise_rows(ms, rows, sigma, flights)
             row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
             s1 = rows.sigma()[0]
+            # without [noise] the rows are the requirements' of the maps alone: made again
+            # from them where a spilled chunk is used (not written to its file)
+            remake = self.reqs if part is None else ()
             return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1),
-                         sigma, part)
+                         sigma, part, remake)
 
     def _noise_rows(self, ms: MapSet, rows: Rows, sigma: np.ndarray, flights: np.ndarray
                     ) -> tuple[Rows, NoisePart]:
