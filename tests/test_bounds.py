@@ -151,3 +151,23 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     plain = pickle.loads(pickle.dumps(chunk))                  # in memory: stays in memory
     assert not plain.spilled
     _same(check(chunk, probes, 20), check(plain, probes, 20))
+
+
+def test_spilled_position_chunk_keeps_only_the_maps(chunk, tmp_path) -> None:
+    """A circular tolerance's rows G = F D⁻¹/R are not written next to F: the file holds
+    t, traj, F (E epochs), row_flight and σ₁ (K rows); the rows made again from the mapped
+    F are the same bits as those made with the chunk (every field)."""
+    spilled = chunk.spill(tmp_path)
+    E, K, m = len(chunk.mapset), chunk.rows.K, chunk.rows.m
+    mapped = {id(a._mmap) for a in spilled._epoch_arrays().values()
+              if isinstance(a, np.memmap)}
+    assert len(mapped) == 1
+    size = next(a for a in spilled._epoch_arrays().values() if isinstance(a, np.memmap))
+    expected = E * (8 + 8 + 2 * m * 8) + K * (8 + 8)
+    assert expected <= len(size._mmap) < expected + 5 * 64          # 64-byte padding each
+    assert spilled.held_rows is None
+    a, b = chunk.rows, spilled.rows
+    for k in ("G", "linear", "epoch", "block", "tol"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert (a.labels, a.units, a.kinds) == (b.labels, b.units, b.kinds)
+    assert spilled.nbytes == chunk.nbytes             # the rows count where they are used
