@@ -148,6 +148,8 @@ def test_spilled_chunk_same_reductions_no_file_left(chunk, tmp_path) -> None:
     moved = pickle.loads(pickle.dumps(spilled))
     assert moved.spilled and moved.mapset.F._mmap is not spilled.mapset.F._mmap
     _same(check(chunk, probes, 20), check(moved, probes, 20))
+    assert 0 in moved.mapset.V.strides and 0 in moved.mapset.A.strides   # NaN views stay
+    assert moved.nbytes == chunk.nbytes and moved.resident_bytes == spilled.resident_bytes
     plain = pickle.loads(pickle.dumps(chunk))                  # in memory: stays in memory
     assert not plain.spilled
     _same(check(chunk, probes, 20), check(plain, probes, 20))

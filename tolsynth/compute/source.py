@@ -95,7 +95,8 @@ class Chunk:
         them outlives the caller's use."""
         if self.held_rows is not None:
             return self.held_rows
-        return concat_rows([r.rows(self.mapset) for r in self.reqs])
+        parts = [r.rows(self.mapset) for r in self.reqs]
+        return parts[0] if len(parts) == 1 else concat_rows(parts)   # one: no copy
 
     @property
     def nbytes(self) -> int:
@@ -139,9 +140,14 @@ class Chunk:
     def __reduce__(self) -> tuple:
         # a spilled chunk sent to another process (Dask moves data between workers) is
         # spilled again there, to that process's local disk, instead of held in its memory
-        fields = (self.flights, self.mapset, self.held_rows, self.row_flight, self.s1,
+        # (maps that kept positions only send no V, A: NaN views are made again there, not
+        # pickled as full NaN arrays, 5 m doubles per epoch)
+        ms = self.mapset
+        views = 0 in ms.V.strides and 0 in ms.A.strides
+        sent = replace(ms, V=None, A=None) if views else ms
+        fields = (self.flights, sent, self.held_rows, self.row_flight, self.s1,
                   self.bounds, self.noise_sigma, self.noise, self.reqs)
-        return (_respilled if self.spilled else Chunk), fields
+        return _received, (self.spilled, views, *fields)
 
     def release(self) -> None:
         """Drop the pages of the mapped arrays from this process (they stay in the page cache
@@ -192,9 +198,16 @@ def spill_dir() -> str:
         return tempfile.gettempdir()
 
 
-def _respilled(*fields: object) -> Chunk:
-    """A chunk received from another process, spilled to this one's local disk."""
-    return Chunk(*fields).spill(spill_dir())  # type: ignore[arg-type]
+def _received(spilled: bool, views: bool, flights: np.ndarray, mapset: MapSet,
+              *fields: object) -> Chunk:
+    """A chunk received from another process: V and A made again as NaN views when they
+    were (``views``), spilled to this process's local disk when it was spilled there."""
+    if views:
+        n, m = len(mapset.F), mapset.model.m
+        mapset = replace(mapset, V=np.broadcast_to(np.nan, (n, 2, m)),
+                         A=np.broadcast_to(np.nan, (n, 3, m)))
+    chunk = Chunk(flights, mapset, *fields)  # type: ignore[arg-type]
+    return chunk.spill(spill_dir()) if spilled else chunk
 
 
 def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, np.ndarray]:
