@@ -21,7 +21,7 @@ from tolsynth.core.maps import Maps, MapSet, compute_maps_many, select_epochs
 from tolsynth.core.trajectory import Trajectory
 from tolsynth.core.trajset import FlightRef
 from tolsynth.errors import ProblemError
-from tolsynth.synth.requirements import Requirement, Rows, build_rows
+from tolsynth.synth.requirements import Requirement, Rows, build_rows, concat_rows
 
 if TYPE_CHECKING:
     from tolsynth.compute.bounds import BlockBounds
@@ -73,32 +73,60 @@ class Chunk:
     epoch of ``mapset`` and ``noise`` the chunk's
     :class:`~tolsynth.compute.noisereduce.NoisePart` (each row is then against
     R_i − r_i of its own kind at a confidence level, :mod:`tolsynth.compute.noisereduce`).
+    ``reqs`` the requirements the rows were made of, when they can be made again from
+    ``mapset`` alone (no [noise]): a spilled chunk then keeps only the maps in its file and
+    makes the rows again where they are used (:attr:`rows`), the same bits as when it was
+    made.
     """
 
     flights: np.ndarray
     mapset: MapSet
-    rows: Rows
+    #: The rows held (None: made again from ``mapset`` and ``reqs`` on use, :attr:`rows`).
+    held_rows: Rows | None
     row_flight: np.ndarray
     #: σ₁(G_k) of every row (K,), and the block bounds of the rows (None: not made).
     s1: np.ndarray | None = None
     bounds: BlockBounds | None = None
     noise_sigma: np.ndarray | None = None
     noise: NoisePart | None = None
+    reqs: tuple[Requirement, ...] = ()
+
+    @property
+    def rows(self) -> Rows:
+        """The rows over every epoch: those held, else made again from the (mapped) maps —
+        :func:`~tolsynth.synth.requirements.build_rows` without its cache, so nothing of
+        them outlives the caller's use."""
+        if self.held_rows is not None:
+            return self.held_rows
+        parts = [r.rows(self.mapset) for r in self.reqs]
+        return parts[0] if len(parts) == 1 else concat_rows(parts)   # one: no copy
 
     @property
     def nbytes(self) -> int:
-        """Bytes the chunk's maps and rows occupy (views of constants count 0)."""
+        """Bytes the chunk's maps and rows occupy where they are used (views of constants
+        count 0; rows made again on use count as held)."""
         ms = self.mapset
-        arrays = (ms.F, ms.V, ms.A, self.rows.G)
+        arrays = (ms.F, ms.V, ms.A)
         extra = 0 if self.noise_sigma is None else self.noise_sigma.nbytes
+        extra += self._g_nbytes()
         return int(sum(a.nbytes for a in arrays if 0 not in a.strides)) + extra  # views: 0
 
+    def _g_nbytes(self) -> int:
+        """Bytes of the rows' G (K, 2, m), without making them."""
+        if self.held_rows is not None:
+            return int(self.held_rows.G.nbytes)
+        return int(len(self.row_flight)) * 2 * int(self.mapset.model.m) * 8
+
     def _epoch_arrays(self) -> dict[str, np.ndarray | None]:
-        """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out)."""
-        ms, r = self.mapset, self.rows
-        return {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A, "G": r.G,
-                "linear": r.linear, "epoch": r.epoch, "block": r.block, "tol": r.tol,
-                "row_flight": self.row_flight, "s1": self.s1, "sigma": self.noise_sigma}
+        """The per-epoch arrays of the chunk by name (what :meth:`spill` writes out; the
+        rows only when they are held and cannot be made again from the maps)."""
+        ms, r = self.mapset, self.held_rows
+        out = {"t": ms.t, "traj": ms.traj, "F": ms.F, "V": ms.V, "A": ms.A,
+               "row_flight": self.row_flight, "s1": self.s1, "sigma": self.noise_sigma}
+        if r is not None and not self.reqs:
+            out |= {"G": r.G, "linear": r.linear, "epoch": r.epoch, "block": r.block,
+                    "tol": r.tol}
+        return out
 
     @property
     def resident_bytes(self) -> int:
@@ -110,14 +138,19 @@ class Chunk:
     @property
     def spilled(self) -> bool:
         """Whether the per-epoch arrays live in a mapped file (:meth:`spill`)."""
-        return isinstance(self.rows.G, np.memmap)
+        return isinstance(self.mapset.t, np.memmap)
 
     def __reduce__(self) -> tuple:
         # a spilled chunk sent to another process (Dask moves data between workers) is
         # spilled again there, to that process's local disk, instead of held in its memory
-        fields = (self.flights, _pack_views(self.mapset), self.rows, self.row_flight, self.s1,
-                  self.bounds, self.noise_sigma, self.noise)
-        return (_respilled if self.spilled else _received), fields
+        # (maps that kept positions only send no V, A: NaN views are made again there, not
+        # pickled as full NaN arrays, 5 m doubles per epoch)
+        ms = self.mapset
+        views = 0 in ms.V.strides and 0 in ms.A.strides
+        sent = replace(ms, V=None, A=None) if views else ms
+        fields = (self.flights, sent, self.held_rows, self.row_flight, self.s1,
+                  self.bounds, self.noise_sigma, self.noise, self.reqs)
+        return _received, (self.spilled, views, *fields)
 
     def release(self) -> None:
         """Drop the pages of the mapped arrays from this process (they stay in the page cache
@@ -137,18 +170,23 @@ class Chunk:
         read-only (the page cache holds what the blocks in use touch; the file is unlinked
         at once where the OS allows it, so nothing is left behind even if the process dies).
 
-        Only the block bounds, the flight indices and the labels stay in memory.
+        Only the block bounds, the flight indices and the labels stay in memory. Rows that
+        can be made again from the maps (:attr:`reqs`) are not written: a position
+        tolerance's rows G = F D⁻¹/R would double the file (they are made again, the same
+        bits, by whatever reads the chunk).
         """
-        ms, r = self.mapset, self.rows
+        ms, r = self.mapset, self.held_rows
         named = self._epoch_arrays()
         keep = {k: a for k, a in named.items() if a is not None and 0 not in a.strides}
         mapped = _spill_arrays(keep, Path(directory))
         get = {k: mapped.get(k, a) for k, a in named.items()}
         ms2 = replace(ms, t=get["t"], traj=get["traj"], F=get["F"], V=get["V"], A=get["A"])
-        r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"], r.labels,
-                  r.units, r.kinds)
+        r2 = None
+        if r is not None and not self.reqs:
+            r2 = Rows(get["G"], get["linear"], get["epoch"], get["block"], get["tol"],
+                      r.labels, r.units, r.kinds)
         return Chunk(self.flights, ms2, r2, get["row_flight"], get["s1"], self.bounds,
-                     get["sigma"], self.noise)
+                     get["sigma"], self.noise, self.reqs)
 
 
 def spill_dir() -> str:
@@ -163,41 +201,16 @@ def spill_dir() -> str:
         return tempfile.gettempdir()
 
 
-_NAN_VIEW = "nan-view"
-
-
-def _pack_views(ms: MapSet) -> tuple:
-    """The fields of ``ms`` with a constant NaN view of V or A (all strides zero, what
-    :func:`_stack` makes for position-only maps) replaced by its shape: NumPy pickles a
-    broadcast view as a full array, so a chunk moved between processes would otherwise
-    arrive with V and A materialised (40·m bytes per epoch more)."""
-    def pack(a: np.ndarray) -> object:
-        constant = a.size and all(st == 0 for st in a.strides) and np.isnan(a.flat[0])
-        return (_NAN_VIEW, a.shape) if constant else a
-
-    return (ms.t, ms.traj, ms.F, pack(ms.V), pack(ms.A), ms.model, ms.names, ms.horizon_s,
-            ms.stride_s)
-
-
-def _unpack_views(packed: tuple) -> MapSet:
-    """The :class:`MapSet` of :func:`_pack_views`' fields (NaN views made again)."""
-    def unpack(a: object) -> object:
-        if isinstance(a, tuple) and len(a) == 2 and a[0] == _NAN_VIEW:
-            return np.broadcast_to(np.nan, a[1])
-        return a
-
-    t, traj, F, V, A, *rest = packed
-    return MapSet(t, traj, F, unpack(V), unpack(A), *rest)  # type: ignore[arg-type]
-
-
-def _received(flights: np.ndarray, packed: tuple, *fields: object) -> Chunk:
-    """A chunk received from another process (held in memory, as it was sent)."""
-    return Chunk(flights, _unpack_views(packed), *fields)  # type: ignore[arg-type]
-
-
-def _respilled(flights: np.ndarray, packed: tuple, *fields: object) -> Chunk:
-    """A chunk received from another process, spilled to this one's local disk."""
-    return _received(flights, packed, *fields).spill(spill_dir())
+def _received(spilled: bool, views: bool, flights: np.ndarray, mapset: MapSet,
+              *fields: object) -> Chunk:
+    """A chunk received from another process: V and A made again as NaN views when they
+    were (``views``), spilled to this process's local disk when it was spilled there."""
+    if views:
+        n, m = len(mapset.F), mapset.model.m
+        mapset = replace(mapset, V=np.broadcast_to(np.nan, (n, 2, m)),
+                         A=np.broadcast_to(np.nan, (n, 3, m)))
+    chunk = Chunk(flights, mapset, *fields)  # type: ignore[arg-type]
+    return chunk.spill(spill_dir()) if spilled else chunk
 
 
 def _spill_arrays(arrays: dict[str, np.ndarray], directory: Path) -> dict[str, np.ndarray]:
@@ -369,8 +382,11 @@ class FlightSource:
                 rows, part = self._noise_rows(ms, rows, sigma, flights)
             row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
             s1 = rows.sigma()[0]
+            # without [noise] the rows are the requirements' of the maps alone: made again
+            # from them where a spilled chunk is used (not written to its file)
+            remake = self.reqs if part is None else ()
             return Chunk(flights, ms, rows, row_flight, s1, block_bounds(rows, row_flight, s1),
-                         sigma, part)
+                         sigma, part, remake)
 
     def _noise_rows(self, ms: MapSet, rows: Rows, sigma: np.ndarray, flights: np.ndarray
                     ) -> tuple[Rows, NoisePart]:
