@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from tolsynth.synth.checks import GUARANTEE_TOL
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -59,4 +61,31 @@ def test_own_flights_example(capsys, monkeypatch, tmp_path) -> None:
     assert ball.guaranteed and "guaranteed: True" in out
     assert "summary.json" in out and "tolerances.csv" in out
     assert not Path(ns["root"]).exists()                  # the temporary directory is gone
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_risk_validate_example(capsys, monkeypatch, tmp_path) -> None:
+    ns, out = _run("risk_validate.py", capsys, monkeypatch, tmp_path)
+    beta, n = ns["BETA"], 40
+    # one decision variable: the a-priori bound is exact, ε = 1 − β^(1/N) (closed form)
+    closed = 1.0 - beta ** (1.0 / n)
+    for name, r in ns["certificates"].items():
+        assert r["flights"] == n
+        assert r["epsilon"] == pytest.approx(closed, rel=1e-9), name
+        assert f"{name}: epsilon {r['epsilon']:.4f} from {n} flights" in out
+    rep = ns["report"]
+    assert rep["flights"] == 200
+    for name, r in rep["results"].items():
+        # the count is the flights whose exact all-epoch ratio exceeds 1 (the guarantee's
+        # own tolerance)
+        ratios = [f["ratio"] for f in r["per_flight"].values()]
+        assert r["violating_flights"] == sum(x > 1.0 + GUARANTEE_TOL for x in ratios)
+        assert (f"{name}: {r['violating_flights']} of 200 fresh flights leave the tolerance"
+                in out)
+        # the certificate holds with probability ≥ 1 − β: a contradiction would be a bug
+        assert r["consistent"]
+    # flights for ε: the smallest N with 1 − β^(1/N) ≤ ε, i.e. N = ⌈ln β / ln(1 − ε)⌉
+    for eps, got in ns["needed"].items():
+        assert got == math.ceil(math.log(beta) / math.log(1.0 - eps))
+        assert f"epsilon {eps}: {got} flights" in out
     assert list(tmp_path.iterdir()) == []

@@ -189,10 +189,13 @@ def test_maps_refuse_a_flight_too_close_to_the_pole() -> None:
     assert "\n" not in msg
     assert msg.startswith("over.csv, row 601")
     assert "t = 600 s" in msg and "North Pole" in msg and "singular" in msg
+    assert "crosses the pole" in msg and "sample the flight finer" not in msg
     near = trajectory_from_frame(pd.DataFrame(great_circle_pass(1000.0, duration=120.0)),
                                  source="near")
     with pytest.raises(TrajectoryError, match=r"near, row \d+.*: t = \d+ s: the flight is "
                        r"[\d.]+ km from the North Pole"):
+        compute_maps(near, model, "none")
+    with pytest.raises(TrajectoryError, match="sample the flight finer"):   # passes beside it
         compute_maps(near, model, "none")
     ok = compute_maps(trajectory_from_frame(pd.DataFrame(great_circle_pass(
         10_000.0, duration=120.0))), model, "none")

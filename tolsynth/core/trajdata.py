@@ -458,6 +458,9 @@ def require_clear_of_poles(traj: Trajectory) -> None:
         f"t = {traj.time[k] - traj.time[0]:g} s: the flight is {d_km:.2f} km from the "
         f"{pole} Pole and the local-level (ENU) frame of the error equations, singular at "
         f"the pole, turns by {np.degrees(turn[k - 1]):.3g} deg about the vertical from the "
-        f"previous row (limit {MAX_POLAR_TURN_DEG:g} deg); sample the flight finer or keep "
-        "it farther from the pole", source=traj.source or traj.name, row=k + 1,
-        column="lat_deg/lon_deg")
+        f"previous row (limit {MAX_POLAR_TURN_DEG:g} deg); " + (
+            "the flight crosses the pole, which these error equations cannot carry it "
+            "across: split it at the pole or route it around"
+            if abs(dlon[k - 1]) > 0.5 * np.pi else
+            "sample the flight finer or keep it farther from the pole"),
+        source=traj.source or traj.name, row=k + 1, column="lat_deg/lon_deg")
