@@ -39,7 +39,7 @@ from tolsynth.app.noisestage import NoiseData
 from tolsynth.compute.reduce import EpochMaps, ScanPart
 from tolsynth.compute.source import FlightSource
 from tolsynth.errors import InputError
-from tolsynth.synth.confidence import NoiseRadius
+from tolsynth.synth.confidence import NoiseRadius, grid_index
 
 __all__ = ["FleetRadius", "FleetNoise", "source_fields", "scan_exceeds", "finish",
            "summarise", "MAX_BUDGET_FLIGHTS"]
@@ -88,9 +88,7 @@ class FleetRadius(NoiseRadius):
     def _covered(self, name: str, t: np.ndarray) -> bool:
         if name not in self.table:
             return False
-        tt = self.table[name][0]
-        idx = np.clip(np.searchsorted(tt, t - 1e-6), 0, len(tt) - 1)
-        return bool(np.all(np.abs(tt[idx] - t) <= 1e-6))
+        return grid_index(self.table[name][0], t)[1]
 
     def at(self, mapset: Any, epochs: np.ndarray, kind: str = "position") -> np.ndarray:
         """r of one requirement kind at MapSet epochs (:meth:`NoiseRadius.at`); a flight

@@ -36,7 +36,7 @@ import numpy as np
 from tolsynth.synth.confidence import NoiseRadius, kind_factor, reduced_rows, row_radius
 from tolsynth.synth.requirements import Rows
 
-__all__ = ["NoisePart", "EpochRadius", "noise_sigma", "reduce_rows", "noise_part"]
+__all__ = ["NoisePart", "EpochRadius", "noise_sigma", "noise_part"]
 
 
 @dataclass
@@ -98,14 +98,6 @@ def noise_sigma(cut: Sequence, noise: object, alignment: str, step: str | None,
             for c in covs]
 
 
-def reduce_rows(rows: Rows, r: np.ndarray) -> Rows:
-    """Rows against the reduced tolerance R_i − r_i (``r`` (K,) per row, SI unit of the row):
-    :func:`tolsynth.synth.confidence.reduced_rows`, the arithmetic of
-    :meth:`~tolsynth.synth.confidence.ConfidenceTolerance.rows` (every R_i − r_i > 0: the
-    caller checks)."""
-    return reduced_rows(rows, r)
-
-
 def noise_part(rows: Rows, mapset: Any, sigma: np.ndarray, kinds: Sequence[str],
                flights: np.ndarray, confidence: float | None, reduce: bool,
                spec_kappa: np.ndarray | None) -> tuple[Rows, NoisePart]:
@@ -159,7 +151,7 @@ def noise_part(rows: Rows, mapset: Any, sigma: np.ndarray, kinds: Sequence[str],
     part.epoch_index = np.unique(rows.epoch[np.array(picks)])
     if reduce and bool(np.all(reduced > 0.0)):
         part.reduced = True
-        return reduce_rows(rows, r), part
+        return reduced_rows(rows, r), part
     return rows, part
 
 

@@ -119,12 +119,33 @@ class NoiseRadius:
                 raise InputError(f"confidence: no noise covariance for trajectory '{name}'")
             tt, rr = table[name]
             sel = traj == k
-            idx = np.clip(np.searchsorted(tt, t[sel] - 1e-6), 0, len(tt) - 1)
-            if np.any(np.abs(tt[idx] - t[sel]) > 1e-6):
+            idx, on_grid = grid_index(tt, t[sel])
+            if not on_grid:
                 raise InputError(f"confidence: epochs of '{name}' are not on the grid of its "
                                  "noise covariance")
             out[sel] = rr[idx]
         return out
+
+
+def grid_index(grid: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Indices of the times ``t`` on a sorted time ``grid``, to 1 µs.
+
+    Parameters
+    ----------
+    grid : ndarray, shape (g,)
+        Sorted times [s].
+    t : ndarray, shape (n,)
+        Times to look up [s].
+
+    Returns
+    -------
+    idx : ndarray, shape (n,)
+        The nearest grid point at or after each t − 1 µs (clipped to the grid).
+    on_grid : bool
+        Whether every t is a grid point (within 1 µs).
+    """
+    idx = np.clip(np.searchsorted(grid, t - 1e-6), 0, len(grid) - 1)
+    return idx, bool(np.all(np.abs(grid[idx] - t) <= 1e-6))
 
 
 def noise_radius(covs: Sequence[NoiseCovariance], confidence: float,
