@@ -175,7 +175,7 @@ def solve(problem: Path, out: Path, env: dict, cluster_pids: dict[str, int]) -> 
     summary = json.loads((out / "summary.json").read_text())
     return {"wall_s": wall, "peak_rss_bytes": smp.peak, "peak_rss_anon_bytes": smp.peak_anon,
             "timings": summary["timings"],
-            "compute": summary["compute"], "ball_radius": summary["ball"]["radius"],
+            "compute": summary.get("compute"), "ball_radius": summary["ball"]["radius"],
             "box_uniform_scale": summary["box_uniform"]["objective_value"],
             "worst_case_m": summary["worst_case"]["max_error_m"],
             "guaranteed": {k: summary[k]["certificate"]["guaranteed"]

@@ -20,14 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import ROOT, write_json  # noqa: E402
-from bench_fleet import PY, Sampler, start_cluster, stop_cluster  # noqa: E402
+from bench_fleet import solve as fleet_solve  # noqa: E402
+from bench_fleet import start_cluster, stop_cluster  # noqa: E402
 
 RESULTS = ("ball", "box_uniform", "box_logvolume", "worst_case")
 
@@ -48,27 +47,16 @@ def write_problem(path: Path, flights: int, profile: str, compute: dict | None) 
 
 
 def solve(problem: Path, out: Path, env: dict, pids: dict[str, int]) -> dict:
-    """One ``tolsynth solve`` subprocess: wall time, peak memory, ε of every result."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen([PY, "-m", "tolsynth", "solve", str(problem), "--out", str(out),
-                             "--no-plots", "--no-report", "--quiet"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    with Sampler({"client": proc.pid, **pids}) as smp:
-        _, stderr = proc.communicate()
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"solve failed ({proc.returncode}): {stderr.strip()[-500:]}")
+    """One ``tolsynth solve`` subprocess (:func:`bench_fleet.solve`: wall time, peak
+    memory, the answers), with ε of every result and its support flights."""
+    r = fleet_solve(problem, out, env, pids)
     s = json.loads((out / "summary.json").read_text())
     risk = s.get("risk", {})
-    return {"wall_s": wall, "peak_rss_bytes": smp.peak, "peak_rss_anon_bytes": smp.peak_anon,
-            "timings": s["timings"], "compute": s.get("compute"),
-            "epsilon": {k: risk.get(k, {}).get("epsilon") for k in RESULTS},
-            "support_flights": {k: risk.get(k, {}).get("support_flights") for k in RESULTS},
-            "epsilon_max": risk.get("epsilon_max"), "beta": risk.get("ball", {}).get("beta"),
-            "ball_radius": s["ball"]["radius"],
-            "box_uniform_scale": s["box_uniform"]["objective_value"],
-            "worst_case_m": s["worst_case"]["max_error_m"],
-            "guaranteed": {k: s[k]["certificate"]["guaranteed"] for k in RESULTS}}
+    r.update(epsilon={k: risk.get(k, {}).get("epsilon") for k in RESULTS},
+             support_flights={k: risk.get(k, {}).get("support_flights") for k in RESULTS},
+             epsilon_max=risk.get("epsilon_max"), beta=risk.get("ball", {}).get("beta"),
+             guaranteed={k: s[k]["certificate"]["guaranteed"] for k in RESULTS})
+    return r
 
 
 def _gib(x: int) -> str:
