@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from tolsynth.compute.heap import with_heap_reuse
 from tolsynth.compute.protocol import Engine
 from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, check, flight_maxima, scan
 from tolsynth.compute.source import Chunk, FlightSource, chunk_indices, spill_dir
@@ -47,11 +48,13 @@ def _identity(x: Any) -> Any:
     return x
 
 
+@with_heap_reuse
 def _make_chunk(source: FlightSource, flights: np.ndarray, spill: bool = False) -> Chunk:
     chunk = source.chunk(flights)
     return chunk.spill(spill_dir()) if spill else chunk
 
 
+@with_heap_reuse
 def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per_flight: int,
                 all_epochs: bool) -> ScanPart:
     part = scan(chunk, probes, per_flight, all_epochs, source.stride_counts(chunk.mapset))
@@ -59,6 +62,7 @@ def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per
     return part
 
 
+@with_heap_reuse
 def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int], tol: float
                  ) -> CheckPart:
     part = check(chunk, probes, top, tol)
@@ -66,22 +70,26 @@ def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int]
     return part
 
 
+@with_heap_reuse
 def _scan_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
                 per_flight: int, all_epochs: bool) -> ScanPart:
     return _scan_chunk(source.chunk(flights), source, probes, per_flight, all_epochs)
 
 
+@with_heap_reuse
 def _check_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
                  top: int | Sequence[int], tol: float) -> CheckPart:
     return check(source.chunk(flights), probes, top, tol)
 
 
+@with_heap_reuse
 def _flights_chunk(chunk: Chunk, probes: Sequence[Probe]) -> tuple:
     part = flight_maxima(chunk, probes)
     chunk.release()
     return part
 
 
+@with_heap_reuse
 def _flights_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe]
                    ) -> tuple:
     return flight_maxima(source.chunk(flights), probes)
@@ -95,6 +103,7 @@ def _join_flights(parts: list[tuple], n: int, n_probes: int) -> tuple[np.ndarray
     return ratio, time
 
 
+@with_heap_reuse
 def _full_maps(source: FlightSource, flights: Sequence[int]) -> list[Maps]:
     return source.maps(flights, outputs="all")
 
