@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -331,6 +332,8 @@ class DaskEngine:
             self._choose_persist()
         if self._futures:                 # opened again (another source): drop the old chunks
             self.client.cancel(self._futures)
+        # a worker process per core: the maps' transitions are built in the task's thread
+        source = replace(source, map_builders=0)
         self.source, self.chunks = source, chunk_indices(source.n, chunk_size)
         # one copy of the source (flight list, model, requirements) as a task of its own that
         # every chunk depends on — not one pickled copy per task in the scheduler (10 000

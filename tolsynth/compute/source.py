@@ -267,7 +267,9 @@ class FlightSource:
     are reduced by the random radius at that level (False when the random part alone
     reaches R somewhere), ``spec_kappa`` the worst-case spec half-widths in κ-space (the
     epochs of its bound at confidence p travel with the scan) — see
-    :mod:`tolsynth.compute.noisereduce`.
+    :mod:`tolsynth.compute.noisereduce`; ``map_builders`` the threads that build the maps'
+    transitions (``builders`` of :func:`~tolsynth.core.maps.compute_maps_many`; None: its
+    default).
     """
 
     problem: str
@@ -289,6 +291,7 @@ class FlightSource:
     confidence: float | None = None
     reduce: bool = True
     spec_kappa: tuple[float, ...] | None = None
+    map_builders: int | None = None
 
     @property
     def n(self) -> int:
@@ -344,7 +347,7 @@ class FlightSource:
 
     def _maps_of(self, cut: Sequence[Trajectory], outputs: str | None = None) -> list[Maps]:
         return compute_maps_many(cut, self.model(), self.alignment, self.step, self.equations,
-                                 outputs=outputs or self.outputs)
+                                 outputs=outputs or self.outputs, builders=self.map_builders)
 
     def noise_sigma(self, flights: Sequence[int]) -> list[np.ndarray]:
         """σ (n_k, len(:attr:`noise_kinds`)) of every kind at every epoch up to the horizon

@@ -143,7 +143,8 @@ BUILDER_THREADS = 2
 def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str = "ground",
                       step: str | None = None, equations: str = "complete",
                       chunk: int | None = None, progress: bool = False, outputs: str = "all",
-                      omit_terms: Sequence[str] = ()) -> list[Maps]:
+                      omit_terms: Sequence[str] = (), builders: int | None = None
+                      ) -> list[Maps]:
     """Per-epoch maps F_i (paper 2.5), velocity and attitude maps for many trajectories.
 
     The recursion y_{i+1} = M_i y_i + Gd_i z, y₀ = B z (paper 2.2–2.4) runs once over epochs
@@ -184,6 +185,12 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
     omit_terms
         Complete model only, for measurements: couplings left out by name
         (:data:`COMPLETE_TERMS`).
+    builders
+        Threads that build the transitions ahead of the recursion (None:
+        :data:`BUILDER_THREADS`; 0: built in the calling thread). Results do not depend on
+        it. Where every core already runs a process (the workers of an engine), 0 costs
+        least: 16 airliner flights × 1 h took 0.68 CPU-s serially and 0.78–0.81 CPU-s with
+        2 builders, for 0.49–0.52 s wall either way on 2 free cores.
 
     Returns
     -------
@@ -205,15 +212,16 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         require_clear_of_poles(traj)
     with _small_pages():
         return _compute_maps_many(trajs, model, alignment, step, equations, chunk, progress,
-                                  outputs, omit_terms)
+                                  outputs, omit_terms,
+                                  BUILDER_THREADS if builders is None else int(builders))
 
 
 def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment: str,
                        step: str | None, equations: str, chunk: int | None, progress: bool,
-                       outputs: str, omit_terms: Sequence[str]) -> list[Maps]:
+                       outputs: str, omit_terms: Sequence[str], ahead: int) -> list[Maps]:
     """The body of :func:`compute_maps_many` (under :func:`_small_pages`): the options
     checked, the initial states and packed kinematics, the recursion over epochs
-    (:func:`tolsynth.core.maprecursion._recursion`, :data:`BUILDER_THREADS` builders ahead),
+    (:func:`tolsynth.core.maprecursion._recursion`, ``ahead`` builder threads),
     the outputs cut into one :class:`Maps` per trajectory."""
     equations, step, omit = _validate_options(alignment, step, equations, omit_terms)
     chunk = DEFAULT_CHUNK[step] if chunk is None else int(chunk)
@@ -226,7 +234,6 @@ def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment
     rows = 7 if outputs == "all" else 2
     # outputs (rows kept) per epoch, trajectory
     states = _initial_outputs(y, kin, equations, rows, dt.shape[0] + 1)
-    ahead = BUILDER_THREADS    # chunks built ahead (0: built in this thread, serially)
     build = _ChunkTransitions(kin, dt, model, step, equations, omit, rows, chunk, ahead + 2)
     _recursion(states, y, build, ahead, progress)
     options = {"alignment": alignment, "step": step, "equations": equations}
