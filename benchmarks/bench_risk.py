@@ -2,7 +2,9 @@
 generated on the workers of a 2-worker Dask cluster (separate ``dask scheduler`` /
 ``dask worker`` processes, as ``bench_fleet.py``; no flight file is written), solved with
 ``[risk] support = "exact"`` (ball, uniform and log-volume box, worst case of the
-navigation-grade spec, 2 km at 1 h). Records wall time, the peak RSS of the client and of
+navigation-grade spec, 2 km at 1 h). Records wall time and its ratio to the naive
+recurrence loop for N flight-hours (timed in the same run on 36 flight-hours, scaled
+linearly: :func:`bench_workflow.naive_recurrence`), the peak RSS of the client and of
 all processes (client + scheduler + workers, sampled every 0.2 s), summary.json
 ``compute`` and ε of every result. Writes ``results/bench/risk_<N>.json``.
 
@@ -27,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import ROOT, write_json  # noqa: E402
 from bench_fleet import solve as fleet_solve  # noqa: E402
 from bench_fleet import start_cluster, stop_cluster  # noqa: E402
+from bench_workflow import naive_recurrence  # noqa: E402
 
 RESULTS = ("ball", "box_uniform", "box_logvolume", "worst_case")
 
@@ -98,6 +101,8 @@ def main() -> None:
             r = solve(prob, args.work / f"out_{tag}", env, pids)
         finally:
             stop_cluster(procs)
+    naive36 = naive_recurrence(36, 3600)
+    r.update(naive_loop_s=naive36 * n / 36.0, ratio_to_naive=r["wall_s"] / (naive36 * n / 36.0))
     r.update(flights=n, flight_hours=n, profile=args.profile, persist=args.persist,
              default_memory=args.default_memory, workers=args.workers,
              chunk_flights=args.chunk, cpus=os.cpu_count(),
@@ -105,7 +110,7 @@ def main() -> None:
     pk = r["peak_rss_bytes"]
     eps = ", ".join(f"{k} {v:.3g}" for k, v in r["epsilon"].items() if v is not None)
     print(f"{n} flights ({'no [compute]' if args.default_memory else 'dask'}): wall "
-          f"{r['wall_s']:.0f} s, peak RSS client {_gib(pk['client'])}, all "
+          f"{r['wall_s']:.0f} s ({r['ratio_to_naive']:.1f}x naive), peak RSS client {_gib(pk['client'])}, all "
           f"{_gib(pk['total'])}; ε: {eps}")
     write_json(tag, [r])
 

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+import tolsynth.compute.engine as engine_mod
 from tolsynth.app import pipeline
 from tolsynth.app.cli import main
 from tolsynth.app.problem import DEMO, Problem
@@ -444,9 +445,12 @@ def test_synthetic_on_dask_equals_generated_files(tmp_path, cluster, monkeypatch
         assert syn[name]["guaranteed"] and fil[name]["guaranteed"]
 
 
-def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed) -> None:
+def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed,
+                                                           monkeypatch) -> None:
     """persist unset on Dask: the chunks stay in the workers' memory when all of them fit in
-    half the workers' total memory_limit, else in mapped files on their disks ("disk"); the
+    half the workers' total memory_limit, else in mapped files on their disks ("disk") when
+    the files fit in half the free space of the workers' disks, else they are made again
+    every round (False); the
     choice, its reason and the estimate are recorded, the estimate is within 10 % of the
     chunks' measured bytes, and the answers are the streamed ones bit for bit. A real
     LocalCluster of 2 workers with memory_limit 2 MB each (Dask's own pause/terminate
@@ -468,6 +472,9 @@ def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed) 
             compute = {"engine": "dask", "scheduler": cl.scheduler_address, "chunk_flights": 2}
             one = pipeline.run(_problem(compute, count=1), tmp_path / "one", quiet=True)
             three = pipeline.run(_problem(compute), tmp_path / "three", quiet=True)
+            # no disk share at all: the files cannot fit either, the maps are made again
+            monkeypatch.setattr(engine_mod, "PERSIST_DISK_SHARE", 1e-12)
+            again = pipeline.run(_problem(compute), tmp_path / "again", quiet=True)
         finally:
             client.close()
             cl.close()
@@ -482,3 +489,26 @@ def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed) 
     assert (c1["persist_choice"]["estimated_bytes"] <= 2e6
             < c3["persist_choice"]["estimated_bytes"])
     assert _numbers(three) == _numbers(streamed)
+    ca = again["compute"]
+    assert ca["persist"] is False and ca["persist_choice"]["persist"] is False
+    assert "made again every round" in ca["persist_choice"]["reason"]
+    assert "GB free" in ca["persist_choice"]["reason"]
+    assert ca["persist_choice"]["estimated_spill_bytes"] < ca["persist_choice"]["estimated_bytes"]
+    assert _numbers(again) == _numbers(streamed)
+
+
+@pytest.mark.parametrize("extra", [{}, {"velocity_mps": 5.0}, {"kind": "square"}])
+def test_spill_estimate_is_the_chunks_file_size(extra) -> None:
+    """The estimate of the chunks' files with persist = "disk" is within 5 % of what a real
+    chunk writes (:attr:`Chunk.spill_bytes`), scaled from its flights to all of them."""
+    from tolsynth.app.fleet import flight_source, spill_bytes_estimate
+
+    d = copy.deepcopy(DEMO)
+    d["trajectories"] = {"synthetic": {"count": 4, "seed": 1, "duration_s": DURATION,
+                                       "dt_s": 1.0}}
+    d["tolerance"] |= {"horizon_s": DURATION} | extra
+    d["output"] = {"plots": False, "report": False, "verify": False}
+    problem = Problem.from_dict(d, source="<spill test>")
+    source = flight_source(problem)
+    written = source.chunk([0, 1, 2, 3]).spill_bytes
+    assert spill_bytes_estimate(problem, source) == pytest.approx(written, rel=0.05)

@@ -36,6 +36,7 @@ from tolsynth.errors import InputError
 
 __all__ = ["ENV_BUDGET", "DEFAULT_BUDGET_BYTES", "MemoryEstimate", "parse_size",
            "memory_budget", "estimate_in_memory", "auto_compute", "rows_per_epoch",
+           "blocks_per_epoch",
            "NOISE_BYTES_PER_EPOCH"]
 
 #: Environment variable of the memory budget of a solve without [compute].
@@ -104,6 +105,15 @@ def memory_budget(environ: Any = None) -> tuple[float, str]:
     if raw is None or not str(raw).strip():
         return float(DEFAULT_BUDGET_BYTES), "default"
     return parse_size(raw), ENV_BUDGET
+
+
+def blocks_per_epoch(problem: Problem) -> int:
+    """Constraint blocks (entries of :class:`~tolsynth.synth.rows.Rows`) per epoch of the
+    problem's requirements: a circular position tolerance 1, a square one 2 (one per axis),
+    velocity, tilt and azimuth 1 each."""
+    tol = problem.tolerance
+    d = 2 if tol.kind == "square" else 1
+    return d + sum(x is not None for x in (tol.velocity_mps, tol.tilt_rad, tol.azimuth_rad))
 
 
 def rows_per_epoch(problem: Problem) -> int:

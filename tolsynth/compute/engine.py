@@ -20,6 +20,7 @@ order, so a solve gives the same bits on either:
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -39,6 +40,8 @@ __all__ = ["Engine", "LocalEngine", "DaskEngine", "make_engine", "ENGINES"]
 ENGINES = ("local", "dask")
 #: ``persist = "auto"`` keeps the chunks in memory up to this share of the workers' limit.
 PERSIST_MEMORY_SHARE = 0.5
+#: … else in files up to this share of the free disk of the workers' local directories.
+PERSIST_DISK_SHARE = 0.5
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -105,6 +108,15 @@ def _join_flights(parts: list[tuple], n: int, n_probes: int) -> tuple[np.ndarray
 
 
 @with_heap_reuse
+def _local_disk() -> tuple[str, int, int]:
+    """(host, device, free bytes) of this worker's local directory (where chunks spill)."""
+    import shutil
+    import socket
+
+    where = spill_dir()
+    return socket.gethostname(), int(os.stat(where).st_dev), int(shutil.disk_usage(where).free)
+
+
 def _full_maps(source: FlightSource, flights: Sequence[int]) -> list[Maps]:
     return source.maps(flights, outputs="all")
 
@@ -270,19 +282,24 @@ class DaskEngine:
         :class:`EngineError` (and how long a cluster without workers is waited for).
     expected_bytes : float, optional
         Estimated bytes of every chunk's maps and rows, for ``persist = "auto"``.
+    expected_spill_bytes : float, optional
+        Estimated bytes of every chunk's file with ``persist = "disk"``, for ``"auto"``.
     """
 
     name = "dask"
 
     def __init__(self, scheduler: str | None = None, workers: int = 2,
                  persist: bool | str = True, timeout_s: float = 10.0, spill: bool = False,
-                 expected_bytes: float | None = None) -> None:
+                 expected_bytes: float | None = None,
+                 expected_spill_bytes: float | None = None) -> None:
         self.scheduler, self.workers = scheduler, int(workers)
         self.auto = persist == "auto"
         self.persist, self.timeout_s = bool(persist) or bool(spill), float(timeout_s)
         self.spill = bool(spill)
         #: Estimated bytes of every chunk's maps and rows (for ``persist = "auto"``).
         self.expected_bytes = expected_bytes
+        #: Estimated bytes of every chunk's file (for ``persist = "auto"``).
+        self.expected_spill_bytes = expected_spill_bytes
         self.persist_choice: dict | None = None
         self.client: Any = None
         self.cluster: Any = None
@@ -350,7 +367,10 @@ class DaskEngine:
         """``persist = "auto"``: keep the chunks in the workers' memory when all of them
         (:attr:`expected_bytes`) fit in :data:`PERSIST_MEMORY_SHARE` of the workers' total
         memory limit (``scheduler_info()``; a worker without a limit counts as the memory of
-        this machine), else in mapped files on their disks (``"disk"``)."""
+        this machine); else in mapped files on their disks (``"disk"``) when the files
+        (:attr:`expected_spill_bytes`, shared evenly by the workers) fit in
+        :data:`PERSIST_DISK_SHARE` of the free space of every disk their local directories
+        are on (workers on one disk add up); else made again every round (``False``)."""
         import psutil
 
         workers = self.client.scheduler_info().get("workers", {})
@@ -362,12 +382,44 @@ class DaskEngine:
             where = "this machine's memory (a worker has no memory_limit)"
         need = float(self.expected_bytes or 0.0)
         fits = need <= PERSIST_MEMORY_SHARE * total
-        self.persist, self.spill = True, not fits
-        self.persist_choice = {
-            "persist": True if fits else "disk", "estimated_bytes": int(need),
-            "workers_memory_bytes": int(total), "share": PERSIST_MEMORY_SHARE,
-            "reason": (f"the chunks' maps (~{need / 1e9:.3g} GB) {'fit' if fits else 'exceed'}"
-                       f" {PERSIST_MEMORY_SHARE:.0%} of {where} ({total / 1e9:.3g} GB)")}
+        memory = (f"the chunks' maps (~{need / 1e9:.3g} GB) {'fit' if fits else 'exceed'}"
+                  f" {PERSIST_MEMORY_SHARE:.0%} of {where} ({total / 1e9:.3g} GB)")
+        self.persist_choice = {"persist": True, "estimated_bytes": int(need),
+                               "workers_memory_bytes": int(total),
+                               "share": PERSIST_MEMORY_SHARE, "reason": memory}
+        self.persist, self.spill = True, False
+        if fits:
+            return
+        disk_need = float(self.expected_spill_bytes if self.expected_spill_bytes is not None
+                          else need)
+        short = self._disk_shortfall(disk_need)
+        self.persist_choice |= {"estimated_spill_bytes": int(disk_need),
+                                "disk_share": PERSIST_DISK_SHARE}
+        if short is None:
+            self.persist_choice["persist"], self.spill = "disk", True
+            self.persist_choice["reason"] = memory + (
+                f"; their files (~{disk_need / 1e9:.3g} GB) fit {PERSIST_DISK_SHARE:.0%} of "
+                "the workers' free local disk")
+            return
+        self.persist_choice["persist"], self.persist = False, False
+        self.persist_choice["reason"] = memory + (
+            f"; their files (~{disk_need / 1e9:.3g} GB) exceed {PERSIST_DISK_SHARE:.0%} of "
+            f"the free disk of {short}: the maps are made again every round")
+
+    def _disk_shortfall(self, need: float) -> str | None:
+        """None when every disk of the workers' local directories has room for its workers'
+        share of ``need`` bytes (within :data:`PERSIST_DISK_SHARE` of its free space), else
+        the first disk short of it, described (host, free GB)."""
+        disks: dict[tuple[str, int], list[int]] = {}
+        for host, dev, free in self.client.run(_local_disk).values():
+            disks.setdefault((host, dev), []).append(free)
+        n = sum(len(v) for v in disks.values()) or 1
+        for (host, _), frees in disks.items():
+            share = need * len(frees) / n
+            if share > PERSIST_DISK_SHARE * min(frees):
+                return (f"{len(frees)} worker(s) on {host} ({min(frees) / 1e9:.3g} GB free, "
+                        f"~{share / 1e9:.3g} GB needed)")
+        return None
 
     def _wait(self, futures: list[Any]) -> None:
         """Wait for ``futures``; a cluster without any worker for ``timeout_s`` is an
@@ -539,7 +591,8 @@ class DaskEngine:
 
 def make_engine(name: str = "local", *, scheduler: str | None = None, workers: int = 2,
                 persist: bool | str | None = None, timeout_s: float = 10.0,
-                expected_bytes: float | None = None) -> Engine:
+                expected_bytes: float | None = None,
+                expected_spill_bytes: float | None = None) -> Engine:
     """An engine by name (:data:`ENGINES`).
 
     Parameters
@@ -554,12 +607,15 @@ def make_engine(name: str = "local", *, scheduler: str | None = None, workers: i
     persist
         None: the engine's default (local: False, memory bounded by one chunk; dask:
         ``"auto"``, in the workers' memory when ``expected_bytes`` fit in half their memory
-        limit, else ``"disk"``); True/False; ``"disk"``: kept in a mapped file on the local
+        limit, else ``"disk"`` when ``expected_spill_bytes`` fit in half their free local
+        disk, else False); True/False; ``"disk"``: kept in a mapped file on the local
         disk of the process that made it (memory: its block bounds).
     timeout_s
         Dask: how long to try to reach the scheduler, in s.
     expected_bytes
         Dask: estimated bytes of every chunk's maps and rows (for ``"auto"``).
+    expected_spill_bytes
+        Dask: estimated bytes of every chunk's file with ``"disk"`` (for ``"auto"``).
 
     Returns
     -------
@@ -577,5 +633,6 @@ def make_engine(name: str = "local", *, scheduler: str | None = None, workers: i
     if name == "dask":
         mode = "auto" if persist in (None, "auto") else bool(persist)
         return DaskEngine(scheduler, workers, mode, timeout_s, spill=spill,
-                          expected_bytes=expected_bytes)
+                          expected_bytes=expected_bytes,
+                          expected_spill_bytes=expected_spill_bytes)
     raise EngineError(f"unknown engine {name!r} (use one of: {', '.join(ENGINES)})")

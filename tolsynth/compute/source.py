@@ -129,6 +129,13 @@ class Chunk:
         return out
 
     @property
+    def spill_bytes(self) -> int:
+        """Bytes :meth:`spill` writes to the chunk's file (views of constants are not
+        written)."""
+        return int(sum(a.nbytes for a in self._epoch_arrays().values()
+                       if a is not None and 0 not in a.strides))
+
+    @property
     def resident_bytes(self) -> int:
         """Bytes held in memory (arrays mapped from a spill file count 0)."""
         held = sum(a.nbytes for a in self._epoch_arrays().values()
