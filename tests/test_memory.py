@@ -55,6 +55,23 @@ def test_estimate_counts_epochs_and_files_alike(tmp_path) -> None:
     assert e6.nbytes - BASE_BYTES == pytest.approx(2 * (e.nbytes - BASE_BYTES), rel=1e-3)
 
 
+def test_risk_resolves_add_their_copy_of_the_maps() -> None:
+    """[risk] with re-solves (support "exact", or discard) certifies each re-solve on a copy
+    of the other flights' all-epoch maps: the estimate adds m · RISK_BYTES_PER_PARAM per
+    epoch; support "bound" makes no re-solve and adds nothing."""
+    import dataclasses
+
+    from tolsynth.app.memory import RISK_BYTES_PER_PARAM
+    from tolsynth.app.problemspec import RiskSpec
+
+    base = _problem(count=3)
+    e0 = estimate_in_memory(base)
+    for spec, extra in ((RiskSpec(), True), (RiskSpec(support="bound"), False),
+                        (RiskSpec(support="bound", discard=2), True)):
+        e = estimate_in_memory(dataclasses.replace(base, risk=spec))
+        assert e.nbytes - e0.nbytes == (e0.epochs * 21 * RISK_BYTES_PER_PARAM if extra else 0)
+
+
 def _numbers_match(s: dict, c: dict) -> None:
     """Streamed (s) against in-memory (c): ball and worst case exactly, boxes to the
     constraint-generation tolerance, every result certified on every epoch."""

@@ -12,7 +12,8 @@ one process. Its peak resident memory is, measured (``benchmarks/bench_memory.py
 with ``samples`` the flight samples (whole flights), ``epochs`` those up to the horizon,
 ``d`` the rows per epoch of the requirements (2 for a position tolerance, +2 velocity,
 +2 tilt, +1 azimuth; 1.1: the stride rows) and BASE_BYTES the imported libraries; with
-random errors ([noise]) + epochs · NOISE_BYTES_PER_EPOCH (the covariance maps).
+random errors ([noise]) + epochs · NOISE_BYTES_PER_EPOCH (the covariance maps); with
+[risk] re-solves + epochs · m · RISK_BYTES_PER_PARAM (the copy a re-solve is certified on).
 
 Past the budget (:func:`memory_budget`: the environment variable
 :data:`ENV_BUDGET` = ``TOLSYNTH_MEMORY_BUDGET``, e.g. ``"3GB"``, ``"800MB"``,
@@ -36,7 +37,7 @@ from tolsynth.errors import InputError
 
 __all__ = ["ENV_BUDGET", "DEFAULT_BUDGET_BYTES", "MemoryEstimate", "parse_size",
            "memory_budget", "estimate_in_memory", "auto_compute", "rows_per_epoch",
-           "blocks_per_epoch",
+           "blocks_per_epoch", "RISK_BYTES_PER_PARAM",
            "NOISE_BYTES_PER_EPOCH"]
 
 #: Environment variable of the memory budget of a solve without [compute].
@@ -57,6 +58,12 @@ MAP_BYTES_PER_EPOCH = 100
 #: kept, and the recursion's array and the model-frame copies while they are made (measured
 #: 1.46 kB per epoch: 8 → 32 synthetic 1-h flights at 1 Hz, m = 6, 0.29 → 0.54 GB).
 NOISE_BYTES_PER_EPOCH = 1500
+#: Per epoch and parameter with [risk] re-solves (``support = "exact"`` or ``discard``): a
+#: result re-solved without a flight is certified on a copy of the all-epoch map set of the
+#: other flights (F, V, A: 56 bytes per parameter) and its rows (16), with the ratios'
+#: transients (measured 1.81 kB per epoch at m = 21: 100 → 200 synthetic 1-h flights at
+#: 1 Hz, 2.37 → 4.64 GB with [risk] against 1.81 → 3.42 GB without).
+RISK_BYTES_PER_PARAM = 86
 #: Bytes of a CSV row sampled to estimate a file's samples (its first bytes).
 _CSV_SAMPLE_BYTES = 65536
 
@@ -192,6 +199,9 @@ def estimate_in_memory(problem: Problem) -> MemoryEstimate:
     per_epoch = m * (MAP_BYTES_PER_PARAM + 8 * 1.1 * d) + MAP_BYTES_PER_EPOCH
     if problem.noise is not None:
         per_epoch += NOISE_BYTES_PER_EPOCH
+    risk = getattr(problem, "risk", None)
+    if risk is not None and (risk.support == "exact" or risk.discard):
+        per_epoch += m * RISK_BYTES_PER_PARAM
     nbytes = BASE_BYTES + samples * TRAJ_BYTES_PER_SAMPLE + epochs * per_epoch
     return MemoryEstimate(n, int(samples), int(epochs), m, int(nbytes))
 
