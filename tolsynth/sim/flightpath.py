@@ -31,11 +31,21 @@ def cumulative_integral(f: np.ndarray, h: float) -> np.ndarray:
     n = f.shape[0]
     if n < 4:
         return np.concatenate([[0.0], np.cumsum(0.5 * h * (f[1:] + f[:-1]))])
-    panel = np.empty(n - 1)
-    panel[1:-1] = h / 24.0 * (-f[:-3] + 13.0 * f[1:-2] + 13.0 * f[2:-1] - f[3:])
+    # h/24 (((−f₋₁ + 13 f₀) + 13 f₁) − f₂) element by element, in two buffers
+    panel, work = np.empty(n - 1), np.empty(n - 3)
+    inner = panel[1:-1]
+    np.multiply(f[1:-2], 13.0, out=inner)
+    np.subtract(inner, f[:-3], out=inner)
+    np.multiply(f[2:-1], 13.0, out=work)
+    np.add(inner, work, out=inner)
+    np.subtract(inner, f[3:], out=inner)
+    np.multiply(inner, h / 24.0, out=inner)
     panel[0] = h / 24.0 * (9.0 * f[0] + 19.0 * f[1] - 5.0 * f[2] + f[3])
     panel[-1] = h / 24.0 * (9.0 * f[-1] + 19.0 * f[-2] - 5.0 * f[-3] + f[-4])
-    return np.concatenate([[0.0], np.cumsum(panel)])
+    out = np.empty(n)
+    out[0] = 0.0
+    np.cumsum(panel, out=out[1:])
+    return out
 
 
 def fly_schedule(sched: Controls, time: np.ndarray, lat0: float, lon0: float, alt0: float,
@@ -72,19 +82,43 @@ def fly_schedule(sched: Controls, time: np.ndarray, lat0: float, lon0: float, al
     alt = alt0 + cumulative_integral(v * np.sin(th), h)
     vn = v * np.cos(psi) * np.cos(th)
     ve = v * np.sin(psi) * np.cos(th)
-    lat = np.full(tf.shape, lat0)
-    for _ in range(6):
-        # R_M + h exactly as earth.principal_radii computes it (without its R_N)
-        r_north = earth.A * (1.0 - earth.E2) / (1.0 - earth.E2 * np.sin(lat) ** 2) ** 1.5 + alt
-        new = lat0 + cumulative_integral(vn / r_north, h)
-        done = np.max(np.abs(new - lat)) < 1e-15
-        lat = new
-        if done:
-            break
+    lat = _latitude(lat0, vn, alt, h)
     r_east, _ = earth.principal_radii(lat, alt)
     lon = lon0 + cumulative_integral(ve / (r_east * np.cos(lat)), h)
     sl = slice(None, None, fine)
     return {"lat": lat[sl], "lon": lon[sl], "alt": alt[sl], "psi": psi[sl], "g0": np.array(g0)}
+
+
+def _meridian_radius(lat: np.ndarray, alt: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """R_M + h into ``out`` (n,), element by element exactly as
+    :func:`tolsynth.core.earth.principal_radii` computes it (without its R_N); ``lat`` (n,)
+    or one value for all."""
+    x = np.sin(lat, out=out[: lat.shape[0]])
+    np.square(x, out=x)
+    np.multiply(x, earth.E2, out=x)
+    np.subtract(1.0, x, out=x)
+    np.power(x, 1.5, out=x)
+    np.divide(earth.A * (1.0 - earth.E2), x, out=x)
+    return np.add(x, alt, out=out)
+
+
+def _latitude(lat0: float, vn: np.ndarray, alt: np.ndarray, h: float) -> np.ndarray:
+    """Latitude (n,) [rad] on the fine grid: the fixed point of φ = φ₀ + ∫ V_N / (R_M(φ) + h)
+    (fourth-order quadrature), iterated from φ = φ₀ until it moves by < 1e-15 rad (at most
+    6 passes). The first pass has φ = φ₀ everywhere: R_M of one sample, the same bits."""
+    lat = np.full(vn.shape, lat0)
+    work = np.empty(vn.shape)
+    for it in range(6):
+        rate = _meridian_radius(lat[:1] if it == 0 else lat, alt, work)
+        np.divide(vn, rate, out=rate)
+        new = cumulative_integral(rate, h)
+        np.add(new, lat0, out=new)
+        np.subtract(new, lat, out=work)
+        done = np.max(np.abs(work, out=work)) < 1e-15
+        lat = new
+        if done:
+            break
+    return lat
 
 
 def assemble_kinematics(sched: Controls, time: np.ndarray, st: dict[str, np.ndarray]
