@@ -3,8 +3,8 @@ generated on the workers of a 2-worker Dask cluster (separate ``dask scheduler``
 ``dask worker`` processes, as ``bench_fleet.py``; no flight file is written), solved with
 ``[risk] support = "exact"`` (ball, uniform and log-volume box, worst case of the
 navigation-grade spec, 2 km at 1 h). Records wall time and its ratio to the naive
-recurrence loop for N flight-hours (timed in the same run on 36 flight-hours, scaled
-linearly: :func:`bench_workflow.naive_recurrence`), the peak RSS of the client and of
+recurrence loop for N flight-hours (timed in the same run, right before and right after
+the solve, on 36 flight-hours, scaled linearly: :func:`bench_workflow.naive_recurrence`), the peak RSS of the client and of
 all processes (client + scheduler + workers, sampled every 0.2 s), summary.json
 ``compute`` and ε of every result. Writes ``results/bench/risk_<N>.json``.
 
@@ -81,6 +81,7 @@ def main() -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     args.work.mkdir(parents=True, exist_ok=True)
     n, tag = args.flights, f"risk_{args.flights}"
+    before = naive_recurrence(36, 3600)
     if args.default_memory:
         prob = args.work / f"{tag}_default.toml"
         write_problem(prob, n, args.profile, None)
@@ -101,8 +102,12 @@ def main() -> None:
             r = solve(prob, args.work / f"out_{tag}", env, pids)
         finally:
             stop_cluster(procs)
-    naive36 = naive_recurrence(36, 3600)
-    r.update(naive_loop_s=naive36 * n / 36.0, ratio_to_naive=r["wall_s"] / (naive36 * n / 36.0))
+    # the naive loop right before and right after the solve (this shared VM's speed drifts:
+    # the same loop took 0.33-0.72 s on one afternoon), the ratio against their mean
+    after = naive_recurrence(36, 3600)
+    naive36 = 0.5 * (before + after)
+    r.update(naive_loop_s=naive36 * n / 36.0, ratio_to_naive=r["wall_s"] / (naive36 * n / 36.0),
+             naive_loop_36_flight_hours_s={"before": before, "after": after})
     r.update(flights=n, flight_hours=n, profile=args.profile, persist=args.persist,
              default_memory=args.default_memory, workers=args.workers,
              chunk_flights=args.chunk, cpus=os.cpu_count(),
