@@ -3,9 +3,13 @@ every epoch, on flights it has not seen.
 
 The result directory holds ``summary.json`` (the results, in κ-space) and
 ``problem.toml`` (model, alignment, integration step, equations, tolerance, horizon,
-compute engine). Each new flight is read (any readable trajectory format), its maps made
-with the result's model up to the result's horizon and every result's exact ratio
-error/tolerance taken over all its epochs (:mod:`tolsynth.synth.checks`) — flight by flight
+compute engine, random errors). Each new flight is read (any readable trajectory format),
+its maps made with the result's model up to the result's horizon and every result's exact
+ratio error/tolerance taken over all its epochs (:mod:`tolsynth.synth.checks`); with random
+errors ([noise]) at ``[tolerance] confidence`` p the ratio is the constant part against
+R_i − r_i, each epoch's random radius at p made from the new flight's own covariance, and a
+flight whose random part alone reaches R fails at p whatever the constant errors (ratio
++inf, ``random_alone_exceeds``) — flight by flight
 on the local engine (one flight's maps in memory at a time), on the problem's compute
 engine when it had ``[compute]``.
 
@@ -159,10 +163,7 @@ def _problem(saved: _Saved, files: list[Path], synthetic: dict | None = None):
     from tolsynth.app.problem import Problem
 
     d = {k: v for k, v in saved.problem.items()
-         if k in ("title", "model", "tolerance", "compute")}
-    if "noise" in saved.problem:
-        raise InputError(f"{saved.directory}: results with random errors ([noise]) cannot be "
-                         "validated (their tolerance depends on each flight's covariance)")
+         if k in ("title", "model", "tolerance", "compute", "noise")}
     if synthetic is not None:
         base = dict((saved.problem.get("trajectories") or {}).get("synthetic") or {})
         horizon = (saved.problem.get("tolerance") or {}).get("horizon_s")
@@ -176,6 +177,10 @@ def _problem(saved: _Saved, files: list[Path], synthetic: dict | None = None):
         d["trajectories"] = {"files": [str(f) for f in files]}
     d["ball"] = {}
     d.setdefault("compute", {"engine": "local", "chunk_flights": 1})   # flight by flight
+    if "noise" in d:
+        # at a confidence level each flight's rows are reduced by its own random radius,
+        # which a chunk does only when none of its flights' random part reaches R alone
+        d["compute"] = dict(d["compute"], chunk_flights=1)
     return Problem.from_dict(d, source=str(saved.directory / "problem.toml"),
                              base_dir=Path.cwd())
 
@@ -204,13 +209,14 @@ def validate(result_dir: str | Path, flights: list[str], *, beta: float | None =
         ``consistent`` and ``results`` {name: {``violating_flights``, ``rate``,
         ``rate_upper``, ``rate_lower``, ``epsilon`` (None without a certificate),
         ``consistent``, ``certified``, ``max_ratio``, ``per_flight`` {stem:
-        {``violates``, ``ratio``, ``time_s`` (s)}}}}.
+        {``violates``, ``ratio``, ``time_s`` (s), ``random_alone_exceeds``}}}} (the ratio of
+        a flight whose random part alone reaches R, and then ``max_ratio``, is None).
 
     Raises
     ------
     InputError
-        Missing or inconsistent result files, no flights, bad flights, ``beta`` outside
-        (0, 1), or results with random errors ([noise]).
+        Missing or inconsistent result files, no flights, bad flights, or ``beta`` outside
+        (0, 1).
     """
     from tolsynth.app.fleet import flight_source
     from tolsynth.compute.engine import make_engine
@@ -255,11 +261,18 @@ def validate(result_dir: str | Path, flights: list[str], *, beta: float | None =
             "rate_upper": scenario.binomial_upper(m, v, beta), "rate_lower": lower,
             "epsilon": eps, "consistent": bool(eps is None or lower <= eps),
             "certified": eps is not None,
-            "max_ratio": float(np.max(ratio[i])),
-            "per_flight": {s: {"violates": bool(viol[k]), "ratio": float(ratio[i, k]),
-                               "time_s": float(time[i, k])} for k, s in enumerate(stems)}}
+            "max_ratio": _finite(np.max(ratio[i])),
+            "per_flight": {s: {"violates": bool(viol[k]), "ratio": _finite(ratio[i, k]),
+                               "time_s": float(time[i, k]),
+                               "random_alone_exceeds": bool(np.isposinf(ratio[i, k]))}
+                           for k, s in enumerate(stems)}}
     out["consistent"] = all(r["consistent"] for r in out["results"].values())
     return out
+
+
+def _finite(x: float) -> float | None:
+    """``x`` as a float, None for +inf (a flight whose random part alone reaches R)."""
+    return None if np.isposinf(x) else float(x)
 
 
 def format_validation(rep: dict[str, Any]) -> str:
@@ -288,9 +301,17 @@ def format_validation(rep: dict[str, Any]) -> str:
                        f"{r['rate_lower']:.3g})")
         lines.append(f"{name}: {r['violating_flights']} of {m} flights violate (rate "
                      f"{r['rate']:.3g}, at most {r['rate_upper']:.3g}); {verdict}")
-        worst = sorted(r["per_flight"].items(), key=lambda kv: -kv[1]["ratio"])[:WORST_SHOWN]
+        worst = sorted(r["per_flight"].items(), key=lambda kv: -(
+            np.inf if kv[1]["ratio"] is None else kv[1]["ratio"]))[:WORST_SHOWN]
         lines.append("  worst flights: " + ", ".join(
-            f"{s} {f['ratio']:.3f}× at t = {f['time_s']:.0f} s" for s, f in worst))
+            f"{s} {_ratio_text(f)} at t = {f['time_s']:.0f} s" for s, f in worst))
     lines.append("all results consistent" if rep["consistent"] else
                  "a certificate is contradicted by the new flights")
     return "\n".join(lines)
+
+
+def _ratio_text(flight: dict[str, Any]) -> str:
+    """A flight's ratio on the console (the random part alone reaching R named)."""
+    if flight["ratio"] is None:
+        return "random part alone exceeds R"
+    return f"{flight['ratio']:.3f}×"

@@ -46,7 +46,10 @@ class NoisePart:
     ``flights`` (c,) global flight indices; ``sigma_max`` (c,) the largest position
     σ_i = √λ_max(P_i) per flight [m] and ``sigma_t`` (c,) its time [s]; ``alone_ratio``
     max r_i / R_i over the chunk's rows of every kind (NaN without a confidence level);
-    ``reduced`` whether the chunk's rows are against R_i − r_i; ``epoch_index`` the indices
+    ``reduced`` whether the chunk's rows are against R_i − r_i; ``alone_max`` (c,) and
+    ``alone_t`` (c,) per flight the largest r_i / R_i and its time [s] (NaN without a
+    confidence level; a flight at ≥ 1 fails at that level whatever its constant errors);
+    ``epoch_index`` the indices
     into the chunk's map set of the epochs the exact answers need (module docstring; empty
     without a confidence level; the scan sends their maps,
     :attr:`tolsynth.compute.reduce.ScanPart.noise_epochs`).
@@ -58,6 +61,8 @@ class NoisePart:
     alone_ratio: float = float("nan")
     reduced: bool = False
     epoch_index: np.ndarray | None = None
+    alone_max: np.ndarray | None = None
+    alone_t: np.ndarray | None = None
 
 
 class EpochRadius(NoiseRadius):
@@ -135,6 +140,9 @@ def noise_part(rows: Rows, mapset: Any, sigma: np.ndarray, kinds: Sequence[str],
     R = np.asarray(rows.tol, float)
     scores = [r / R]
     part.alone_ratio = float(np.max(scores[0]))
+    part.alone_max, part.alone_t = _flight_peak(scores[0], np.asarray(mapset.traj)[rows.epoch],
+                                                np.asarray(mapset.t, float)[rows.epoch],
+                                                len(flights))
     reduced = R - r
     if spec_kappa is not None:
         ratio, _ = rows.box_ratio(np.asarray(spec_kappa, float), with_vertex=False)
@@ -155,11 +163,19 @@ def noise_part(rows: Rows, mapset: Any, sigma: np.ndarray, kinds: Sequence[str],
     return rows, part
 
 
+def _flight_peak(value: np.ndarray, traj: np.ndarray, t: np.ndarray, n: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per flight (``traj`` (k,) indexes 0 … n − 1) the largest ``value`` (k,) and its time
+    ``t`` (k,) [s], each (n,) (−inf, NaN for a flight without samples)."""
+    order = np.lexsort((-value, traj))
+    lead = order[np.r_[True, traj[order][1:] != traj[order][:-1]]] if len(order) else order
+    v_max, v_t = np.full(n, -np.inf), np.full(n, np.nan)
+    v_max[traj[lead]], v_t[traj[lead]] = value[lead], t[lead]
+    return v_max, v_t
+
+
 def _sigma_part(sigma: np.ndarray, traj: np.ndarray, t: np.ndarray, flights: np.ndarray
                 ) -> NoisePart:
     """Per flight of the chunk the largest position σ (``sigma`` (n,) [m]) and its time."""
-    order = np.lexsort((-sigma, traj))
-    lead = order[np.r_[True, traj[order][1:] != traj[order][:-1]]] if len(order) else order
-    s_max, s_t = np.full(len(flights), -np.inf), np.full(len(flights), np.nan)
-    s_max[traj[lead]], s_t[traj[lead]] = sigma[lead], t[lead]
+    s_max, s_t = _flight_peak(sigma, traj, t, len(flights))
     return NoisePart(flights, s_max, s_t, epoch_index=np.zeros(0, np.int64))

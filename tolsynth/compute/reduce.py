@@ -424,7 +424,12 @@ def flight_maxima(chunk: Chunk, probes: Sequence[Probe]
     """Exact max ratio of each probe over every epoch of each flight of the chunk.
 
     The block bounds rule out blocks per flight (grouped pruning: every flight's maximum is
-    exact, :func:`tolsynth.compute.bounds.pruned_ratio`).
+    exact, :func:`tolsynth.compute.bounds.pruned_ratio`). With random errors at a confidence
+    level the rows are against R_i − r_i; a flight whose random part alone reaches R_i
+    (:attr:`~tolsynth.compute.noisereduce.NoisePart.alone_max` ≥ 1) fails at that level
+    whatever the constant errors: its ratio is +inf at the time of that maximum. (A chunk
+    with such a flight keeps its rows against R itself, so the other flights of that chunk
+    are exact only when the chunk holds one flight, as ``tolsynth validate`` makes them.)
 
     Returns
     -------
@@ -452,4 +457,9 @@ def flight_maxima(chunk: Chunk, probes: Sequence[Probe]
         lead = order[np.r_[True, pos[order][1:] != pos[order][:-1]]]
         ratio[i, pos[lead]] = r[lead]
         time[i, pos[lead]] = t[lead]
+    alone = None if chunk.noise is None else chunk.noise.alone_max
+    if alone is not None:
+        fails = np.asarray(alone) >= 1.0
+        ratio[:, fails] = np.inf
+        time[:, fails] = np.asarray(chunk.noise.alone_t)[fails]
     return flights, ratio, time
