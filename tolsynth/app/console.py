@@ -82,6 +82,8 @@ def _worst_case_lines(w: dict) -> list[str]:
 
 
 def _verify_lines(ver: dict) -> list[str]:
+    from tolsynth.synth.linearity import NONLINEAR_FAILED_LABEL, NONLINEAR_LABEL
+
     lines = []
     for label, v in ver.items():
         if label != "extreme_points":
@@ -90,8 +92,7 @@ def _verify_lines(ver: dict) -> list[str]:
             continue
         for task, chk in v.items():
             r = chk["nonlinear_ratio_max"]
-            words = {"passed": "linear prediction confirmed by the nonlinear INS",
-                     "failed": "linear prediction NOT confirmed by the nonlinear INS",
+            words = {"passed": NONLINEAR_LABEL, "failed": NONLINEAR_FAILED_LABEL,
                      "not run": "nonlinear INS not run"}
             lines.append(f"  linearisation {task}: {len(chk['points'])} extreme points, "
                          + words.get(chk["nonlinear_check"],

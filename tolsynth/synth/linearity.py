@@ -48,6 +48,8 @@ LINEARISATION_TOLERANCE = 0.01
 #: points was (or was not) confirmed by flying them through the nonlinear INS. It says
 #: nothing about whether a spec meets the tolerance.
 NONLINEAR_LABEL = "linear prediction confirmed by the nonlinear INS"
+#: The same when the nonlinear INS departs from the linear prediction (console).
+NONLINEAR_FAILED_LABEL = "linear prediction NOT confirmed by the nonlinear INS"
 
 
 def nonlinear_text(check: object) -> str:
@@ -65,7 +67,7 @@ def nonlinear_text(check: object) -> str:
         "NO: …", None → "—", other values as they are.
     """
     if check == "passed":
-        return "yes (linear prediction confirmed by the nonlinear INS)"
+        return f"yes ({NONLINEAR_LABEL})"
     if check == "failed":
         return "NO: the nonlinear INS departs from the linear prediction"
     return "—" if check is None else str(check)
