@@ -6,7 +6,8 @@ Each solve is ``tolsynth solve PROBLEM --out DIR --no-plots --no-report`` in its
 subprocess (ball, uniform and log-volume box, worst case of the navigation-grade spec,
 2 km at 1 h, INS verification of the extreme points on); the client's peak RSS and the
 peak of client + scheduler + workers (sum of the RSS of all their processes, sampled every
-0.2 s) are recorded. Two naive loops, timed in the same run on 36 flight-hours and scaled
+0.2 s) are recorded, and the CPU seconds (user + system) of the client and of every cluster
+process during the solve (``cpu_s``: steadier than wall time on a shared machine). Two naive loops, timed in the same run on 36 flight-hours and scaled
 linearly to N: the reference (``ratio_to_naive``) is the plain Python loop
 X ← Φ_i X + Γ_i (7×7 @ 7×21) over every flight's steps — the loop timed at
 0.21–0.23 s for 36 × 3600 steps, :func:`bench_workflow.naive_recurrence`; a stricter one
@@ -159,10 +160,27 @@ def write_problem(path: Path, files: list[Path], compute: dict) -> None:
     path.write_text(to_toml(d))
 
 
-def solve(problem: Path, out: Path, env: dict, cluster_pids: dict[str, int]) -> dict:
-    """One ``tolsynth solve`` subprocess; wall time and peak memory."""
-    import json
+def _cpu_s(pids: dict[str, int]) -> dict[str, float]:
+    """User + system CPU seconds so far of each running process and its children."""
+    out = {}
+    for name, pid in pids.items():
+        try:
+            procs = [psutil.Process(pid)]
+            procs += procs[0].children(recursive=True)
+            out[name] = sum(sum(p.cpu_times()[:2]) for p in procs)
+        except psutil.Error:
+            out[name] = float("nan")
+    return out
 
+
+def solve(problem: Path, out: Path, env: dict, cluster_pids: dict[str, int]) -> dict:
+    """One ``tolsynth solve`` subprocess; wall time, peak memory and the CPU seconds of the
+    client (its own rusage once it exited) and of the cluster's processes during it."""
+    import json
+    import resource
+
+    cpu0 = _cpu_s(cluster_pids)
+    child0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen([PY, "-m", "tolsynth", "solve", str(problem), "--out", str(out),
                              "--no-plots", "--no-report", "--quiet"], env=env,
@@ -170,10 +188,17 @@ def solve(problem: Path, out: Path, env: dict, cluster_pids: dict[str, int]) -> 
     with Sampler({"client": proc.pid, **cluster_pids}) as smp:
         stdout, stderr = proc.communicate()
     wall = time.perf_counter() - t0
+    child1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu1 = _cpu_s(cluster_pids)
     if proc.returncode != 0:
         raise RuntimeError(f"solve failed ({proc.returncode}): {stderr.strip()[-500:]}")
     summary = json.loads((out / "summary.json").read_text())
-    return {"wall_s": wall, "peak_rss_bytes": smp.peak, "peak_rss_anon_bytes": smp.peak_anon,
+    cpu = {k: cpu1[k] - cpu0[k] for k in cpu1}
+    cpu["client"] = ((child1.ru_utime - child0.ru_utime)
+                     + (child1.ru_stime - child0.ru_stime))
+    cpu["total"] = sum(cpu.values())
+    return {"wall_s": wall, "cpu_s": cpu,
+            "peak_rss_bytes": smp.peak, "peak_rss_anon_bytes": smp.peak_anon,
             "timings": summary["timings"],
             "compute": summary.get("compute"), "ball_radius": summary["ball"]["radius"],
             "box_uniform_scale": summary["box_uniform"]["objective_value"],

@@ -115,7 +115,8 @@ def main() -> None:
     pk = r["peak_rss_bytes"]
     eps = ", ".join(f"{k} {v:.3g}" for k, v in r["epsilon"].items() if v is not None)
     print(f"{n} flights ({'no [compute]' if args.default_memory else 'dask'}): wall "
-          f"{r['wall_s']:.0f} s ({r['ratio_to_naive']:.1f}x naive), peak RSS client {_gib(pk['client'])}, all "
+          f"{r['wall_s']:.0f} s ({r['ratio_to_naive']:.1f}x naive), CPU "
+          f"{r['cpu_s']['total']:.0f} s ({r['cpu_s']['total'] / n:.3f} s per flight-hour), peak RSS client {_gib(pk['client'])}, all "
           f"{_gib(pk['total'])}; ε: {eps}")
     write_json(tag, [r])
 
