@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-import tolsynth.compute.engine as engine_mod
+import tolsynth.compute.persistchoice as persist_mod
 from tolsynth.app import pipeline
 from tolsynth.app.cli import main
 from tolsynth.app.problem import DEMO, Problem
@@ -473,7 +473,7 @@ def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed,
             one = pipeline.run(_problem(compute, count=1), tmp_path / "one", quiet=True)
             three = pipeline.run(_problem(compute), tmp_path / "three", quiet=True)
             # no disk share at all: the files cannot fit either, the maps are made again
-            monkeypatch.setattr(engine_mod, "PERSIST_DISK_SHARE", 1e-12)
+            monkeypatch.setattr(persist_mod, "PERSIST_DISK_SHARE", 1e-12)
             again = pipeline.run(_problem(compute), tmp_path / "again", quiet=True)
         finally:
             client.close()

@@ -251,23 +251,29 @@ def validate(result_dir: str | Path, flights: list[str], *, beta: float | None =
     out: dict[str, Any] = {"flights": m, "beta": beta, "result_dir": str(saved.directory),
                            "results": {}}
     for i, name in enumerate(names):
-        viol = ratio[i] > 1.0 + GUARANTEE_TOL
-        v = int(viol.sum())
         cert = risk.get(name) if isinstance(risk.get(name), dict) else None
         eps = float(cert["epsilon"]) if cert and cert.get("epsilon") is not None else None
-        lower = scenario.binomial_lower(m, v, beta)
-        out["results"][name] = {
-            "violating_flights": v, "rate": v / m,
-            "rate_upper": scenario.binomial_upper(m, v, beta), "rate_lower": lower,
-            "epsilon": eps, "consistent": bool(eps is None or lower <= eps),
-            "certified": eps is not None,
-            "max_ratio": _finite(np.max(ratio[i])),
-            "per_flight": {s: {"violates": bool(viol[k]), "ratio": _finite(ratio[i, k]),
-                               "time_s": float(time[i, k]),
-                               "random_alone_exceeds": bool(np.isposinf(ratio[i, k]))}
-                           for k, s in enumerate(stems)}}
+        out["results"][name] = _result_record(ratio[i], time[i], stems, eps, beta)
     out["consistent"] = all(r["consistent"] for r in out["results"].values())
     return out
+
+
+def _result_record(ratio: np.ndarray, time: np.ndarray, stems: list[str], eps: float | None,
+                   beta: float) -> dict[str, Any]:
+    """One result's validation (:func:`validate`'s ``results`` entry) from its per-flight
+    ratios (M,) and their times (M,) [s], its certificate ε (None: none) and β."""
+    m = len(stems)
+    viol = ratio > 1.0 + GUARANTEE_TOL
+    v = int(viol.sum())
+    lower = scenario.binomial_lower(m, v, beta)
+    return {"violating_flights": v, "rate": v / m,
+            "rate_upper": scenario.binomial_upper(m, v, beta), "rate_lower": lower,
+            "epsilon": eps, "consistent": bool(eps is None or lower <= eps),
+            "certified": eps is not None, "max_ratio": _finite(np.max(ratio)),
+            "per_flight": {s: {"violates": bool(viol[k]), "ratio": _finite(ratio[k]),
+                               "time_s": float(time[k]),
+                               "random_alone_exceeds": bool(np.isposinf(ratio[k]))}
+                           for k, s in enumerate(stems)}}
 
 
 def _finite(x: float) -> float | None:

@@ -20,7 +20,6 @@ order, so a solve gives the same bits on either:
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -38,10 +37,6 @@ __all__ = ["Engine", "LocalEngine", "DaskEngine", "make_engine", "ENGINES"]
 
 #: Engine names of ``[compute] engine``.
 ENGINES = ("local", "dask")
-#: ``persist = "auto"`` keeps the chunks in memory up to this share of the workers' limit.
-PERSIST_MEMORY_SHARE = 0.5
-#: … else in files up to this share of the free disk of the workers' local directories.
-PERSIST_DISK_SHARE = 0.5
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -108,15 +103,6 @@ def _join_flights(parts: list[tuple], n: int, n_probes: int) -> tuple[np.ndarray
 
 
 @with_heap_reuse
-def _local_disk() -> tuple[str, int, int]:
-    """(host, device, free bytes) of this worker's local directory (where chunks spill)."""
-    import shutil
-    import socket
-
-    where = spill_dir()
-    return socket.gethostname(), int(os.stat(where).st_dev), int(shutil.disk_usage(where).free)
-
-
 def _full_maps(source: FlightSource, flights: Sequence[int]) -> list[Maps]:
     return source.maps(flights, outputs="all")
 
@@ -364,62 +350,12 @@ class DaskEngine:
                              for idx in self.chunks]
 
     def _choose_persist(self) -> None:
-        """``persist = "auto"``: keep the chunks in the workers' memory when all of them
-        (:attr:`expected_bytes`) fit in :data:`PERSIST_MEMORY_SHARE` of the workers' total
-        memory limit (``scheduler_info()``; a worker without a limit counts as the memory of
-        this machine); else in mapped files on their disks (``"disk"``) when the files
-        (:attr:`expected_spill_bytes`, shared evenly by the workers) fit in
-        :data:`PERSIST_DISK_SHARE` of the free space of every disk their local directories
-        are on (workers on one disk add up); else made again every round (``False``)."""
-        import psutil
+        """``persist = "auto"``: where the chunks are kept
+        (:func:`tolsynth.compute.persistchoice.choose_persist`)."""
+        from tolsynth.compute.persistchoice import choose_persist
 
-        workers = self.client.scheduler_info().get("workers", {})
-        limits = [int(w.get("memory_limit") or 0) for w in workers.values()]
-        if limits and all(limits):
-            total, where = float(sum(limits)), f"{len(limits)} workers' memory_limit"
-        else:
-            total = float(psutil.virtual_memory().total)
-            where = "this machine's memory (a worker has no memory_limit)"
-        need = float(self.expected_bytes or 0.0)
-        fits = need <= PERSIST_MEMORY_SHARE * total
-        memory = (f"the chunks' maps (~{need / 1e9:.3g} GB) {'fit' if fits else 'exceed'}"
-                  f" {PERSIST_MEMORY_SHARE:.0%} of {where} ({total / 1e9:.3g} GB)")
-        self.persist_choice = {"persist": True, "estimated_bytes": int(need),
-                               "workers_memory_bytes": int(total),
-                               "share": PERSIST_MEMORY_SHARE, "reason": memory}
-        self.persist, self.spill = True, False
-        if fits:
-            return
-        disk_need = float(self.expected_spill_bytes if self.expected_spill_bytes is not None
-                          else need)
-        short = self._disk_shortfall(disk_need)
-        self.persist_choice |= {"estimated_spill_bytes": int(disk_need),
-                                "disk_share": PERSIST_DISK_SHARE}
-        if short is None:
-            self.persist_choice["persist"], self.spill = "disk", True
-            self.persist_choice["reason"] = memory + (
-                f"; their files (~{disk_need / 1e9:.3g} GB) fit {PERSIST_DISK_SHARE:.0%} of "
-                "the workers' free local disk")
-            return
-        self.persist_choice["persist"], self.persist = False, False
-        self.persist_choice["reason"] = memory + (
-            f"; their files (~{disk_need / 1e9:.3g} GB) exceed {PERSIST_DISK_SHARE:.0%} of "
-            f"the free disk of {short}: the maps are made again every round")
-
-    def _disk_shortfall(self, need: float) -> str | None:
-        """None when every disk of the workers' local directories has room for its workers'
-        share of ``need`` bytes (within :data:`PERSIST_DISK_SHARE` of its free space), else
-        the first disk short of it, described (host, free GB)."""
-        disks: dict[tuple[str, int], list[int]] = {}
-        for host, dev, free in self.client.run(_local_disk).values():
-            disks.setdefault((host, dev), []).append(free)
-        n = sum(len(v) for v in disks.values()) or 1
-        for (host, _), frees in disks.items():
-            share = need * len(frees) / n
-            if share > PERSIST_DISK_SHARE * min(frees):
-                return (f"{len(frees)} worker(s) on {host} ({min(frees) / 1e9:.3g} GB free, "
-                        f"~{share / 1e9:.3g} GB needed)")
-        return None
+        self.persist, self.spill, self.persist_choice = choose_persist(
+            self.client, self.expected_bytes, self.expected_spill_bytes)
 
     def _wait(self, futures: list[Any]) -> None:
         """Wait for ``futures``; a cluster without any worker for ``timeout_s`` is an
