@@ -62,14 +62,13 @@ from tolsynth.core.mapset import Maps, MapSet, select_epochs
 from tolsynth.core.pagesize import _PAGES_LOCK, _PAGES_STATE, _set_madvise_hugepage, _small_pages
 from tolsynth.core.trajectory import Trajectory, require_clear_of_poles
 from tolsynth.core.transitions import (
-    _channel_forcing,
-    _cross_bl,
     _discrete,
     _discrete_increments,
+    _gyro_transfer_bl,
     _invert_upper_dominant,
     _left_jacobian_bl,
     _paper_transitions,
-    _parameter_forcing,
+    _sensor_forcing_bl,
     _signals_bl,
     _trapezoid_sides,
     _Workspace,
@@ -86,9 +85,9 @@ __all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many
            "_paper_alignment", "_triad_errors", "_output_transform", "_to_outputs",
            "_ChunkTransitions", "_epoch_chunk", "_initial_outputs", "_pack_kinematics",
            "_packed_kinematics", "_recursion", "_stacked_kinematics", "_PAGES_LOCK",
-           "_PAGES_STATE", "_set_madvise_hugepage", "_small_pages", "_channel_forcing",
-           "_cross_bl", "_discrete", "_discrete_increments", "_invert_upper_dominant",
-           "_left_jacobian_bl", "_paper_transitions", "_parameter_forcing", "_signals_bl",
+           "_PAGES_STATE", "_set_madvise_hugepage", "_small_pages", "_discrete",
+           "_discrete_increments", "_gyro_transfer_bl", "_invert_upper_dominant",
+           "_left_jacobian_bl", "_paper_transitions", "_sensor_forcing_bl", "_signals_bl",
            "_trapezoid_sides", "_Workspace"]
 
 

@@ -166,12 +166,6 @@ def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
     return out
 
 
-def _cross_bl(p: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Columns of P [w×] (r, 3, …) for P (r, 3, …) and w (3, …), batch last."""
-    return np.stack([p[:, 1] * w[2] - p[:, 2] * w[1], p[:, 2] * w[0] - p[:, 0] * w[2],
-                     p[:, 0] * w[1] - p[:, 1] * w[0]], axis=1)
-
-
 def _left_jacobian_bl(phi: np.ndarray) -> np.ndarray:
     """J_l(φ) (3, 3, …) of :func:`tolsynth.core.increments.left_jacobian` for rotation
     vectors φ (3, …), batch last: I + a [φ×] + b [φ×]² with [φ×]² = φφᵀ − |φ|² I."""
@@ -195,38 +189,56 @@ def _left_jacobian_bl(phi: np.ndarray) -> np.ndarray:
     return j
 
 
-def _channel_forcing(part: dict[str, np.ndarray], inv: np.ndarray, dt: np.ndarray,
-                     chan: np.ndarray) -> np.ndarray:
-    """Forcing (slot, channel, row, L, …) of the six sensor channels in the three signal
-    slots of :func:`_discrete_increments`, through (I − h A_{k+1}/2)⁻¹ = ``inv`` (7, 7, L, …),
-    written into ``chan`` (3, 6, 7, L, …), batch last throughout (entries of the 3 × 3
-    products as whole arrays; slot 2 of the accelerometer channels is not written).
-
-    Accelerometer channels 0–2 drive the velocity rows (2, 3) at t_k and t_{k+1} by
-    (Δt/2) C; gyro channels 3–5 the attitude rows (4–6) through Q = inv[:, 4:7] T,
-    T = (I − [Δθ_k×]/2) C_k J_l(Δφ_k): the coning changes (Δt²/12) Q [ω_{k+1}×] at t_k and
-    −(Δt²/12) Q [ω_k×] at t_{k+1}, and −Q over the interval."""
-    c = np.moveaxis(part["c"], (-2, -1), (0, 1))                    # (3, 3, L + 1, …)
-    w = np.moveaxis(part["omega_body"], -1, 0)                      # (3, L + 1, …)
+def _gyro_transfer_bl(part: dict[str, np.ndarray]) -> np.ndarray:
+    """T = (I − [Δθ_k×]/2) C_k J_l(Δφ_k) (3, 3, L, …), batch last: the matrix that turns the
+    error δ_k of a measured body increment into the attitude rows' forcing of
+    :func:`_discrete_increments` before (I − h A_{k+1}/2)⁻¹ (``part`` holds L + 1 epochs)."""
+    c0 = np.moveaxis(part["c"][:-1], (-2, -1), (0, 1))              # (3, 3, L, …) view
     th = 0.5 * np.moveaxis(part["dtheta"][:-1], -1, 0)              # (3, L, …)
-    c0 = c[:, :, :-1]
     # P = (I − [Δθ×]/2) C_k, rows of C as whole arrays (3, L, …)
     p = np.stack([c0[0] + th[2] * c0[1] - th[1] * c0[2],
                   c0[1] - th[2] * c0[0] + th[0] * c0[2],
                   c0[2] + th[1] * c0[0] - th[0] * c0[1]])
-    jl = _left_jacobian_bl(np.moveaxis(part["dphi"][:-1], -1, 0))
-    t = p[:, 0, None] * jl[0] + p[:, 1, None] * jl[1] + p[:, 2, None] * jl[2]   # (3, 3, …)
-    q = inv[:, 4, None] * t[0] + inv[:, 5, None] * t[1] + inv[:, 6, None] * t[2]  # (7, 3, …)
+    # contiguous batch last (a view would give J_l its layout: einsum 10 times slower)
+    jl = _left_jacobian_bl(np.ascontiguousarray(np.moveaxis(part["dphi"][:-1], -1, 0)))
+    return np.einsum("ik...,kj...->ij...", p, jl)
+
+
+def _sensor_forcing_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
+                       work: _Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The forcing of :func:`_discrete_increments` before (I − h A_{k+1}/2)⁻¹, batch last:
+    (acc (2, m_a, L, …) in the velocity rows 2–3, their parameters' indices (m_a,), gyro
+    (3, m_g, L, …) in the attitude rows 4–6, their indices (m_g,)); initial-attitude
+    parameters have none.
+
+    Accelerometer parameters: the trapezoid (Δt/2)(C_k Δf_z,k + C_{k+1} Δf_z,k+1). Gyro
+    parameters: −T δ_k (:func:`_gyro_transfer_bl`) with the error of the measured body
+    increment δ_k = ∫ν_z dt + (Δt²/12)(ω_k × ν_{k+1} + ν_k × ω_{k+1}) — for the parameter of
+    axis j, ν = e_j times its signals (:func:`_signals_bl`: s₀ at t_k, s₁ at t_{k+1}, s₂ the
+    integral): δ_k = s₂ e_j − v × e_j, v = (Δt²/12)(s₀ ω_{k+1} − s₁ ω_k)."""
+    channel = _sensor_columns(model, part["f_body"][:0], part["omega_body"][:0])[0]
+    live = np.array([p.source != "init" for p in model.params], dtype=bool)
+    acc, gyro = np.flatnonzero(live & (channel < 3)), np.flatnonzero(live & (channel >= 3))
+    sig = _signals_bl(part, model, dt, channel,
+                      work.get_last("sig", (3, model.m) + dt.shape))  # (slot, m, L, …)
+    # contiguous batch last, as every product below (on views: 5–8 times slower)
+    c = np.ascontiguousarray(np.moveaxis(part["c"][..., 0:2, :], (-2, -1), (0, 1)))
+    ca = c[:, channel[acc]]                                         # (2, m_a, L + 1, …)
+    pre_acc = ca[:, :, :-1] * sig[0, acc]
+    pre_acc += ca[:, :, 1:] * sig[1, acc]
+    pre_acc *= 0.5 * dt
+    w = np.ascontiguousarray(np.moveaxis(part["omega_body"], -1, 0))  # (3, L + 1, …)
     cone = dt * dt / 12.0
-    np.multiply(cone, _cross_bl(q, w[:, 1:]), out=np.moveaxis(chan[0, 3:6], 0, 1))
-    np.multiply(-cone, _cross_bl(q, w[:, :-1]), out=np.moveaxis(chan[1, 3:6], 0, 1))
-    np.negative(q, out=np.moveaxis(chan[2, 3:6], 0, 1))
-    half = 0.5 * dt
-    for slot, sl in enumerate((slice(None, -1), slice(1, None))):
-        for ch in range(3):
-            np.multiply(inv[:, 2] * c[0, ch, sl] + inv[:, 3] * c[1, ch, sl], half,
-                        out=chan[slot, ch])
-    return chan
+    v = sig[0, gyro] * w[:, None, 1:]
+    v -= sig[1, gyro] * w[:, None, :-1]
+    v *= cone                                                       # (3, m_g, L, …)
+    axis, cols = channel[gyro] - 3, np.arange(gyro.size)
+    delta = np.empty(v.shape)                                       # −δ_k = v × e_j − s₂ e_j
+    delta[axis, cols] = -sig[2, gyro]
+    delta[(axis + 1) % 3, cols] = v[(axis + 2) % 3, cols]
+    delta[(axis + 2) % 3, cols] = -v[(axis + 1) % 3, cols]
+    pre_gyro = np.einsum("ik...,kj...->ij...", _gyro_transfer_bl(part), delta)
+    return pre_acc, acc, pre_gyro, gyro
 
 
 def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
@@ -253,42 +265,53 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
       velocity increment Δv_f,k = ∫ f_n dt;
     * accelerometer errors: trapezoid of C Δf_z (as the INS).
 
-    Second order in Δt. The forcing is formed in the 6 sensor channels (three signal slots:
-    at t_k, at t_{k+1}, over the interval) before it is spread to the m parameters.
+    Second order in Δt. [M | Gd] = (I − h A_{k+1}/2)⁻¹ [I + h A_k/2 | g] in one batched
+    product, the forcing g per parameter (:func:`_sensor_forcing_bl`, 2 or 3 non-zero rows).
+    ``out``: (M, Gd) arrays to fill (contiguous: the recursion's per-epoch steps on views
+    of one [M | Gd] array cost 1.5 times more than this copy); ``work``: reused work arrays
+    (:class:`_Workspace`).
     """
     # everything with the batch (interval, trajectory) last: contiguous per matrix entry
     a = _matrices_complete_bl(part, omit)                           # (7, 7, L + 1, …)
     work = _Workspace() if work is None else work
-    right, left = _trapezoid_sides(a, part, dt, omit, work)
+    lead, m = dt.shape, model.m
+    pre_acc, acc, pre_gyro, gyro = _sensor_forcing_bl(part, model, dt, work)
+    # [right | g] batch first; the entries never written (rows of g outside a parameter's
+    # 2 or 3, initial-attitude parameters) stay zero in the reused array of this pattern
+    pattern = np.full(m, "0")
+    pattern[acc], pattern[gyro] = "a", "g"
+    rhs = work.get("rhs:" + "".join(pattern), lead + (7, 7 + m), zeroed=True)
+    rhs_bl = np.moveaxis(rhs, (-2, -1), (0, 1))                     # (7, 7 + m, L, …) view
+    right, left = _trapezoid_sides(a, part, dt, omit, work, right_out=rhs_bl[:, :7])
+    rhs_bl[2:4, 7 + acc] = pre_acc
+    rhs_bl[4:7, 7 + gyro] = pre_gyro
     # column 0 (δr_E) enters no other row: zero below the diagonal
     inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
-    m_t = np.einsum("ik...,kj...->...ji", inv, right)               # (L, …, 7, 7) = Mᵀ
-    # (slot, ch, row, …); the entries never written below (slot 2 of the accelerometer
-    # channels) stay zero in the reused array
-    chan = work.get_last("chan", (3, 6, 7) + dt.shape, zeroed=True)
-    _channel_forcing(part, inv, dt, chan)
-    gd = _parameter_forcing(part, model, dt, chan, work)             # (m, 7, L, …)
-    # contiguous in the recurrence's layout (this runs in a builder thread, the recurrence
-    # does not wait for it)
+    inv_bf = work.get("inv_bf", lead + (7, 7))
+    np.copyto(inv_bf, np.moveaxis(inv, (0, 1), (-2, -1)))
+    res = np.matmul(inv_bf, rhs, out=work.get("joint", lead + (7, 7 + m)))
     if out is None:
-        return (np.ascontiguousarray(np.swapaxes(m_t, -1, -2)),
-                np.ascontiguousarray(np.moveaxis(gd, (0, 1), (-1, -2))))
-    out[0][...] = np.swapaxes(m_t, -1, -2)
-    out[1][...] = np.moveaxis(gd, (0, 1), (-1, -2))
+        return np.ascontiguousarray(res[..., :7]), np.ascontiguousarray(res[..., 7:])
+    out[0][...] = res[..., :7]
+    out[1][...] = res[..., 7:]
     return out
 
 
 def _trapezoid_sides(a: np.ndarray, part: dict[str, np.ndarray], dt: np.ndarray,
-                     omit: frozenset[str], work: _Workspace) -> tuple[np.ndarray, np.ndarray]:
+                     omit: frozenset[str], work: _Workspace, right_out: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """The two sides I + h A_k/2 (``right``) and I − h A_{k+1}/2 (``left``), (7, 7, L, …)
     batch last, of the trapezoid of :func:`_discrete_increments` for A (7, 7, L + 1, …) of
     :func:`tolsynth.core.errorequations._matrices_complete_bl`, with the specific-force
     coupling f_n × φ replaced by Δv_f,k × (φ_k + φ_{k+1})/2 of the exact velocity
     increment (unless a specific-force term is omitted). Written into reused arrays (the
     values of eye ± h/2 · A, in place: the broadcast eye + array costs 20 times the
-    products on this layout)."""
+    products on this layout); ``right_out``: the array (7, 7, L, …) of ``right`` instead
+    (e.g. a view of a batch-first one)."""
     half_dt = 0.5 * dt
-    right = np.multiply(a[:, :, :-1], half_dt, out=work.get_first("right", a[:, :, :-1].shape))
+    if right_out is None:
+        right_out = work.get_first("right", a[:, :, :-1].shape)
+    right = np.multiply(a[:, :, :-1], half_dt, out=right_out)
     left = np.multiply(a[:, :, 1:], -half_dt, out=work.get_first("left", a[:, :, 1:].shape))
     for i in range(7):
         right[i, i] += 1.0
@@ -301,24 +324,6 @@ def _trapezoid_sides(a: np.ndarray, part: dict[str, np.ndarray], dt: np.ndarray,
             left[i, j] = -sign * comp
         right[2, 4] = right[3, 5] = left[2, 4] = left[3, 5] = 0.0
     return right, left
-
-
-def _parameter_forcing(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
-                       chan: np.ndarray, work: _Workspace) -> np.ndarray:
-    """Gd (m, 7, L, …), batch last, of :func:`_discrete_increments`: the channel forcing
-    ``chan`` (slot, channel, row, L, …) of :func:`_channel_forcing` spread to the m
-    parameters by their signals in the three slots (:func:`_signals_bl`); the interval slot
-    carries gyro parameters only. A reused work array."""
-    channel = _sensor_columns(model, part["f_body"][:0], part["omega_body"][:0])[0]
-    sig = _signals_bl(part, model, dt, channel,
-                      work.get_last("sig", (3, model.m) + dt.shape))  # (slot, m, L, …)
-    gd = work.get_last("gd", (model.m, 7) + dt.shape)               # (m, 7, L, …)
-    for k, ch in enumerate(channel):
-        np.multiply(chan[0, ch], sig[0, k], out=gd[k])
-        gd[k] += chan[1, ch] * sig[1, k]
-        if ch >= 3:            # the interval slot carries gyro parameters only
-            gd[k] += chan[2, ch] * sig[2, k]
-    return gd
 
 
 def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | None = None
