@@ -159,10 +159,12 @@ def _matrices_complete(kin: dict[str, np.ndarray], omit: frozenset[str] = frozen
     return a, s
 
 
-def _matrices_complete_bl(kin: dict[str, np.ndarray], omit: frozenset[str] = frozenset()
-                          ) -> np.ndarray:
+def _matrices_complete_bl(kin: dict[str, np.ndarray], omit: frozenset[str] = frozenset(),
+                          out: np.ndarray | None = None) -> np.ndarray:
     """A of :func:`_matrices_complete` with the batch last: (7, 7, …) — every entry written
-    as one contiguous array (the fast layout for the strapdown-increment step)."""
+    as one contiguous array (the fast layout for the strapdown-increment step). ``out``: an
+    array (7, 7, …) zero outside the entries this writes (the same ones for any ``omit``),
+    e.g. a reused one."""
     lat, re, rm = kin["lat"], kin["re"], kin["rm"]
     v, f_n = kin["v"], kin["f_n"]
     ve, vn, vu = v[..., 0], v[..., 1], (np.zeros_like(lat) if "v_up" in omit else v[..., 2])
@@ -190,7 +192,7 @@ def _matrices_complete_bl(kin: dict[str, np.ndarray], omit: frozenset[str] = fro
         po[0] = [vn * drm / rm**3, zero, -1.0 / rm]
         po[1] = [-ve * dre / (re**2 * rm), 1.0 / re, zero]
         po[2] = [ve * (1.0 / (cl**2 * re) - tl * dre / re**2) / rm, tl / re, zero]
-    a = np.zeros((7, 7) + lat.shape)
+    a = np.zeros((7, 7) + lat.shape) if out is None else out
     q = dre / re - tl
     a[0, 2] = 1.0
     a[0, 0] = vu / re + vn / rm * q

@@ -42,14 +42,14 @@ class _Workspace:
             bufs[name] = arr
         return arr[: shape[0]]
 
-    def get_first(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    def get_first(self, name: str, shape: tuple[int, ...], zeroed: bool = False) -> np.ndarray:
         """As :meth:`get` for arrays whose batch is last: ``shape`` = (r, c, L, …) with the
-        number of epochs L third (a view of the first L of a reused one); not zeroed."""
+        number of epochs L third (a view of the first L of a reused one)."""
         bufs = self._sets.setdefault(threading.get_ident(), {})
         arr = bufs.get(name)
         if (arr is None or arr.shape[:2] != shape[:2] or arr.shape[3:] != shape[3:]
                 or arr.shape[2] < shape[2]):
-            arr = np.empty(shape)
+            arr = np.zeros(shape) if zeroed else np.empty(shape)
             bufs[name] = arr
         return arr[:, :, : shape[2]]
 
@@ -219,25 +219,33 @@ def _sensor_forcing_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
     channel = _sensor_columns(model, part["f_body"][:0], part["omega_body"][:0])[0]
     live = np.array([p.source != "init" for p in model.params], dtype=bool)
     acc, gyro = np.flatnonzero(live & (channel < 3)), np.flatnonzero(live & (channel >= 3))
+    lead, n_a, n_g = dt.shape, acc.size, gyro.size
     sig = _signals_bl(part, model, dt, channel,
-                      work.get_last("sig", (3, model.m) + dt.shape))  # (slot, m, L, …)
-    # contiguous batch last, as every product below (on views: 5–8 times slower)
+                      work.get_last("sig", (3, model.m) + lead))    # (slot, m, L, …)
+    # contiguous batch last, as every product below (on views: 5–8 times slower), and in
+    # reused arrays (fresh temporaries of this size cost their page faults every chunk)
     c = np.ascontiguousarray(np.moveaxis(part["c"][..., 0:2, :], (-2, -1), (0, 1)))
-    ca = c[:, channel[acc]]                                         # (2, m_a, L + 1, …)
-    pre_acc = ca[:, :, :-1] * sig[0, acc]
-    pre_acc += ca[:, :, 1:] * sig[1, acc]
+    ca = np.take(c, channel[acc], axis=1, out=work.get("ca", (2, n_a, lead[0] + 1) + lead[1:]))
+    s_0 = np.take(sig[0], acc, axis=0, out=work.get("s_0a", (n_a,) + lead))
+    s_1 = np.take(sig[1], acc, axis=0, out=work.get("s_1a", (n_a,) + lead))
+    pre_acc = np.multiply(ca[:, :, :-1], s_0, out=work.get("pre_acc", (2, n_a) + lead))
+    tmp = np.multiply(ca[:, :, 1:], s_1, out=work.get("tmp_acc", (2, n_a) + lead))
+    pre_acc += tmp
     pre_acc *= 0.5 * dt
     w = np.ascontiguousarray(np.moveaxis(part["omega_body"], -1, 0))  # (3, L + 1, …)
-    cone = dt * dt / 12.0
-    v = sig[0, gyro] * w[:, None, 1:]
-    v -= sig[1, gyro] * w[:, None, :-1]
-    v *= cone                                                       # (3, m_g, L, …)
-    axis, cols = channel[gyro] - 3, np.arange(gyro.size)
-    delta = np.empty(v.shape)                                       # −δ_k = v × e_j − s₂ e_j
+    s_0 = np.take(sig[0], gyro, axis=0, out=work.get("s_0g", (n_g,) + lead))
+    s_1 = np.take(sig[1], gyro, axis=0, out=work.get("s_1g", (n_g,) + lead))
+    v = np.multiply(s_0, w[:, None, 1:], out=work.get("v", (3, n_g) + lead))
+    tmp = np.multiply(s_1, w[:, None, :-1], out=work.get("tmp_g", (3, n_g) + lead))
+    v -= tmp
+    v *= dt * dt / 12.0                                             # (3, m_g, L, …)
+    axis, cols = channel[gyro] - 3, np.arange(n_g)
+    delta = tmp                                                     # −δ_k = v × e_j − s₂ e_j
     delta[axis, cols] = -sig[2, gyro]
     delta[(axis + 1) % 3, cols] = v[(axis + 2) % 3, cols]
     delta[(axis + 2) % 3, cols] = -v[(axis + 1) % 3, cols]
-    pre_gyro = np.einsum("ik...,kj...->ij...", _gyro_transfer_bl(part), delta)
+    pre_gyro = np.einsum("ik...,kj...->ij...", _gyro_transfer_bl(part), delta,
+                         out=work.get("pre_gyro", (3, n_g) + lead))
     return pre_acc, acc, pre_gyro, gyro
 
 
@@ -272,9 +280,10 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     (:class:`_Workspace`).
     """
     # everything with the batch (interval, trajectory) last: contiguous per matrix entry
-    a = _matrices_complete_bl(part, omit)                           # (7, 7, L + 1, …)
     work = _Workspace() if work is None else work
     lead, m = dt.shape, model.m
+    a = _matrices_complete_bl(part, omit, work.get_first("a", (7, 7, lead[0] + 1) + lead[1:],
+                                                         zeroed=True))  # (7, 7, L + 1, …)
     pre_acc, acc, pre_gyro, gyro = _sensor_forcing_bl(part, model, dt, work)
     # [right | g] batch first; the entries never written (rows of g outside a parameter's
     # 2 or 3, initial-attitude parameters) stay zero in the reused array of this pattern
