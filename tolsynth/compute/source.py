@@ -197,15 +197,20 @@ class Chunk:
 
 
 def spill_dir() -> str:
-    """Where this process spills chunks: a Dask worker's local directory, else the temp dir."""
+    """Where this process spills chunks: a Dask worker's local directory, else the temp dir
+    (a process that has not imported ``distributed`` is no worker: it is not imported here,
+    which would cost a local run about a second)."""
+    import sys
     import tempfile
 
-    try:
-        from distributed import get_worker
+    if "distributed" in sys.modules:
+        try:
+            from distributed import get_worker
 
-        return get_worker().local_directory
-    except (ImportError, ValueError):
-        return tempfile.gettempdir()
+            return get_worker().local_directory
+        except ValueError:
+            pass
+    return tempfile.gettempdir()
 
 
 def _received(spilled: bool, views: bool, flights: np.ndarray, mapset: MapSet,
