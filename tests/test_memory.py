@@ -117,6 +117,27 @@ def test_past_the_budget_a_solve_is_streamed_with_the_same_answers(tmp_path, mon
     _numbers_match(s, classic)
 
 
+def test_the_switched_solve_keeps_its_chunks_on_disk_when_they_fit(tmp_path, monkeypatch
+                                                                    ) -> None:
+    """Past the budget the local engine keeps each chunk in a file (made once, the checks
+    read it) when the chunks' files fit in half the temp dir's free space, else it makes the
+    maps again every pass; the answers are the in-memory ones either way."""
+    import tolsynth.compute.persistchoice as persistchoice
+
+    classic = pipeline.run(_problem(), tmp_path / "mem", quiet=True)
+    monkeypatch.setenv(ENV_BUDGET, "100MB")
+    disk = pipeline.run(_problem(), tmp_path / "disk", quiet=True)
+    auto = disk["compute"]["auto"]
+    assert auto["persist"] == "disk" and disk["compute"]["persist"] == "disk"
+    assert 0 < auto["estimated_spill_bytes"] <= 0.5 * auto["disk_free_bytes"]
+    _numbers_match(disk, classic)
+    monkeypatch.setattr(persistchoice, "PERSIST_DISK_SHARE", 1e-12)
+    again = pipeline.run(_problem(), tmp_path / "again", quiet=True)
+    assert again["compute"]["auto"]["persist"] is False
+    assert again["compute"]["persist"] is False
+    _numbers_match(again, classic)
+
+
 def test_within_the_budget_or_with_compute_nothing_changes(monkeypatch) -> None:
     monkeypatch.setenv(ENV_BUDGET, "inf")
     p = _problem()

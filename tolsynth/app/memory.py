@@ -21,7 +21,9 @@ Past the budget (:func:`memory_budget`: the environment variable
 solved on the streamed local engine (:mod:`tolsynth.app.fleet`, memory of one chunk of
 flights; the same answers: ball and worst case exactly, boxes and ellipsoid to the
 constraint-generation tolerance, every result certified on every epoch), announced in one
-line on stderr and recorded in summary.json ``compute.auto``.
+line on stderr and recorded in summary.json ``compute.auto``; its chunks are kept in files
+on the local disk between passes when they fit in half of its free space (else made again
+every pass).
 """
 
 from __future__ import annotations
@@ -235,5 +237,30 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
     record = {"reason": "memory budget", "estimated_in_memory_bytes": est.nbytes,
               "budget_bytes": budget, "budget_source": source, "epochs": est.epochs,
               "samples": est.samples, "parameters": est.parameters}
-    line = f"{head}; solving streamed on the local engine (set [compute] to choose)"
-    return replace(problem, compute=ComputeSpec(engine="local")), record, line
+    persist, where = _local_persist(problem)
+    record |= where
+    kept = ("the chunks kept in files on the local disk" if persist == "disk" else
+            "the maps made again every pass")
+    line = f"{head}; solving streamed on the local engine, {kept} (set [compute] to choose)"
+    return replace(problem, compute=ComputeSpec(engine="local", persist=persist)), record, line
+
+
+def _local_persist(problem: Problem) -> tuple[str | bool, dict[str, Any]]:
+    """Where the automatically streamed local engine keeps its chunks between passes:
+    ``"disk"`` (each chunk made once, mapped read-only from a file in the temp dir: the
+    checks after the scan read it instead of making the maps again — 1 000 flight-hours
+    with [risk]: 4 passes of ~70 s each became one) when the chunks' files
+    (:func:`tolsynth.app.fleet.spill_bytes_estimate`) fit in half of the temp dir's free
+    space, else False; and the record of that choice (``persist``,
+    ``estimated_spill_bytes``, ``disk_free_bytes``)."""
+    import shutil
+    import tempfile
+
+    from tolsynth.app.fleet import flight_source, spill_bytes_estimate
+    from tolsynth.compute.persistchoice import PERSIST_DISK_SHARE
+
+    need = spill_bytes_estimate(problem, flight_source(problem))
+    free = shutil.disk_usage(tempfile.gettempdir()).free
+    persist: str | bool = "disk" if need <= PERSIST_DISK_SHARE * free else False
+    return persist, {"persist": persist, "estimated_spill_bytes": int(need),
+                     "disk_free_bytes": int(free)}
