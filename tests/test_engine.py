@@ -501,7 +501,8 @@ def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed,
 def test_spill_estimate_is_the_chunks_file_size(extra) -> None:
     """The estimate of the chunks' files with persist = "disk" is within 5 % of what a real
     chunk writes (:attr:`Chunk.spill_bytes`), scaled from its flights to all of them."""
-    from tolsynth.app.fleet import flight_source, spill_bytes_estimate
+    from tolsynth.app.fleet import flight_source
+    from tolsynth.app.memory import spill_bytes_estimate
 
     d = copy.deepcopy(DEMO)
     d["trajectories"] = {"synthetic": {"count": 4, "seed": 1, "duration_s": DURATION,
@@ -511,4 +512,4 @@ def test_spill_estimate_is_the_chunks_file_size(extra) -> None:
     problem = Problem.from_dict(d, source="<spill test>")
     source = flight_source(problem)
     written = source.chunk([0, 1, 2, 3]).spill_bytes
-    assert spill_bytes_estimate(problem, source) == pytest.approx(written, rel=0.05)
+    assert spill_bytes_estimate(problem) == pytest.approx(written, rel=0.05)

@@ -44,6 +44,7 @@ import numpy as np
 
 from tolsynth.app import fleetnoise
 from tolsynth.app.inputs import build_requirements, check_epochs, progress_bar, si_vector
+from tolsynth.app.memory import spill_bytes_estimate
 from tolsynth.app.problem import Problem
 from tolsynth.app.tasks import Task
 from tolsynth.compute.engine import Engine, make_engine
@@ -233,7 +234,7 @@ class FleetRun:
         engine = make_engine(c.engine, scheduler=c.scheduler, workers=c.workers,
                              persist=c.persist, timeout_s=c.timeout_s,
                              expected_bytes=chunk_bytes_estimate(problem, source),
-                             expected_spill_bytes=spill_bytes_estimate(problem, source))
+                             expected_spill_bytes=spill_bytes_estimate(problem))
         return cls(problem, engine, source, c.chunk_flights, c.candidates_per_flight,
                    c.memory_epochs)
 
@@ -514,23 +515,6 @@ def chunk_bytes_estimate(problem: Problem, source: FlightSource) -> float:
                                 + 64.0 + sigma)
 
 
-def spill_bytes_estimate(problem: Problem, source: FlightSource) -> float:
-    """Bytes the chunks' files take with ``persist = "disk"`` (:meth:`Chunk.spill_bytes`)
-    [bytes]: per epoch up to the horizon 16 (time, flight) + 8·m·F rows (2 positions only,
-    else 7) + 16 per constraint block (its flight and σ₁) + 8 per random σ kind, and with
-    [noise] the rows themselves (8·m·requirement rows + 25 per block: they are not made
-    again from the maps). Position-only circular, m = 21: 368 bytes."""
-    from tolsynth.app.memory import blocks_per_epoch, estimate_in_memory, rows_per_epoch
-
-    est = estimate_in_memory(problem)
-    m, blocks = float(est.parameters), float(blocks_per_epoch(problem))
-    f_rows = 2 if source.outputs == "position" else 7
-    per = 16.0 + 8.0 * m * f_rows + 16.0 * blocks
-    if problem.noise is not None:
-        per += 8.0 * len(source.noise_kinds) + 8.0 * m * rows_per_epoch(problem) + 25.0 * blocks
-    return float(est.epochs) * per
-
-
 def _grid(S: MapSet, stride_s: float) -> tuple:
     """(t, traj, F, V, A) of the epochs of S on the stride grid."""
     from tolsynth.core.maps import select_epochs
@@ -546,4 +530,4 @@ def describe(problem: Problem) -> str:
         f" at {c.scheduler}" if c.scheduler else ""))
 
 
-__all__ += ["describe", "FleetData", "MAX_ROUNDS", "chunk_bytes_estimate", "spill_bytes_estimate"]
+__all__ += ["describe", "FleetData", "MAX_ROUNDS", "chunk_bytes_estimate"]

@@ -39,7 +39,7 @@ from tolsynth.errors import InputError
 
 __all__ = ["ENV_BUDGET", "DEFAULT_BUDGET_BYTES", "MemoryEstimate", "parse_size",
            "memory_budget", "estimate_in_memory", "auto_compute", "rows_per_epoch",
-           "blocks_per_epoch", "RISK_BYTES_PER_PARAM",
+           "blocks_per_epoch", "RISK_BYTES_PER_PARAM", "spill_bytes_estimate",
            "NOISE_BYTES_PER_EPOCH"]
 
 #: Environment variable of the memory budget of a solve without [compute].
@@ -245,21 +245,39 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
     return replace(problem, compute=ComputeSpec(engine="local", persist=persist)), record, line
 
 
+def spill_bytes_estimate(problem: Problem) -> float:
+    """Bytes the chunks' files take with ``persist = "disk"``
+    (:attr:`tolsynth.compute.source.Chunk.spill_bytes`) [bytes]: per epoch up to the horizon
+    16 (time, flight) + 8·m·F rows (2 with position tolerances only, else 7) + 16 per
+    constraint block (its flight and σ₁) and, with [noise], 8 per random σ kind (the
+    position, and at a confidence level every other requirement kind) + the rows themselves
+    (8·m·requirement rows + 25 per block: they are not made again from the maps).
+    Position-only circular, m = 21: 368 bytes."""
+    est = estimate_in_memory(problem)
+    tol = problem.tolerance
+    m, blocks = float(est.parameters), float(blocks_per_epoch(problem))
+    others = sum(x is not None for x in (tol.velocity_mps, tol.tilt_rad, tol.azimuth_rad))
+    per = 16.0 + 8.0 * m * (7 if others else 2) + 16.0 * blocks
+    if problem.noise is not None:
+        kinds = 1 + (others if tol.confidence is not None else 0)
+        per += 8.0 * kinds + 8.0 * m * rows_per_epoch(problem) + 25.0 * blocks
+    return float(est.epochs) * per
+
+
 def _local_persist(problem: Problem) -> tuple[str | bool, dict[str, Any]]:
     """Where the automatically streamed local engine keeps its chunks between passes:
     ``"disk"`` (each chunk made once, mapped read-only from a file in the temp dir: the
     checks after the scan read it instead of making the maps again — 1 000 flight-hours
     with [risk]: 4 passes of ~70 s each became one) when the chunks' files
-    (:func:`tolsynth.app.fleet.spill_bytes_estimate`) fit in half of the temp dir's free
+    (:func:`spill_bytes_estimate`) fit in half of the temp dir's free
     space, else False; and the record of that choice (``persist``,
     ``estimated_spill_bytes``, ``disk_free_bytes``)."""
     import shutil
     import tempfile
 
-    from tolsynth.app.fleet import flight_source, spill_bytes_estimate
     from tolsynth.compute.persistchoice import PERSIST_DISK_SHARE
 
-    need = spill_bytes_estimate(problem, flight_source(problem))
+    need = spill_bytes_estimate(problem)
     free = shutil.disk_usage(tempfile.gettempdir()).free
     persist: str | bool = "disk" if need <= PERSIST_DISK_SHARE * free else False
     return persist, {"persist": persist, "estimated_spill_bytes": int(need),
