@@ -497,10 +497,17 @@ def test_dask_persist_default_from_the_workers_memory_limit(tmp_path, streamed,
     assert _numbers(again) == _numbers(streamed)
 
 
-@pytest.mark.parametrize("extra", [{}, {"velocity_mps": 5.0}, {"kind": "square"}])
-def test_spill_estimate_is_the_chunks_file_size(extra) -> None:
+NOISE = {"gyro_arw": "0.002 deg/sqrt(h)", "accel_vrw": "25 ug/sqrt(Hz)"}
+
+
+@pytest.mark.parametrize(("extra", "noise"), [
+    ({}, None), ({"velocity_mps": 5.0}, None), ({"kind": "square"}, None),
+    ({"confidence": 0.95}, NOISE), ({"confidence": 0.95, "velocity_mps": 5.0}, NOISE),
+    ({}, NOISE)])
+def test_spill_estimate_is_the_chunks_file_size(extra, noise) -> None:
     """The estimate of the chunks' files with persist = "disk" is within 5 % of what a real
-    chunk writes (:attr:`Chunk.spill_bytes`), scaled from its flights to all of them."""
+    chunk writes (:attr:`Chunk.spill_bytes`), with and without random errors (then the rows
+    and each kind's σ are written too)."""
     from tolsynth.app.fleet import flight_source
     from tolsynth.app.memory import spill_bytes_estimate
 
@@ -508,6 +515,8 @@ def test_spill_estimate_is_the_chunks_file_size(extra) -> None:
     d["trajectories"] = {"synthetic": {"count": 4, "seed": 1, "duration_s": DURATION,
                                        "dt_s": 1.0}}
     d["tolerance"] |= {"horizon_s": DURATION} | extra
+    if noise is not None:
+        d["noise"] = dict(noise)
     d["output"] = {"plots": False, "report": False, "verify": False}
     problem = Problem.from_dict(d, source="<spill test>")
     source = flight_source(problem)
