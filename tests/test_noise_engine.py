@@ -48,6 +48,17 @@ def _problem(**kw) -> Problem:
     return Problem.from_dict(_dict(**kw), source="<noise engine test>")
 
 
+def _box_certified_alike(s: dict, c: dict) -> None:
+    """The uniform box of ``s`` equal to that of ``c`` to the constraint-generation
+    tolerance, ball and box guaranteed, the box certified on every epoch."""
+    ob, obc = s["box_uniform"]["objective_value"], c["box_uniform"]["objective_value"]
+    assert abs(ob - obc) <= len(s["box_uniform"]["halfwidth_si"]) * GENERATION_TOL * max(
+        1.0, abs(obc))
+    for name in ("ball", "box_uniform"):
+        assert s["certificates"][name]["guaranteed"]
+    assert s["box_uniform"]["all_epochs_check"]["max_violation"] <= GUARANTEE_TOL
+
+
 def _same_answers(s: dict, c: dict) -> None:
     """Streamed ``s`` against in-memory ``c``: the ball and the worst case at confidence to
     round-off (their deciding epochs are candidates: the same arithmetic on the same rows;
@@ -70,12 +81,7 @@ def _same_answers(s: dict, c: dict) -> None:
     assert s["noise"]["max_sigma_m"] == pytest.approx(c["noise"]["max_sigma_m"], rel=rel)
     assert s["noise"]["max_sigma_trajectory"] == c["noise"]["max_sigma_trajectory"]
     assert s["noise"]["c_p"] == c["noise"]["c_p"]
-    ob, obc = s["box_uniform"]["objective_value"], c["box_uniform"]["objective_value"]
-    assert abs(ob - obc) <= len(s["box_uniform"]["halfwidth_si"]) * GENERATION_TOL * max(
-        1.0, abs(obc))
-    for name in ("ball", "box_uniform"):
-        assert s["certificates"][name]["guaranteed"]
-    assert s["box_uniform"]["all_epochs_check"]["max_violation"] <= GUARANTEE_TOL
+    _box_certified_alike(s, c)
 
 
 @pytest.fixture(scope="module")
@@ -318,12 +324,7 @@ def _same_answers_per_kind(s: dict, c: dict) -> None:
         assert a["random"] == pytest.approx(b["random"], rel=rel), kind
         assert (a["trajectory"], a["time_s"]) == (b["trajectory"], b["time_s"]), kind
     assert s["noise"]["max_sigma_m"] == pytest.approx(c["noise"]["max_sigma_m"], rel=rel)
-    ob, obc = s["box_uniform"]["objective_value"], c["box_uniform"]["objective_value"]
-    assert abs(ob - obc) <= len(s["box_uniform"]["halfwidth_si"]) * GENERATION_TOL * max(
-        1.0, abs(obc))
-    for name in ("ball", "box_uniform"):
-        assert s["certificates"][name]["guaranteed"]
-    assert s["box_uniform"]["all_epochs_check"]["max_violation"] <= GUARANTEE_TOL
+    _box_certified_alike(s, c)
 
 
 @pytest.fixture(scope="module")
