@@ -44,7 +44,7 @@ import numpy as np
 
 from tolsynth.app import fleetnoise
 from tolsynth.app.inputs import build_requirements, check_epochs, progress_bar, si_vector
-from tolsynth.app.memory import spill_bytes_estimate
+from tolsynth.app.memory import MemoryEstimate, spill_bytes_estimate
 from tolsynth.app.problem import Problem
 from tolsynth.app.tasks import Task
 from tolsynth.compute.engine import Engine, make_engine
@@ -231,10 +231,15 @@ class FleetRun:
                                "random tolerances ([box] noise sources) is solved in memory "
                                "only; remove [compute] or the noise sources of [box]")
         source = flight_source(problem)
+        sizes: dict[str, float] = {}
+        if c.engine == "dask" and c.persist in (None, "auto"):   # what "auto" decides on
+            from tolsynth.app.memory import estimate_in_memory
+
+            est = estimate_in_memory(problem)      # one pass over the flights' files
+            sizes = {"expected_bytes": chunk_bytes_estimate(problem, source, est),
+                     "expected_spill_bytes": spill_bytes_estimate(problem, est)}
         engine = make_engine(c.engine, scheduler=c.scheduler, workers=c.workers,
-                             persist=c.persist, timeout_s=c.timeout_s,
-                             expected_bytes=chunk_bytes_estimate(problem, source),
-                             expected_spill_bytes=spill_bytes_estimate(problem))
+                             persist=c.persist, timeout_s=c.timeout_s, **sizes)
         return cls(problem, engine, source, c.chunk_flights, c.candidates_per_flight,
                    c.memory_epochs)
 
@@ -501,13 +506,16 @@ def _epochs_per_flight(problem: Problem) -> float:
     return horizon / max(dt, 1e-3) + 1.0
 
 
-def chunk_bytes_estimate(problem: Problem, source: FlightSource) -> float:
+def chunk_bytes_estimate(problem: Problem, source: FlightSource,
+                         est: MemoryEstimate | None = None) -> float:
     """Bytes the maps and rows of every chunk take where they are made [bytes]: per epoch
     up to the horizon 8·m·(F rows + requirement rows) + 64 (times, indices, σ₁, block
-    bounds) + 8 per random σ kind, F rows 2 (positions only) or 7 (:attr:`Chunk.nbytes`)."""
+    bounds) + 8 per random σ kind, F rows 2 (positions only) or 7 (:attr:`Chunk.nbytes`).
+    ``est`` the problem's :func:`~tolsynth.app.memory.estimate_in_memory` (None: made
+    here)."""
     from tolsynth.app.memory import estimate_in_memory, rows_per_epoch
 
-    est = estimate_in_memory(problem)
+    est = estimate_in_memory(problem) if est is None else est
     f_rows = 2 if source.outputs == "position" else 7
     # σ_i of the random part, one per epoch and requirement kind
     sigma = 8.0 * len(source.noise_kinds) if problem.noise is not None else 0.0

@@ -237,7 +237,7 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
     record = {"reason": "memory budget", "estimated_in_memory_bytes": est.nbytes,
               "budget_bytes": budget, "budget_source": source, "epochs": est.epochs,
               "samples": est.samples, "parameters": est.parameters}
-    persist, where = _local_persist(problem)
+    persist, where = _local_persist(problem, est)
     record |= where
     kept = ("the chunks kept in files on the local disk" if persist == "disk" else
             "the maps made again every pass")
@@ -245,15 +245,16 @@ def auto_compute(problem: Problem, budget: float | None = None, source: str = "d
     return replace(problem, compute=ComputeSpec(engine="local", persist=persist)), record, line
 
 
-def spill_bytes_estimate(problem: Problem) -> float:
+def spill_bytes_estimate(problem: Problem, est: MemoryEstimate | None = None) -> float:
     """Bytes the chunks' files take with ``persist = "disk"``
     (:attr:`tolsynth.compute.source.Chunk.spill_bytes`) [bytes]: per epoch up to the horizon
     16 (time, flight) + 8·m·F rows (2 with position tolerances only, else 7) + 16 per
     constraint block (its flight and σ₁) and, with [noise], 8 per random σ kind (the
     position, and at a confidence level every other requirement kind) + the rows themselves
     (8·m·requirement rows + 25 per block: they are not made again from the maps).
-    Position-only circular, m = 21: 368 bytes."""
-    est = estimate_in_memory(problem)
+    Position-only circular, m = 21: 368 bytes. ``est`` the problem's
+    :func:`estimate_in_memory` (None: made here)."""
+    est = estimate_in_memory(problem) if est is None else est
     tol = problem.tolerance
     m, blocks = float(est.parameters), float(blocks_per_epoch(problem))
     others = sum(x is not None for x in (tol.velocity_mps, tol.tilt_rad, tol.azimuth_rad))
@@ -264,7 +265,7 @@ def spill_bytes_estimate(problem: Problem) -> float:
     return float(est.epochs) * per
 
 
-def _local_persist(problem: Problem) -> tuple[str | bool, dict[str, Any]]:
+def _local_persist(problem: Problem, est: MemoryEstimate) -> tuple[str | bool, dict[str, Any]]:
     """Where the automatically streamed local engine keeps its chunks between passes:
     ``"disk"`` (each chunk made once, mapped read-only from a file in the temp dir: the
     checks after the scan read it instead of making the maps again — 1 000 flight-hours
@@ -277,7 +278,7 @@ def _local_persist(problem: Problem) -> tuple[str | bool, dict[str, Any]]:
 
     from tolsynth.compute.persistchoice import PERSIST_DISK_SHARE
 
-    need = spill_bytes_estimate(problem)
+    need = spill_bytes_estimate(problem, est)
     free = shutil.disk_usage(tempfile.gettempdir()).free
     persist: str | bool = "disk" if need <= PERSIST_DISK_SHARE * free else False
     return persist, {"persist": persist, "estimated_spill_bytes": int(need),

@@ -44,8 +44,10 @@ _STATE = {"users": 0}
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+@functools.cache
 def _libc() -> Any | None:
-    """glibc's handle with ``mallopt`` and ``malloc_trim``, or None (not glibc)."""
+    """glibc's handle with ``mallopt`` and ``malloc_trim``, or None (not glibc); looked up
+    once per process (``find_library`` runs ``ldconfig``)."""
     name = ctypes.util.find_library("c")
     if name is None:
         return None
