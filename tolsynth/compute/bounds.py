@@ -92,7 +92,7 @@ def block_bounds(rows: Rows, row_flight: np.ndarray, s1: np.ndarray | None = Non
     (K,) σ₁ of each row if already known)."""
     K = rows.K
     if s1 is None:
-        s1 = rows.sigma()[0]
+        s1 = rows.sigma_max()
     if K == 0:
         return BlockBounds(np.zeros(1, np.int64), np.zeros((0, 2, rows.m)), np.zeros(0))
     cut = np.r_[True, (row_flight[1:] != row_flight[:-1]) | (rows.block[1:] != rows.block[:-1])]
@@ -110,9 +110,9 @@ def probe_ratio(rows: Rows, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
     here, below :mod:`tolsynth.compute.reduce`, which re-exports it: no import cycle)."""
     kind, val = probe
     if kind == "sigma":
-        return rows.sigma()[0]
+        return rows.sigma_max()
     if kind == "ball":
-        return rows.sigma()[0] * float(val)
+        return rows.sigma_max() * float(val)
     if kind == "box":
         return rows.box_ratio(np.asarray(val, float), with_vertex=False)[0]
     if kind == "ellipsoid":

@@ -254,7 +254,7 @@ def scan(chunk: Chunk, probes: Sequence[Probe], per_flight: int = 4, all_epochs:
         Epochs per flight on the stride grid (:meth:`FlightSource.stride_counts`).
     """
     rows, rf, fl = chunk.rows, chunk.row_flight, chunk.flights
-    s1 = rows.sigma()[0] if chunk.s1 is None else np.asarray(chunk.s1)
+    s1 = rows.sigma_max() if chunk.s1 is None else np.asarray(chunk.s1)
     bb = chunk_bounds(chunk)            # per-flight maxima exact, most blocks skipped
     ratios = [pruned_ratio(rows, bb, p, group=rf[bb.start[:-1]]) for p in probes]
     if all_epochs:

@@ -396,7 +396,7 @@ class FlightSource:
             if sigma is not None:
                 rows, part = self._noise_rows(ms, rows, sigma, flights)
             row_flight = flights[np.asarray(ms.traj)[rows.epoch]]
-            s1 = rows.sigma()[0]
+            s1 = rows.sigma_max()
             # without [noise] the rows are the requirements' of the maps alone: made again
             # from them where a spilled chunk is used (not written to its file)
             remake = self.reqs if part is None else ()

@@ -4,6 +4,7 @@ the exact kinematics and IMU at the output epochs (SI: rad, m, m/s, s)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -77,16 +78,41 @@ def fly_schedule(sched: Controls, time: np.ndarray, lat0: float, lon0: float, al
     th, _ = sched.evaluate("fpa", tf)
     gam, _ = sched.evaluate("bank", tf)
     v_safe = np.maximum(v, 1.0)
-    psi_dot = g0 * np.tan(gam) / v_safe
+    psi_dot = g0 * runwise(np.tan, gam) / v_safe
     psi = psi0 + cumulative_integral(psi_dot, h)
-    alt = alt0 + cumulative_integral(v * np.sin(th), h)
-    vn = v * np.cos(psi) * np.cos(th)
-    ve = v * np.sin(psi) * np.cos(th)
+    alt = alt0 + cumulative_integral(v * runwise(np.sin, th), h)
+    cos_th = runwise(np.cos, th)
+    vn = v * runwise(np.cos, psi) * cos_th
+    ve = v * runwise(np.sin, psi) * cos_th
     lat = _latitude(lat0, vn, alt, h)
-    r_east, _ = earth.principal_radii(lat, alt)
-    lon = lon0 + cumulative_integral(ve / (r_east * np.cos(lat)), h)
+    lon = lon0 + cumulative_integral(ve / (_prime_vertical_radius(lat, alt) * np.cos(lat)), h)
     sl = slice(None, None, fine)
     return {"lat": lat[sl], "lon": lon[sl], "alt": alt[sl], "psi": psi[sl], "g0": np.array(g0)}
+
+
+def runwise(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray) -> np.ndarray:
+    """``f(x)`` for an element-wise ``f`` (n,), evaluated once per run of equal consecutive
+    values of ``x`` (n,) and repeated along the run: the same bits as ``f(x)``, cheaper
+    where ``x`` is piecewise constant (a control between its ramps, the track between
+    turns). Falls back to ``f(x)`` when runs are short."""
+    n = x.shape[0]
+    if n < 2:
+        return f(x)
+    new = np.empty(n, bool)
+    new[0] = True
+    np.not_equal(x[1:], x[:-1], out=new[1:])
+    start = np.flatnonzero(new)
+    if start.shape[0] > n // 4:
+        return f(x)
+    return np.repeat(f(x[start]), np.diff(np.append(start, n)))
+
+
+def _prime_vertical_radius(lat: np.ndarray, alt: np.ndarray) -> np.ndarray:
+    """R_N + h (n,), element by element exactly as
+    :func:`tolsynth.core.earth.principal_radii` computes it (without its R_M)."""
+    s2 = np.sin(lat) ** 2
+    d = 1.0 - earth.E2 * s2
+    return earth.A / np.sqrt(d) + alt
 
 
 def _meridian_radius(lat: np.ndarray, alt: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -110,12 +110,23 @@ class Requirement:
     def _block(self, M: np.ndarray, scale: np.ndarray, tol: np.ndarray, idx: np.ndarray,
                label: str, unit: str) -> Rows:
         """Rows G = M D⁻¹ / tol for the physical map M (n, p, m), p ∈ {1, 2}."""
-        G = M / scale[None, None, :] / tol[:, None, None]
+        G = np.divide(M, scale[None, None, :])
+        np.divide(G, tol[:, None, None], out=G)
         linear = np.full(len(idx), M.shape[1] == 1)
         if M.shape[1] == 1:
             G = np.concatenate([G, np.zeros_like(G)], axis=1)
         return Rows(G, linear, idx.astype(np.int64), np.zeros(len(idx), np.int64),
                     tol.astype(float), [label], [unit], [self.kind])
+
+def _at_epochs(values: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``values[idx]`` along the epoch axis; ``values`` itself (no copy, read only) when
+    ``idx`` is every epoch in order."""
+    values = np.asarray(values)
+    n = values.shape[0]
+    if idx.shape[0] == n and (n == 0 or (idx[0] == 0 and idx[-1] == n - 1)):
+        return values
+    return values[idx]
+
 
 def interpolate_tolerance(table: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """R(t) from a table, linear in between and constant beyond its ends (the one R(t)).
@@ -212,7 +223,7 @@ class CircularTolerance(Requirement):
         idx = self.epochs(mapset)
         tol = _tolerance_values("circular tolerance", self.radius_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
-        return self._block(np.asarray(mapset.F)[idx], mapset.model.scale, tol, idx,
+        return self._block(_at_epochs(mapset.F, idx), mapset.model.scale, tol, idx,
                            "position circular", "m")
 
 class SquareTolerance(Requirement):
@@ -269,7 +280,7 @@ class SquareTolerance(Requirement):
         idx = self.epochs(mapset)
         tol = _tolerance_values("square tolerance", self.halfwidth_m, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
-        F = np.asarray(mapset.F)[idx]
+        F = _at_epochs(mapset.F, idx)
         a = self._block(F[:, :1], mapset.model.scale, tol, idx, "position axis 1", "m")
         b = self._block(F[:, 1:2], mapset.model.scale, tol, idx, "position axis 2", "m")
         return concat_rows([a, b])
@@ -328,7 +339,7 @@ class VelocityTolerance(Requirement):
         idx = self.epochs(mapset)
         tol = _tolerance_values("velocity tolerance", self.radius_mps, self.radius_fn,
                                 np.asarray(mapset.t, float)[idx])
-        return self._block(np.asarray(mapset.V)[idx], mapset.model.scale, tol, idx,
+        return self._block(_at_epochs(mapset.V, idx), mapset.model.scale, tol, idx,
                            "velocity circular", "m/s")
 
 
@@ -385,7 +396,7 @@ class AttitudeTolerance(Requirement):
             its limit is set), tolerances in rad.
         """
         idx = self.epochs(mapset)
-        A = np.asarray(mapset.A)[idx]
+        A = _at_epochs(mapset.A, idx)
         parts = []
         if self.tilt_rad is not None:
             parts.append(self._block(A[:, :2], mapset.model.scale,
