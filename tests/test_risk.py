@@ -15,6 +15,7 @@ import pytest
 from tolsynth.app import pipeline, riskstage
 from tolsynth.app.cli import main
 from tolsynth.app.problem import DEMO, Problem, to_toml
+from tolsynth.app.runrecord import Clock
 from tolsynth.app.tasks import plan_tasks
 from tolsynth.app.validate import EXIT_CONTRADICTED
 from tolsynth.core.maps import MapSet
@@ -387,3 +388,38 @@ def test_workbook_risk_sheet_read_back(solved):
                                                       rel=1e-12)
         assert rows[name]["N=1000"] == pytest.approx(
             rk.epsilon_at(summary["risk"][name], 1000), rel=1e-12)
+
+
+def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch):
+    """A streamed solve with the maps made again every pass: the risk stage takes every
+    flight's maximum from the final check (no pass of its own), and those maxima are, bit
+    for bit, what a separate per-flight pass over the chunks gives."""
+    from tolsynth.app.fleet import FleetRun, result_probe
+    from tolsynth.compute.engine import LocalEngine
+
+    passes = []
+    original = LocalEngine.flight_max
+    monkeypatch.setattr(LocalEngine, "flight_max",
+                        lambda self, probes: passes.append(len(probes))
+                        or original(self, probes))
+    _, _, summary, _ = solved
+    prob = _problem(compute={"engine": "local", "chunk_flights": 2, "persist": False})
+    streamed = pipeline.run(prob, tmp_path / "fleet", quiet=True)
+    assert passes == []
+    for name in ("ball", "box_uniform", "box_logvolume", "worst_case"):
+        assert streamed["risk"][name]["support_flights"] == \
+            summary["risk"][name]["support_flights"], name
+    # the fused maxima against the separate pass, on the same engine and results
+    run = FleetRun.from_problem(prob)
+    try:
+        data = run.load(Clock(), True)
+        results, _ = run.solve(data, plan_tasks(prob), Clock(), True)
+        probes = [result_probe(r) for r in results.values()]
+        ratio, time = original(run.engine, probes)
+        for i, p in enumerate(probes):
+            kept = [(r, t) for q, r, t in run.maxima if riskstage._same_probe(q, p)]
+            assert kept, list(results)[i]
+            np.testing.assert_array_equal(kept[-1][0], ratio[i])
+            np.testing.assert_array_equal(kept[-1][1], time[i])
+    finally:
+        run.close()

@@ -48,7 +48,14 @@ from tolsynth.app.memory import MemoryEstimate, spill_bytes_estimate
 from tolsynth.app.problem import Problem
 from tolsynth.app.tasks import Task
 from tolsynth.compute.engine import Engine, make_engine
-from tolsynth.compute.reduce import EpochMaps, Probe, probe_ratio, rest_bound, scaled_bound
+from tolsynth.compute.reduce import (
+    EpochMaps,
+    Probe,
+    join_flights,
+    probe_ratio,
+    rest_bound,
+    scaled_bound,
+)
 from tolsynth.compute.source import FlightSource
 from tolsynth.core.errormodel import ErrorModel
 from tolsynth.core.maps import Maps, MapSet
@@ -205,7 +212,9 @@ class FleetData:
 
 @dataclass
 class FleetRun:
-    """One streamed solve: the engine, the source, the candidate epochs and the counts."""
+    """One streamed solve: the engine, the source, the candidate epochs and the counts;
+    with ``[risk]``, ``maxima`` every flight's exact maximum of each probe checked on
+    every epoch (:meth:`_keep_maxima`)."""
 
     problem: Problem
     engine: Engine
@@ -220,6 +229,7 @@ class FleetRun:
     n_rows: int = 0
     complete: bool = False
     stats: dict = field(default_factory=dict)
+    maxima: list = field(default_factory=list)
 
     @classmethod
     def from_problem(cls, problem: Problem) -> FleetRun:
@@ -328,10 +338,13 @@ class FleetRun:
         state = {n: {"resolved": 0, "max_violation_before": None, "checks": 0}
                  for n in results}
         names = list(results)                     # checked this round: all, then re-solved
+        want_flights = self.problem.risk is not None      # the risk stage's ratios
         for _ in range(MAX_ROUNDS):
             tops = [0 if results[n].kind == "worst_case" else self.top for n in names]
             probes = [result_probe(results[n]) for n in names]
-            parts = self.engine.check(probes, tops, GUARANTEE_TOL)
+            parts = self.engine.check(probes, tops, GUARANTEE_TOL, flights=want_flights)
+            if want_flights:
+                self._keep_maxima(parts, probes)
             viol = np.max(np.stack([p.max_ratio for p in parts]), axis=0) - 1.0
             keep = _global_top(parts, self.top)
             added = sum(self.cands.add(p.epochs, keep) for p in parts)
@@ -364,6 +377,13 @@ class FleetRun:
         data.mapset = data.mapset_all = self.cands.mapset(
             self.source.names, self.source.model(), self.source.horizon_s)
         return state
+
+    def _keep_maxima(self, parts: list, probes: list) -> None:
+        """Record every flight's exact maximum of each checked probe (:attr:`maxima`:
+        (probe, ratio (n,), time_s (n,)), what the risk stage reuses for a result whose
+        probe is one of them)."""
+        ratio, time = join_flights([p.flights for p in parts], self.source.n, len(probes))
+        self.maxima.extend((p, ratio[i], time[i]) for i, p in enumerate(probes))
 
     def _certify_from_check(self, result: Any, rec: _NearRecord, data: FleetData,
                             st: dict) -> bool:

@@ -280,7 +280,8 @@ def _run_streamed(ctx: _Context, auto: dict | None = None) -> tuple[dict, dict[s
             from tolsynth.app.riskstage import fleet_ratios
 
             risk = _risk(ctx, data, tasks, results,
-                         fleet_ratios(run.engine, tuple(run.source.names)))
+                         fleet_ratios(run.engine, tuple(run.source.names),
+                                      run.maxima))
         with ctx.clock.step("maps"):
             data.maps = run.featured_maps(results)
         with ctx.clock.step("noise"):

@@ -47,20 +47,41 @@ def _candidate_resolver(task: Task, data: Any) -> rk.Resolver:
     return resolve
 
 
-def fleet_ratios(engine: Any, names: tuple[str, ...]) -> Callable[[Any], rk.FlightRatios]:
-    """Per-flight ratios of a result from a compute engine's exact per-flight maxima."""
+def _same_probe(a: tuple, b: tuple) -> bool:
+    """True when two probes (kind, value) are the same quantity, bit for bit."""
+    if a[0] != b[0] or (a[1] is None) != (b[1] is None):
+        return False
+    return a[1] is None or np.array_equal(np.asarray(a[1]), np.asarray(b[1]))
+
+
+def fleet_ratios(engine: Any, names: tuple[str, ...], known: list | tuple = ()
+                 ) -> Callable[[Any], rk.FlightRatios]:
+    """Per-flight ratios of a result from a compute engine's exact per-flight maxima.
+
+    ``known`` (probe, ratio (n,), time_s (n,)) maxima already made on every epoch of every
+    flight (the final check's, :attr:`tolsynth.app.fleet.FleetRun.maxima`): a result whose
+    probe is one of them takes those, without another pass over the maps.
+    """
     from tolsynth.app.fleet import result_probe
 
+    def lookup(probe: tuple) -> tuple[np.ndarray, np.ndarray] | None:
+        for p, r, t in reversed(list(known)):
+            if _same_probe(p, probe):
+                return r, t
+        return None
+
     def ratios_of(result: Any) -> rk.FlightRatios:
-        ratio, time = engine.flight_max([result_probe(result)])
-        return rk.FlightRatios(tuple(names), ratio[0], time[0])
+        return many({"": result})[""]
 
     def many(results: dict[str, Any]) -> dict[str, rk.FlightRatios]:
-        """Every result's ratios from one pass over the chunks."""
-        keys = list(results)
-        ratio, time = engine.flight_max([result_probe(results[k]) for k in keys])
-        return {k: rk.FlightRatios(tuple(names), ratio[i], time[i])
-                for i, k in enumerate(keys)}
+        """Every result's ratios, from the known maxima and one pass for the others."""
+        probes = {k: result_probe(r) for k, r in results.items()}
+        found = {k: lookup(p) for k, p in probes.items()}
+        todo = [k for k, f in found.items() if f is None]
+        if todo:
+            ratio, time = engine.flight_max([probes[k] for k in todo])
+            found.update({k: (ratio[i], time[i]) for i, k in enumerate(todo)})
+        return {k: rk.FlightRatios(tuple(names), *found[k]) for k in results}
     ratios_of.many = many  # type: ignore[attr-defined]
     return ratios_of
 

@@ -28,7 +28,15 @@ import numpy as np
 
 from tolsynth.compute.heap import with_heap_reuse
 from tolsynth.compute.protocol import Engine
-from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, check, flight_maxima, scan
+from tolsynth.compute.reduce import (
+    CheckPart,
+    Probe,
+    ScanPart,
+    check,
+    flight_maxima,
+    join_flights,
+    scan,
+)
 from tolsynth.compute.source import Chunk, FlightSource, chunk_indices, spill_dir
 from tolsynth.core.maps import Maps
 from tolsynth.errors import EngineError
@@ -62,9 +70,9 @@ def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per
 
 
 @with_heap_reuse
-def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int], tol: float
-                 ) -> CheckPart:
-    part = check(chunk, probes, top, tol)
+def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
+                 flights: bool = False) -> CheckPart:
+    part = check(chunk, probes, top, tol, flights=flights)
     chunk.release()
     return part
 
@@ -77,8 +85,9 @@ def _scan_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Prob
 
 @with_heap_reuse
 def _check_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
-                 top: int | Sequence[int], tol: float) -> CheckPart:
-    return check(source.chunk(flights), probes, top, tol)
+                 top: int | Sequence[int], tol: float, with_flights: bool = False
+                 ) -> CheckPart:
+    return check(source.chunk(flights), probes, top, tol, flights=with_flights)
 
 
 @with_heap_reuse
@@ -92,14 +101,6 @@ def _flights_chunk(chunk: Chunk, probes: Sequence[Probe]) -> tuple:
 def _flights_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe]
                    ) -> tuple:
     return flight_maxima(source.chunk(flights), probes)
-
-
-def _join_flights(parts: list[tuple], n: int, n_probes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-chunk (flights, ratio, time) → ratio, time (P, n) over all flights."""
-    ratio, time = np.full((n_probes, n), -np.inf), np.full((n_probes, n), np.nan)
-    for fl, r, t in parts:
-        ratio[:, fl], time[:, fl] = r, t
-    return ratio, time
 
 
 @with_heap_reuse
@@ -175,8 +176,8 @@ class LocalEngine:
         src = self.source
         return self._each(lambda ch: _scan_chunk(ch, src, probes, per_flight, all_epochs))
 
-    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
-              ) -> list[CheckPart]:
+    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
+              flights: bool = False) -> list[CheckPart]:
         """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order.
 
         Parameters
@@ -188,13 +189,16 @@ class LocalEngine:
             0: only the maximum.
         tol
             Relative violation above which a row counts as violated.
+        flights
+            Also every flight's exact maximum of every probe (``CheckPart.flights``), from
+            the same pass.
 
         Returns
         -------
         list of CheckPart
             One per chunk, in chunk order.
         """
-        return self._each(lambda ch: _check_chunk(ch, probes, top, tol))
+        return self._each(lambda ch: _check_chunk(ch, probes, top, tol, flights))
 
     def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
         """:func:`tolsynth.compute.reduce.flight_maxima` of every chunk: ratio and time
@@ -213,7 +217,7 @@ class LocalEngine:
         """
         assert self.source is not None
         parts = self._each(lambda ch: _flights_chunk(ch, probes))
-        return _join_flights(parts, self.source.n, len(probes))
+        return join_flights(parts, self.source.n, len(probes))
 
     def maps(self, flights: Sequence[int]) -> list[Maps]:
         """Full maps (all outputs) of a few flights (for curves and figures).
@@ -420,8 +424,8 @@ class DaskEngine:
                     for idx in self.chunks]
         return self._gather(futs)
 
-    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
-              ) -> list[CheckPart]:
+    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
+              flights: bool = False) -> list[CheckPart]:
         """:func:`tolsynth.compute.reduce.check` of every chunk, in chunk order.
 
         Parameters
@@ -433,6 +437,9 @@ class DaskEngine:
             0: only the maximum.
         tol
             Relative violation above which a row counts as violated.
+        flights
+            Also every flight's exact maximum of every probe (``CheckPart.flights``), from
+            the same pass.
 
         Returns
         -------
@@ -441,10 +448,10 @@ class DaskEngine:
         """
         c, src = self.client, self._source
         if self.persist:
-            futs = [c.submit(_check_chunk, f, probes, top, tol, pure=False)
+            futs = [c.submit(_check_chunk, f, probes, top, tol, flights, pure=False)
                     for f in self._futures]
         else:
-            futs = [c.submit(_check_fresh, src, idx, probes, top, tol, pure=False)
+            futs = [c.submit(_check_fresh, src, idx, probes, top, tol, flights, pure=False)
                     for idx in self.chunks]
         return self._gather(futs)
 
@@ -469,7 +476,7 @@ class DaskEngine:
         else:
             futs = [c.submit(_flights_fresh, src, idx, probes, pure=False)
                     for idx in self.chunks]
-        return _join_flights(self._gather(futs), self._n, len(probes))
+        return join_flights(self._gather(futs), self._n, len(probes))
 
     def maps(self, flights: Sequence[int]) -> list[Maps]:
         """Full maps (all outputs) of a few flights (for curves and figures).

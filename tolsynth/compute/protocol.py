@@ -50,8 +50,8 @@ class Engine(Protocol):
             One per chunk, in chunk order.
         """
 
-    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float
-              ) -> list[CheckPart]:
+    def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
+              flights: bool = False) -> list[CheckPart]:
         """:func:`tolsynth.compute.reduce.check` of every chunk.
 
         Parameters
@@ -63,6 +63,9 @@ class Engine(Protocol):
             0: only the maximum.
         tol
             Relative violation above which a row counts as violated.
+        flights
+            Also every flight's exact maximum of every probe (``CheckPart.flights``), from
+            the same pass.
 
         Returns
         -------

@@ -31,7 +31,7 @@ from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
 __all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check",
-           "flight_maxima",
+           "flight_maxima", "join_flights",
            "span_rows", "SPAN_RTOL", "scaled_bound", "rest_bound", "NEAR_MARGIN",
            "NEAR_MAX"]
 
@@ -106,7 +106,9 @@ class CheckPart:
     ``rest_max`` (n_probes,) an upper bound of the ratio on every other row of the chunk
     (−inf: none; NaN: not a box or ball probe), ``rest_col`` per probe an upper bound of
     the single-parameter row norms max_k ||G_k e_j|| (m,) over those rows — what certifies
-    a slightly larger box without another pass (:func:`rest_bound`)."""
+    a slightly larger box without another pass (:func:`rest_bound`). ``flights``: when
+    asked for, :func:`flight_maxima` of the same probes (flights, ratio (P, c), time_s
+    (P, c)) from the same pass."""
 
     max_ratio: np.ndarray
     arg_flight: np.ndarray
@@ -118,6 +120,7 @@ class CheckPart:
     near: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     rest_max: np.ndarray | None = None
     rest_col: list[np.ndarray] = field(default_factory=list)
+    flights: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def chunk_bounds(chunk: Chunk) -> BlockBounds:
@@ -356,8 +359,8 @@ def _near(rows: Rows, r: np.ndarray, bound: np.ndarray, margin: float, n_max: in
 
 
 def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
-          tol: float = 1e-9, near: float = NEAR_MARGIN, near_max: int = NEAR_MAX
-          ) -> CheckPart:
+          tol: float = 1e-9, near: float = NEAR_MARGIN, near_max: int = NEAR_MAX,
+          flights: bool = False) -> CheckPart:
     """Exact max ratio of each probe over the chunk, where, and the most violated rows.
 
     Parameters
@@ -373,6 +376,9 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
     near, near_max : float, int
         Box and ball probes checked with top > 0: the epochs with a ratio above
         1/(1 + near) (at most near_max) and a bound on all other rows (:class:`CheckPart`).
+    flights : bool
+        Also every flight's exact maximum of every probe (:func:`flight_maxima`), so that
+        a final check serves the per-flight ratios without another pass over the maps.
     """
     rows, rf = chunk.rows, chunk.row_flight
     n = len(probes)
@@ -416,7 +422,19 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
         out.top.append((r[sel], rf[sel], t[rows.epoch[sel]]))
         epochs.append(rows.epoch[sel])
     out.epochs = EpochMaps.take(chunk, np.concatenate(epochs) if epochs else np.zeros(0, int))
+    if flights:
+        out.flights = flight_maxima(chunk, probes)
     return out
+
+
+def join_flights(parts: Sequence[tuple], n: int, n_probes: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-chunk :func:`flight_maxima` (flights, ratio, time) → ratio, time (P, n) over all
+    n flights (−inf and NaN for a flight in no part)."""
+    ratio, time = np.full((n_probes, n), -np.inf), np.full((n_probes, n), np.nan)
+    for fl, r, t in parts:
+        ratio[:, fl], time[:, fl] = r, t
+    return ratio, time
 
 
 def flight_maxima(chunk: Chunk, probes: Sequence[Probe]
