@@ -178,14 +178,14 @@ def test_killed_worker_still_exact(tmp_path, streamed, cluster, monkeypatch) -> 
     killed = []
     real_check = eng.DaskEngine.check
 
-    def check_after_kill(self, probes, top, tol):
+    def check_after_kill(self, probes, top, tol, flights=False):
         if not killed:
             holders = client.who_has(self._futures)
             addr = next(iter(next(v for v in holders.values() if v)))
             pid = client.run(os.getpid, workers=[addr])[addr]
             os.kill(pid, signal.SIGKILL)
             killed.append(addr)
-        return real_check(self, probes, top, tol)
+        return real_check(self, probes, top, tol, flights)
 
     monkeypatch.setattr(eng.DaskEngine, "check", check_after_kill)
     d = pipeline.run(_problem({"engine": "dask", "scheduler": cl.scheduler_address,
