@@ -36,18 +36,18 @@ def _stacked_kinematics(trajs: Sequence[Trajectory], equations: str
     return _pack_kinematics(trajs, equations, trajectory_major=False)
 
 
-def _packed_kinematics(trajs: Sequence[Trajectory], equations: str
+def _packed_kinematics(trajs: Sequence[Trajectory], equations: str, threads: int = 2
                        ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Kinematics of all trajectories, trajectory-major (K, n_max, ...), padded by repeating
     the last epoch, and the steps dt (n_max − 1, K), zero on padding. Each trajectory's
     kinematics are copied into the pack (one contiguous block per key) as soon as they are
-    computed (two threads) and dropped; :func:`_epoch_chunk` turns epochs of it into the
-    epoch-major arrays of a chunk."""
-    return _pack_kinematics(trajs, equations, trajectory_major=True)
+    computed (in ``threads`` threads; 0 or 1: in this one) and dropped;
+    :func:`_epoch_chunk` turns epochs of it into the epoch-major arrays of a chunk."""
+    return _pack_kinematics(trajs, equations, trajectory_major=True, threads=threads)
 
 
-def _pack_kinematics(trajs: Sequence[Trajectory], equations: str, trajectory_major: bool
-                     ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def _pack_kinematics(trajs: Sequence[Trajectory], equations: str, trajectory_major: bool,
+                     threads: int = 2) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """:func:`_packed_kinematics` (``trajectory_major``) or :func:`_stacked_kinematics`."""
     n_max, K = max(t.n for t in trajs), len(trajs)
     dt = np.zeros((n_max - 1, K))
@@ -70,8 +70,12 @@ def _pack_kinematics(trajs: Sequence[Trajectory], equations: str, trajectory_maj
             if n < n_max:
                 view[n:] = x[-1]
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        list(pool.map(pack, range(K)))
+    if threads <= 1:
+        for k in range(K):
+            pack(k)
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(pack, range(K)))
     return out, dt
 
 

@@ -186,7 +186,8 @@ def compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment:
         (:data:`COMPLETE_TERMS`).
     builders
         Threads that build the transitions ahead of the recursion (None:
-        :data:`BUILDER_THREADS`; 0: built in the calling thread). Results do not depend on
+        :data:`BUILDER_THREADS`; 0: built in the calling thread, and the trajectories'
+        kinematics packed there too instead of in 2 threads). Results do not depend on
         it. Where every core already runs a process (the workers of an engine), 0 costs
         least: 16 airliner flights × 1 h took 0.68 CPU-s serially and 0.78–0.81 CPU-s with
         2 builders, for 0.49–0.52 s wall either way on 2 free cores.
@@ -229,7 +230,7 @@ def _compute_maps_many(trajs: Sequence[Trajectory], model: ErrorModel, alignment
     if outputs not in ("all", "position"):
         raise InputError(f"unknown outputs '{outputs}' (use 'all' or 'position')")
     y = np.stack([initial_state(t, model, alignment, equations) for t in trajs])  # (K,7,m)
-    kin, dt = _packed_kinematics(trajs, equations)
+    kin, dt = _packed_kinematics(trajs, equations, threads=2 if ahead else 0)
     rows = 7 if outputs == "all" else 2
     # outputs (rows kept) per epoch, trajectory
     states = _initial_outputs(y, kin, equations, rows, dt.shape[0] + 1)
