@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from tolsynth.compute import engine, heap
+from tolsynth.compute import heap, tasks
 
 PROBE = r"""
 import json, resource
@@ -65,6 +65,6 @@ def test_no_threshold_variable_means_no_change() -> None:
 def test_engine_tasks_run_inside_heap_reuse() -> None:
     for name in ("_make_chunk", "_scan_chunk", "_check_chunk", "_scan_fresh", "_check_fresh",
                  "_flights_chunk", "_flights_fresh", "_full_maps"):
-        fn = getattr(engine, name)
+        fn = getattr(tasks, name)
         assert fn.__wrapped__.__name__ == name     # wrapped by with_heap_reuse
-        assert fn.__module__ == engine.__name__    # still pickled by reference
+        assert fn.__module__ == tasks.__name__     # still pickled by reference

@@ -392,8 +392,9 @@ def test_workbook_risk_sheet_read_back(solved):
 
 def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch):
     """A streamed solve with the maps made again every pass: the risk stage takes every
-    flight's maximum from the final check (no pass of its own), and those maxima are, bit
-    for bit, what a separate per-flight pass over the chunks gives."""
+    flight's maximum from the final check (no pass of its own). Each is, bit for bit, what a
+    separate per-flight pass over the chunks gives, or — for a flight the screened check
+    did not make again — an upper bound of it that is neither binding nor violating."""
     from tolsynth.app.fleet import FleetRun, result_probe
     from tolsynth.compute.engine import LocalEngine
 
@@ -419,7 +420,11 @@ def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch)
         for i, p in enumerate(probes):
             kept = [(r, t) for q, r, t in run.maxima if riskstage._same_probe(q, p)]
             assert kept, list(results)[i]
-            np.testing.assert_array_equal(kept[-1][0], ratio[i])
-            np.testing.assert_array_equal(kept[-1][1], time[i])
+            r, t = kept[-1]
+            made = ~np.isnan(t)
+            np.testing.assert_array_equal(r[made], ratio[i][made])
+            np.testing.assert_array_equal(t[made], time[i][made])
+            assert np.all(r[~made] >= ratio[i][~made])
+            assert np.all(r[~made] < 1.0 - rk.BINDING_RTOL)
     finally:
         run.close()

@@ -135,7 +135,7 @@ def test_resolve_certified_from_the_check(tmp_path, monkeypatch) -> None:
     · ratio(h)) with no second pass over every epoch — the same results, bit for bit, as
     with the second pass, and an independent exact check of every epoch agrees."""
     import tolsynth.app.fleet as fleet
-    import tolsynth.compute.engine as engine
+    import tolsynth.compute.tasks as engine_tasks
     from tolsynth.app.fleet import flight_source
     from tolsynth.compute import reduce
     from tolsynth.compute.source import _stack
@@ -161,7 +161,7 @@ def test_resolve_certified_from_the_check(tmp_path, monkeypatch) -> None:
         part.candidates = reduce.EpochMaps(c.flight[k], c.t[k], c.F[k], c.V[k], c.A[k])
         return part
 
-    monkeypatch.setattr(engine, "scan", scan_missing)
+    monkeypatch.setattr(engine_tasks, "scan", scan_missing)
     new = pipeline.run(_box_problem(comp), tmp_path / "new", quiet=True)
     monkeypatch.setattr(fleet.FleetRun, "_certify_from_check", lambda *a, **k: False)
     old = pipeline.run(_box_problem(comp), tmp_path / "old", quiet=True)

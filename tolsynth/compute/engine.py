@@ -26,18 +26,21 @@ from typing import Any
 
 import numpy as np
 
-from tolsynth.compute.heap import with_heap_reuse
 from tolsynth.compute.protocol import Engine
-from tolsynth.compute.reduce import (
-    CheckPart,
-    Probe,
-    ScanPart,
-    check,
-    flight_maxima,
-    join_flights,
-    scan,
+from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, join_flights
+from tolsynth.compute.screen import Screen, screened_check, take_screens, tops_of
+from tolsynth.compute.source import Chunk, FlightSource, chunk_indices
+from tolsynth.compute.tasks import (
+    _check_chunk,
+    _check_fresh,
+    _flights_chunk,
+    _flights_fresh,
+    _full_maps,
+    _identity,
+    _make_chunk,
+    _scan_chunk,
+    _scan_fresh,
 )
-from tolsynth.compute.source import Chunk, FlightSource, chunk_indices, spill_dir
 from tolsynth.core.maps import Maps
 from tolsynth.errors import EngineError
 
@@ -45,67 +48,6 @@ __all__ = ["Engine", "LocalEngine", "DaskEngine", "make_engine", "ENGINES"]
 
 #: Engine names of ``[compute] engine``.
 ENGINES = ("local", "dask")
-
-
-# ----------------------------------------------------------------------------- tasks
-# top-level functions: what a Dask worker runs (picklable by reference)
-
-def _identity(x: Any) -> Any:
-    """The argument itself (a task that holds one copy of a value for the others)."""
-    return x
-
-
-@with_heap_reuse
-def _make_chunk(source: FlightSource, flights: np.ndarray, spill: bool = False) -> Chunk:
-    chunk = source.chunk(flights)
-    return chunk.spill(spill_dir()) if spill else chunk
-
-
-@with_heap_reuse
-def _scan_chunk(chunk: Chunk, source: FlightSource, probes: Sequence[Probe], per_flight: int,
-                all_epochs: bool) -> ScanPart:
-    part = scan(chunk, probes, per_flight, all_epochs, source.stride_counts(chunk.mapset))
-    chunk.release()
-    return part
-
-
-@with_heap_reuse
-def _check_chunk(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
-                 flights: bool = False) -> CheckPart:
-    part = check(chunk, probes, top, tol, flights=flights)
-    chunk.release()
-    return part
-
-
-@with_heap_reuse
-def _scan_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
-                per_flight: int, all_epochs: bool) -> ScanPart:
-    return _scan_chunk(source.chunk(flights), source, probes, per_flight, all_epochs)
-
-
-@with_heap_reuse
-def _check_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe],
-                 top: int | Sequence[int], tol: float, with_flights: bool = False
-                 ) -> CheckPart:
-    return check(source.chunk(flights), probes, top, tol, flights=with_flights)
-
-
-@with_heap_reuse
-def _flights_chunk(chunk: Chunk, probes: Sequence[Probe]) -> tuple:
-    part = flight_maxima(chunk, probes)
-    chunk.release()
-    return part
-
-
-@with_heap_reuse
-def _flights_fresh(source: FlightSource, flights: np.ndarray, probes: Sequence[Probe]
-                   ) -> tuple:
-    return flight_maxima(source.chunk(flights), probes)
-
-
-@with_heap_reuse
-def _full_maps(source: FlightSource, flights: Sequence[int]) -> list[Maps]:
-    return source.maps(flights, outputs="all")
 
 
 # ----------------------------------------------------------------------------- local
@@ -129,6 +71,7 @@ class LocalEngine:
         self.source: FlightSource | None = None
         self.chunks: list[np.ndarray] = []
         self._kept: dict[int, Chunk] = {}
+        self._screens: list[Screen] | None = None
         self.rounds = 0
 
     def open(self, source: FlightSource, chunk_size: int) -> None:
@@ -143,6 +86,7 @@ class LocalEngine:
         """
         self.source, self.chunks = source, chunk_indices(source.n, chunk_size)
         self._kept.clear()
+        self._screens = None
 
     def _each(self, fn: Callable[[Chunk], Any]) -> list[Any]:
         assert self.source is not None
@@ -173,8 +117,15 @@ class LocalEngine:
         list of ScanPart
             One per chunk, in chunk order.
         """
-        src = self.source
-        return self._each(lambda ch: _scan_chunk(ch, src, probes, per_flight, all_epochs))
+        src, screened = self.source, self._screened()
+        parts = self._each(lambda ch: _scan_chunk(ch, src, probes, per_flight, all_epochs,
+                                                  screened))
+        self._screens = take_screens(parts) if screened else None
+        return parts
+
+    def _screened(self) -> bool:
+        """Whether later checks are screened: chunks made again every pass, no [noise]."""
+        return not self.persist and self.source is not None and self.source.noise is None
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
               flights: bool = False) -> list[CheckPart]:
@@ -198,6 +149,13 @@ class LocalEngine:
         list of CheckPart
             One per chunk, in chunk order.
         """
+        if self._screens is not None:
+            def run(pairs: list) -> list[CheckPart]:
+                self.rounds += 1
+                return [_check_fresh(self.source, fl, probes, tops_of(top, len(probes)), tol,
+                                     flights) for _, fl in pairs]
+            return screened_check(self._screens, probes, tops_of(top, len(probes)), tol,
+                                  flights, self.source.model().m, run)
         return self._each(lambda ch: _check_chunk(ch, probes, top, tol, flights))
 
     def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
@@ -297,6 +255,7 @@ class DaskEngine:
         self.source: FlightSource | None = None
         self.chunks: list[np.ndarray] = []
         self._futures: list[Any] = []
+        self._screens: list[Screen] | None = None
         self.rounds = 0
 
     def _connect(self) -> None:
@@ -348,6 +307,7 @@ class DaskEngine:
         self._source = self.client.submit(_identity, source, pure=False)
         self._n = source.n
         self._futures = []
+        self._screens = None
         if self.persist:
             self._futures = [self.client.submit(_make_chunk, self._source, idx, self.spill,
                                                 pure=False)
@@ -420,9 +380,13 @@ class DaskEngine:
             futs = [c.submit(_scan_chunk, f, src, probes, per_flight, all_epochs, pure=False)
                     for f in self._futures]
         else:
-            futs = [c.submit(_scan_fresh, src, idx, probes, per_flight, all_epochs, pure=False)
-                    for idx in self.chunks]
-        return self._gather(futs)
+            screened = self.source.noise is None          # later checks screened
+            futs = [c.submit(_scan_fresh, src, idx, probes, per_flight, all_epochs, screened,
+                             pure=False) for idx in self.chunks]
+        parts = self._gather(futs)
+        self._screens = None if self.persist or self.source.noise is not None \
+            else take_screens(parts)
+        return parts
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
               flights: bool = False) -> list[CheckPart]:
@@ -447,6 +411,14 @@ class DaskEngine:
             One per chunk, in chunk order.
         """
         c, src = self.client, self._source
+        if self._screens is not None:
+            tops = tops_of(top, len(probes))
+
+            def run(pairs: list) -> list[CheckPart]:
+                return self._gather([c.submit(_check_fresh, src, fl, probes, tops, tol, flights,
+                                              pure=False) for _, fl in pairs])
+            return screened_check(self._screens, probes, tops, tol, flights,
+                                  self.source.model().m, run)
         if self.persist:
             futs = [c.submit(_check_chunk, f, probes, top, tol, flights, pure=False)
                     for f in self._futures]

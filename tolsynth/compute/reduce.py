@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -80,7 +81,8 @@ class ScanPart:
     ``probe_max`` (n_probes, c) each probe's largest ratio per flight; ``candidates`` the
     maps at the candidate epochs; with [noise] ``noise`` the chunk's
     :class:`~tolsynth.compute.noisereduce.NoisePart` and ``noise_epochs`` the maps at its
-    epochs."""
+    epochs; ``screen`` its :class:`~tolsynth.compute.screen.Screen` when a later check is
+    to be screened (the engine keeps it)."""
 
     flights: np.ndarray
     names: list[str]
@@ -93,6 +95,7 @@ class ScanPart:
     nbytes: int
     noise: NoisePart | None = None
     noise_epochs: EpochMaps | None = None
+    screen: Any = None
 
 
 @dataclass
