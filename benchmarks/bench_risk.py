@@ -6,7 +6,8 @@ navigation-grade spec, 2 km at 1 h). Records wall time and its ratio to the naiv
 recurrence loop for N flight-hours (timed in the same run, right before and right after
 the solve, on 36 flight-hours, scaled linearly: :func:`bench_workflow.naive_recurrence`), the peak RSS of the client and of
 all processes (client + scheduler + workers, sampled every 0.2 s), summary.json
-``compute`` and ε of every result. Writes ``results/bench/risk_<N>.json``.
+``compute`` and ε of every result. Writes ``results/bench/risk_<N>.json`` (with
+``--persist`` other than auto, ``risk_<N>_<persist>.json``).
 
 With ``--default-memory`` the same N flights are solved WITHOUT ``[compute]`` (the default a
 user gets): past the memory budget (``TOLSYNTH_MEMORY_BUDGET``, default 3 GB) the solve
@@ -102,6 +103,8 @@ def main() -> None:
             r = solve(prob, args.work / f"out_{tag}", env, pids)
         finally:
             stop_cluster(procs)
+        if args.persist != "auto":
+            tag += f"_{args.persist}"
     # the naive loop right before and right after the solve (this shared VM's speed drifts:
     # the same loop took 0.33-0.72 s on one afternoon), the ratio against their mean
     after = naive_recurrence(36, 3600)
