@@ -394,7 +394,8 @@ def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch)
     """A streamed solve with the maps made again every pass: the risk stage takes every
     flight's maximum from the final check (no pass of its own). Each is, bit for bit, what a
     separate per-flight pass over the chunks gives, or — for a flight the screened check
-    did not make again — an upper bound of it that is neither binding nor violating."""
+    did not make again — the scan's exact maximum or an upper bound that is neither binding
+    nor violating."""
     from tolsynth.app.fleet import FleetRun, result_probe
     from tolsynth.compute.engine import LocalEngine
 
@@ -424,7 +425,9 @@ def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch)
             made = ~np.isnan(t)
             np.testing.assert_array_equal(r[made], ratio[i][made])
             np.testing.assert_array_equal(t[made], time[i][made])
-            assert np.all(r[~made] >= ratio[i][~made])
-            assert np.all(r[~made] < 1.0 - rk.BINDING_RTOL)
+            # a flight the screened check did not make again: its exact maximum known from
+            # the scan (the spec), else an upper bound that is neither binding nor violating
+            up, ex = r[~made], ratio[i][~made]
+            assert np.all((up == ex) | ((up >= ex) & (up < 1.0 - rk.BINDING_RTOL)))
     finally:
         run.close()

@@ -213,8 +213,8 @@ class FleetData:
 @dataclass
 class FleetRun:
     """One streamed solve: the engine, the source, the candidate epochs and the counts;
-    with ``[risk]``, ``maxima`` every flight's exact maximum of each probe checked on
-    every epoch (:meth:`_keep_maxima`)."""
+    with ``[risk]``, ``maxima`` every flight's maximum of each probe checked on every
+    epoch (:meth:`_keep_maxima`)."""
 
     problem: Problem
     engine: Engine
@@ -379,9 +379,11 @@ class FleetRun:
         return state
 
     def _keep_maxima(self, parts: list, probes: list) -> None:
-        """Record every flight's exact maximum of each checked probe (:attr:`maxima`:
-        (probe, ratio (n,), time_s (n,)), what the risk stage reuses for a result whose
-        probe is one of them)."""
+        """Record every flight's maximum of each checked probe (:attr:`maxima`: (probe,
+        ratio (n,), time_s (n,)), what the risk stage reuses for a result whose probe is one
+        of them): exact, or where a screened check did not make a flight again the scan's
+        exact maximum or an upper bound below the binding threshold
+        (:class:`~tolsynth.synth.flightratios.FlightRatios`)."""
         ratio, time = join_flights([p.flights for p in parts], self.source.n, len(probes))
         self.maxima.extend((p, ratio[i], time[i]) for i, p in enumerate(probes))
 

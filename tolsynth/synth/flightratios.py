@@ -34,9 +34,13 @@ class FlightRatios:
     names : tuple of str
         The F flight names.
     ratio : ndarray, shape (F,)
-        Max error/tolerance of each flight (−inf for a flight without epochs).
+        Max error/tolerance of each flight (−inf for a flight without epochs). From a
+        screened check of a streamed solve (:mod:`tolsynth.compute.screen`), a flight it did
+        not make again has its exact maximum from the scan or an upper bound below
+        1 − :data:`BINDING_RTOL`: neither binding nor violating, as the exact value.
     time_s : ndarray, shape (F,)
-        Time of that maximum, in s (NaN for a flight without epochs).
+        Time of that maximum, in s (NaN for a flight without epochs, or one a screened
+        check did not make again).
     """
 
     names: tuple[str, ...]
