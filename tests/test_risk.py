@@ -398,6 +398,7 @@ def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch)
     nor violating."""
     from tolsynth.app.fleet import FleetRun, result_probe
     from tolsynth.compute.engine import LocalEngine
+    from tolsynth.compute.reduce import same_probe
 
     passes = []
     original = LocalEngine.flight_max
@@ -419,7 +420,7 @@ def test_final_check_serves_the_per_flight_ratios(solved, tmp_path, monkeypatch)
         probes = [result_probe(r) for r in results.values()]
         ratio, time = original(run.engine, probes)
         for i, p in enumerate(probes):
-            kept = [(r, t) for q, r, t in run.maxima if riskstage._same_probe(q, p)]
+            kept = [(r, t) for q, r, t in run.maxima if same_probe(q, p)]
             assert kept, list(results)[i]
             r, t = kept[-1]
             made = ~np.isnan(t)

@@ -6,13 +6,13 @@ makes far fewer flights again."""
 from __future__ import annotations
 
 import copy
-import json
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.test_engine import _numbers
 from tolsynth.app import pipeline
 from tolsynth.app.fleet import flight_source
 from tolsynth.app.problem import DEMO, Problem
@@ -96,11 +96,4 @@ def test_screened_solve_equals_the_kept_one_and_makes_fewer_flights(tmp_path, mo
     assert passes >= 2                              # the scan and at least one check
     # the scan makes every flight; the checks only those whose bounds reach a threshold
     assert sum(made) - COUNT < (passes - 1) * COUNT
-    for s in (kept, screened):
-        for k in ("timings", "versions", "compute", "certificates"):
-            s.pop(k)
-        s["problem"].pop("toml")
-        for v in s.values():
-            if isinstance(v, dict) and isinstance(v.get("certificate"), dict):
-                v["certificate"].pop("timings", None)
-    assert json.dumps(kept, sort_keys=True) == json.dumps(screened, sort_keys=True)
+    assert _numbers(kept) == _numbers(screened)

@@ -47,13 +47,6 @@ def _candidate_resolver(task: Task, data: Any) -> rk.Resolver:
     return resolve
 
 
-def _same_probe(a: tuple, b: tuple) -> bool:
-    """True when two probes (kind, value) are the same quantity, bit for bit."""
-    if a[0] != b[0] or (a[1] is None) != (b[1] is None):
-        return False
-    return a[1] is None or np.array_equal(np.asarray(a[1]), np.asarray(b[1]))
-
-
 def fleet_ratios(engine: Any, names: tuple[str, ...], known: list | tuple = ()
                  ) -> Callable[[Any], rk.FlightRatios]:
     """Per-flight ratios of a result from a compute engine's exact per-flight maxima.
@@ -63,10 +56,11 @@ def fleet_ratios(engine: Any, names: tuple[str, ...], known: list | tuple = ()
     probe is one of them takes those, without another pass over the maps.
     """
     from tolsynth.app.fleet import result_probe
+    from tolsynth.compute.reduce import same_probe
 
     def lookup(probe: tuple) -> tuple[np.ndarray, np.ndarray] | None:
         for p, r, t in reversed(list(known)):
-            if _same_probe(p, probe):
+            if same_probe(p, probe):
                 return r, t
         return None
 

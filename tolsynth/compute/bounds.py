@@ -81,6 +81,14 @@ class BlockBounds:
             raise ValueError(f"unknown probe kind {kind!r}")
         return b * (1.0 + 4.0 * self.gabs.shape[2] * np.finfo(float).eps)
 
+    def column_bound(self, blocks: np.ndarray | None = None) -> np.ndarray:
+        """Upper bound (m,) of the single-parameter row norms max_k ||G_k e_j|| over the rows
+        of ``blocks`` (a mask (nb,); None: every block), from the block majorants alone."""
+        g = self.gabs if blocks is None else self.gabs[blocks]
+        if len(g) == 0:
+            return np.zeros(self.gabs.shape[2])
+        return np.sqrt(np.max(np.einsum("brj,brj->bj", g, g), axis=0))
+
     def row_bound(self, probe: tuple[str, np.ndarray | None]) -> np.ndarray:
         """:meth:`bound` repeated on every row of its block (K,)."""
         return np.repeat(self.bound(probe), np.diff(self.start))

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from tolsynth.compute.protocol import Engine
-from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, join_flights
-from tolsynth.compute.screen import Screen, screened_check, take_screens, tops_of
+from tolsynth.compute.reduce import CheckPart, Probe, ScanPart, join_flights, tops_of
+from tolsynth.compute.screen import Screen, screened_check, screens_wanted, take_screens
 from tolsynth.compute.source import Chunk, FlightSource, chunk_indices
 from tolsynth.compute.tasks import (
     _check_chunk,
@@ -117,15 +117,12 @@ class LocalEngine:
         list of ScanPart
             One per chunk, in chunk order.
         """
-        src, screened = self.source, self._screened()
+        src = self.source
+        screened = screens_wanted(self.persist, src)
         parts = self._each(lambda ch: _scan_chunk(ch, src, probes, per_flight, all_epochs,
                                                   screened))
         self._screens = take_screens(parts) if screened else None
         return parts
-
-    def _screened(self) -> bool:
-        """Whether later checks are screened: chunks made again every pass, no [noise]."""
-        return not self.persist and self.source is not None and self.source.noise is None
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,
               flights: bool = False) -> list[CheckPart]:
@@ -150,12 +147,14 @@ class LocalEngine:
             One per chunk, in chunk order.
         """
         if self._screens is not None:
+            tops = tops_of(top, len(probes))
+
             def run(pairs: list) -> list[CheckPart]:
                 self.rounds += 1
-                return [_check_fresh(self.source, fl, probes, tops_of(top, len(probes)), tol,
-                                     flights) for _, fl in pairs]
-            return screened_check(self._screens, probes, tops_of(top, len(probes)), tol,
-                                  flights, self.source.model().m, run)
+                return [_check_fresh(self.source, fl, probes, tops, tol, flights)
+                        for _, fl in pairs]
+            return screened_check(self._screens, probes, tops, tol, flights,
+                                  self.source.model().m, run)
         return self._each(lambda ch: _check_chunk(ch, probes, top, tol, flights))
 
     def flight_max(self, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
@@ -376,16 +375,15 @@ class DaskEngine:
             One per chunk, in chunk order.
         """
         c, src = self.client, self._source
+        screened = screens_wanted(self.persist, self.source)
         if self.persist:
             futs = [c.submit(_scan_chunk, f, src, probes, per_flight, all_epochs, pure=False)
                     for f in self._futures]
         else:
-            screened = self.source.noise is None          # later checks screened
             futs = [c.submit(_scan_fresh, src, idx, probes, per_flight, all_epochs, screened,
                              pure=False) for idx in self.chunks]
         parts = self._gather(futs)
-        self._screens = None if self.persist or self.source.noise is not None \
-            else take_screens(parts)
+        self._screens = take_screens(parts) if screened else None
         return parts
 
     def check(self, probes: Sequence[Probe], top: int | Sequence[int], tol: float,

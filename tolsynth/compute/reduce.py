@@ -32,7 +32,7 @@ from tolsynth.compute.source import Chunk
 from tolsynth.synth.requirements import Rows
 
 __all__ = ["Probe", "EpochMaps", "ScanPart", "CheckPart", "probe_ratio", "scan", "check",
-           "flight_maxima", "join_flights",
+           "flight_maxima", "join_flights", "same_probe", "tops_of",
            "span_rows", "SPAN_RTOL", "scaled_bound", "rest_bound", "NEAR_MARGIN",
            "NEAR_MAX"]
 
@@ -124,6 +124,18 @@ class CheckPart:
     rest_max: np.ndarray | None = None
     rest_col: list[np.ndarray] = field(default_factory=list)
     flights: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def same_probe(a: Probe, b: Probe) -> bool:
+    """True when two probes (kind, value) are the same quantity, bit for bit."""
+    if a[0] != b[0] or (a[1] is None) != (b[1] is None):
+        return False
+    return a[1] is None or np.array_equal(np.asarray(a[1]), np.asarray(b[1]))
+
+
+def tops_of(top: int | Sequence[int], n: int) -> list[int]:
+    """``top`` of a check (one count, or one per probe) as one count per probe of n."""
+    return [int(top)] * n if np.isscalar(top) else [int(x) for x in top]
 
 
 def chunk_bounds(chunk: Chunk) -> BlockBounds:
@@ -385,7 +397,7 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
     """
     rows, rf = chunk.rows, chunk.row_flight
     n = len(probes)
-    tops = [int(top)] * n if np.isscalar(top) else [int(x) for x in top]
+    tops = tops_of(top, n)
     out = CheckPart(np.zeros(n), np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
                     n_rows=rows.K, rest_max=np.full(n, np.nan))
     epochs = []
@@ -401,7 +413,7 @@ def check(chunk: Chunk, probes: Sequence[Probe], top: int | Sequence[int] = 200,
         if want_near:
             bound = np.where(exact, 0.0, bb.row_bound(p))     # not evaluated: block bound
             if col is None:                                   # block majorants: no row read
-                col = np.sqrt(np.max(np.einsum("brj,brj->bj", bb.gabs, bb.gabs), axis=0))
+                col = bb.column_bound()
             ne, out.rest_max[i], c = _near(rows, r, bound, near, near_max, col)
             out.rest_col.append(c)
             rf_ep = np.zeros(len(t), np.int64)

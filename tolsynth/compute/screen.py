@@ -33,29 +33,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tolsynth.compute.bounds import block_bounds
-from tolsynth.compute.reduce import NEAR_MARGIN, CheckPart, EpochMaps, Probe, ScanPart
-from tolsynth.compute.source import Chunk
+from tolsynth.compute.bounds import BlockBounds, block_bounds
+from tolsynth.compute.reduce import (
+    NEAR_MARGIN,
+    CheckPart,
+    EpochMaps,
+    Probe,
+    ScanPart,
+    same_probe,
+)
+from tolsynth.compute.source import Chunk, FlightSource
 from tolsynth.synth.flightratios import BINDING_RTOL
 
-__all__ = ["SCREEN_BLOCK", "Screen", "screen_of", "take_screens", "tops_of", "flight_bounds", "needed", "second_needed",
-           "screened_check", "merge"]
+__all__ = ["SCREEN_BLOCK", "Screen", "screen_of", "screens_wanted", "take_screens",
+           "flight_bounds", "needed", "second_needed", "screened_check", "merge"]
 
 #: Rows per coarse block of a screen (a block never spans two flights or requirement blocks).
 SCREEN_BLOCK = 512
 
+#: (ub, exact) of :func:`flight_bounds`, each (P, c).
+Bounds = tuple[np.ndarray, np.ndarray]
+
 
 @dataclass(frozen=True)
 class Screen:
-    """A chunk's coarse bounds: ``flights`` (c,) global indices; per block b ``pos`` (nb,)
-    the position of its flight in ``flights``, ``gabs`` (nb, 2, m) the element-wise max
-    |G_k| and ``s1`` (nb,) the largest σ₁; ``n_rows`` the chunk's rows; ``probes`` the
-    scan's probes and ``probe_max`` (Q, c) their exact per-flight maxima."""
+    """A chunk's coarse bounds: ``flights`` (c,) global indices; ``bounds`` its rows' block
+    bounds in blocks of at most :data:`SCREEN_BLOCK` rows and ``pos`` (nb,) the position of
+    each block's flight in ``flights``; ``n_rows`` the chunk's rows; ``probes`` the scan's
+    probes and ``probe_max`` (Q, c) their exact per-flight maxima."""
 
     flights: np.ndarray
     pos: np.ndarray
-    gabs: np.ndarray
-    s1: np.ndarray
+    bounds: BlockBounds
     n_rows: int
     probes: tuple
     probe_max: np.ndarray
@@ -63,8 +72,13 @@ class Screen:
     @property
     def nbytes(self) -> int:
         """Bytes held."""
-        return int(self.pos.nbytes + self.gabs.nbytes + self.s1.nbytes
-                   + self.probe_max.nbytes)
+        return int(self.pos.nbytes + self.bounds.nbytes + self.probe_max.nbytes)
+
+
+def screens_wanted(persist: bool, source: FlightSource) -> bool:
+    """Whether an engine's later checks are screened: its chunks are made again every pass
+    (not ``persist``) and the source has no [noise] (whose noise part decides per chunk)."""
+    return not persist and source.noise is None
 
 
 def take_screens(parts: Sequence[ScanPart]) -> list[Screen]:
@@ -76,9 +90,10 @@ def take_screens(parts: Sequence[ScanPart]) -> list[Screen]:
     return out
 
 
-def tops_of(top: int | Sequence[int], n: int) -> list[int]:
-    """``top`` of a check as one count per probe."""
-    return [int(top)] * n if np.isscalar(top) else [int(x) for x in top]
+def _positions(flights: np.ndarray, of: np.ndarray) -> np.ndarray:
+    """Position in ``flights`` (c,) (unsorted) of each of the flights ``of``."""
+    order = np.argsort(flights)
+    return order[np.searchsorted(flights[order], of)]
 
 
 def screen_of(chunk: Chunk, probes: Sequence[Probe], part: ScanPart) -> Screen:
@@ -86,33 +101,22 @@ def screen_of(chunk: Chunk, probes: Sequence[Probe], part: ScanPart) -> Screen:
     rf = np.asarray(chunk.row_flight)
     bb = block_bounds(chunk.rows, rf, chunk.s1, size=SCREEN_BLOCK)
     fl = np.asarray(chunk.flights)
-    order = np.argsort(fl)
-    pos = order[np.searchsorted(fl[order], rf[bb.start[:-1]])]
-    return Screen(fl, pos.astype(np.int64), bb.gabs, bb.s1, int(chunk.rows.K),
-                  tuple(probes), np.asarray(part.probe_max, float))
+    return Screen(fl, _positions(fl, rf[bb.start[:-1]]).astype(np.int64), bb,
+                  int(chunk.rows.K), tuple(probes), np.asarray(part.probe_max, float))
 
 
-def _same(a: Probe, b: Probe) -> bool:
-    if a[0] != b[0] or (a[1] is None) != (b[1] is None):
-        return False
-    return a[1] is None or np.array_equal(np.asarray(a[1]), np.asarray(b[1]))
-
-
-def flight_bounds(screen: Screen, probes: Sequence[Probe]) -> tuple[np.ndarray, np.ndarray]:
+def flight_bounds(screen: Screen, probes: Sequence[Probe]) -> Bounds:
     """Upper bounds ``ub`` (P, c) of each probe's ratio on every row of each flight, and
     ``exact`` (P, c): True where ``ub`` is the flight's exact maximum (a scan probe's)."""
-    from tolsynth.compute.bounds import BlockBounds
-
     c = len(screen.flights)
-    bb = BlockBounds(np.zeros(len(screen.s1) + 1, np.int64), screen.gabs, screen.s1)
     ub = np.full((len(probes), c), -np.inf)
     exact = np.zeros((len(probes), c), bool)
     for i, p in enumerate(probes):
-        known = [j for j, q in enumerate(screen.probes) if _same(p, q)]
+        known = [j for j, q in enumerate(screen.probes) if same_probe(p, q)]
         if known:
             ub[i], exact[i] = screen.probe_max[known[0]], True
-        elif len(screen.s1):
-            np.maximum.at(ub[i], screen.pos, bb.bound(p))
+        elif screen.bounds.n:
+            np.maximum.at(ub[i], screen.pos, screen.bounds.bound(p))
     return ub, exact
 
 
@@ -126,15 +130,15 @@ def _floors(probes: Sequence[Probe], tops: Sequence[int], tol: float, near: floa
     return out
 
 
-def needed(screens: Sequence[Screen], probes: Sequence[Probe], tops: Sequence[int],
+def needed(bounds: Sequence[Bounds], probes: Sequence[Probe], tops: Sequence[int],
            tol: float, flights: bool, near: float = NEAR_MARGIN) -> list[np.ndarray]:
-    """Per chunk the mask (c,) of its flights whose rows the check must evaluate before the
-    maximum is known (module docstring): those above a floor, those that can be binding
-    (``flights``), and per probe the flight of the largest bound (or known maximum)."""
+    """Per chunk (its :func:`flight_bounds` in ``bounds``) the mask (c,) of its flights
+    whose rows the check must evaluate before the maximum is known (module docstring):
+    those above a floor, those that can be binding (``flights``), and per probe the flight
+    of the largest bound (or known maximum)."""
     floors = _floors(probes, tops, tol, near)
     masks, lead = [], [(-np.inf, -1, -1)] * len(probes)
-    for j, sc in enumerate(screens):
-        ub, exact = flight_bounds(sc, probes)
+    for j, (ub, exact) in enumerate(bounds):
         need = np.any(ub >= floors[:, None], axis=0)
         if flights:
             need |= np.any(~exact & (ub >= 1.0 - BINDING_RTOL), axis=0)
@@ -149,17 +153,16 @@ def needed(screens: Sequence[Screen], probes: Sequence[Probe], tops: Sequence[in
     return masks
 
 
-def second_needed(screens: Sequence[Screen], probes: Sequence[Probe],
-                  masks: Sequence[np.ndarray], parts: Sequence[CheckPart | None]
-                  ) -> list[np.ndarray]:
+def second_needed(bounds: Sequence[Bounds], masks: Sequence[np.ndarray],
+                  parts: Sequence[CheckPart | None]) -> list[np.ndarray]:
     """Per chunk the mask (c,) of the flights not yet evaluated (``masks``) whose bound of
     some probe reaches the largest exact ratio the evaluated ``parts`` found."""
-    best = np.full(len(probes), -np.inf)
+    best = np.full(bounds[0][0].shape[0] if bounds else 0, -np.inf)
     for part in parts:
         if part is not None:
             best = np.maximum(best, part.max_ratio)
-    return [~mask & np.any(flight_bounds(sc, probes)[0] >= best[:, None], axis=0)
-            for sc, mask in zip(screens, masks, strict=True)]
+    return [~mask & np.any(ub >= best[:, None], axis=0)
+            for (ub, _), mask in zip(bounds, masks, strict=True)]
 
 
 def screened_check(screens: Sequence[Screen], probes: Sequence[Probe],
@@ -171,7 +174,8 @@ def screened_check(screens: Sequence[Screen], probes: Sequence[Probe],
     ``run`` checks the given (chunk index, global flight indices) pairs, every flight's
     maps made again, and returns their :class:`CheckPart` in order.
     """
-    masks = needed(screens, probes, tops, tol, flights)
+    bounds = [flight_bounds(sc, probes) for sc in screens]
+    masks = needed(bounds, probes, tops, tol, flights)
     parts: list[CheckPart | None] = [None] * len(screens)
 
     def evaluate(todo: list[int]) -> None:
@@ -181,21 +185,21 @@ def screened_check(screens: Sequence[Screen], probes: Sequence[Probe],
                 parts[j] = part
 
     evaluate([j for j, mk in enumerate(masks) if mk.any()])
-    more = second_needed(screens, probes, masks, parts)
+    more = second_needed(bounds, masks, parts)
     again = [j for j, mk in enumerate(more) if mk.any()]
     for j in again:
         masks[j] = masks[j] | more[j]
     evaluate(again)
-    return [merge(parts[j], screens[j], probes, tops, masks[j], m, flights)
+    return [merge(parts[j], screens[j], bounds[j][0], probes, tops, masks[j], m, flights)
             for j in range(len(screens))]
 
 
-def merge(part: CheckPart | None, screen: Screen, probes: Sequence[Probe],
+def merge(part: CheckPart | None, screen: Screen, ub: np.ndarray, probes: Sequence[Probe],
           tops: Sequence[int], done: np.ndarray, m: int, flights: bool) -> CheckPart:
     """The chunk's :class:`CheckPart`: ``part`` (the check of its flights ``done`` (c,), or
-    None when none was evaluated) with the other flights added as bounds."""
+    None when none was evaluated) with the other flights added as their bounds ``ub``
+    (P, c) of :func:`flight_bounds`."""
     n = len(probes)
-    ub, _ = flight_bounds(screen, probes)
     skipped = ~done
     if part is None:
         part = CheckPart(np.full(n, -np.inf), np.zeros(n, np.int64), np.full(n, np.nan),
@@ -204,10 +208,7 @@ def merge(part: CheckPart | None, screen: Screen, probes: Sequence[Probe],
                          EpochMaps.empty(m), 0, [(np.zeros(0, np.int64), np.zeros(0))] * n,
                          np.full(n, np.nan), [np.zeros(0)] * n)
     part.n_rows = screen.n_rows
-    blocks = skipped[screen.pos]
-    col = (np.sqrt(np.max(np.einsum("brj,brj->bj", screen.gabs[blocks],
-                                    screen.gabs[blocks]), axis=0))
-           if blocks.any() else np.zeros(m))
+    col = screen.bounds.column_bound(skipped[screen.pos])
     rest_col = list(part.rest_col)
     for i, (p, top) in enumerate(zip(probes, tops, strict=True)):
         if not (top and p[0] in ("box", "ball")) or not skipped.any():
@@ -220,8 +221,7 @@ def merge(part: CheckPart | None, screen: Screen, probes: Sequence[Probe],
         ratio, time = ub.copy(), np.full(ub.shape, np.nan)
         if part.flights is not None and len(part.flights[0]):
             fl, r, t = part.flights
-            order = np.argsort(screen.flights)
-            at = order[np.searchsorted(screen.flights[order], fl)]
+            at = _positions(screen.flights, fl)
             ratio[:, at], time[:, at] = r, t
         part.flights = (screen.flights, ratio, time)
     return part
