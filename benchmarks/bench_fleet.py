@@ -6,7 +6,8 @@ Each solve is ``tolsynth solve PROBLEM --out DIR --no-plots --no-report`` in its
 subprocess (ball, uniform and log-volume box, worst case of the navigation-grade spec,
 2 km at 1 h, INS verification of the extreme points on); the client's peak RSS and the
 peak of client + scheduler + workers (sum of the RSS of all their processes, sampled every
-0.2 s) are recorded, and the CPU seconds (user + system) of the client and of every cluster
+second; a process's own peak is the kernel's high-water mark VmHWM, read at each sample)
+are recorded, and the CPU seconds (user + system) of the client and of every cluster
 process during the solve (``cpu_s``: steadier than wall time on a shared machine). Two naive loops, timed in the same run on 36 flight-hours and scaled
 linearly to N: the reference (``ratio_to_naive``) is the plain Python loop
 X ← Φ_i X + Γ_i (7×7 @ 7×21) over every flight's steps — the loop timed at
@@ -54,24 +55,33 @@ def naive_loop_s(n_flights: int = 36, steps: int = 3600, m: int = 21) -> float:
     return time.perf_counter() - t0
 
 
-def _rss_anon(pid: int) -> int:
-    """Anonymous resident memory [bytes] of a process (RssAnon: not the file pages it maps,
-    which the kernel can drop at any time), 0 where /proc does not say."""
+def _status_kib(pid: int, field: str) -> int:
+    """A ``/proc/<pid>/status`` field in bytes (``VmHWM``: the peak RSS since the process
+    started), 0 if the process is gone."""
     try:
         with open(f"/proc/{pid}/status") as fh:
             for line in fh:
-                if line.startswith("RssAnon:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1]) * 1024
     except OSError:
         pass
     return 0
 
 
+def _rss_anon(pid: int) -> int:
+    """Anonymous resident memory [bytes] of a process (RssAnon: not the file pages it maps,
+    which the kernel can drop at any time), 0 where /proc does not say."""
+    return _status_kib(pid, "RssAnon")
+
+
 class Sampler:
     """Peak RSS [bytes] of a set of process trees, sampled in a thread (``peak``; ``peak_anon``
-    the same for anonymous memory only)."""
+    the same for anonymous memory only). A tree's peak is at least the kernel's high-water
+    mark (VmHWM) of its root, so a process's own peak is exact up to its last second; the
+    sum over trees is as sampled. The period is 1 s: at 0.2 s the sampler (psutil walks
+    every process of each tree) took 6 % of a core through a 67-min run."""
 
-    def __init__(self, pids: dict[str, int], period: float = 0.2) -> None:
+    def __init__(self, pids: dict[str, int], period: float = 1.0) -> None:
         self.pids, self.period = pids, period
         self.peak = {k: 0 for k in pids} | {"total": 0}
         self.peak_anon = {k: 0 for k in pids} | {"total": 0}
@@ -101,7 +111,9 @@ class Sampler:
                 for k, v in now.items():
                     peak[k] = max(peak[k], v[i])
                 peak["total"] = max(peak["total"], sum(v[i] for v in now.values()))
-            time.sleep(self.period)
+            for k, pid in self.pids.items():
+                self.peak[k] = max(self.peak[k], _status_kib(pid, "VmHWM"))
+            self._stop.wait(self.period)
 
     def __enter__(self) -> Sampler:
         self._thread.start()
@@ -118,8 +130,13 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_cluster(workers: int, env: dict, work: Path) -> tuple[str, list[subprocess.Popen]]:
+def start_cluster(workers: int, env: dict, work: Path, profiler: bool = False
+                  ) -> tuple[str, list[subprocess.Popen]]:
+    """A ``dask scheduler`` and ``workers`` ``dask worker --nthreads 1`` processes on this
+    machine; the workers without Dask's statistical profiler unless ``profiler`` (as the
+    clusters guide advises: it cost 11-12 % of their CPU in a scan)."""
     port = _free_port()
+    worker_env = dict(env, DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=str(bool(profiler)))
     addr = f"tcp://127.0.0.1:{port}"
     work.mkdir(parents=True, exist_ok=True)
     log = open(work / "cluster.log", "w")  # noqa: SIM115 - open while the cluster runs
@@ -129,7 +146,7 @@ def start_cluster(workers: int, env: dict, work: Path) -> tuple[str, list[subpro
     for _ in range(workers):
         procs.append(subprocess.Popen([DASK, "worker", addr, "--nthreads", "1",
                                        "--nworkers", "1", "--no-dashboard",
-                                       "--memory-limit", "0"], env=env, stdout=log,
+                                       "--memory-limit", "0"], env=worker_env, stdout=log,
                                       stderr=log))
     from distributed import Client
 

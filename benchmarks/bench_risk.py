@@ -5,9 +5,11 @@ generated on the workers of a 2-worker Dask cluster (separate ``dask scheduler``
 navigation-grade spec, 2 km at 1 h). Records wall time and its ratio to the naive
 recurrence loop for N flight-hours (timed in the same run, right before and right after
 the solve, on 36 flight-hours, scaled linearly: :func:`bench_workflow.naive_recurrence`), the peak RSS of the client and of
-all processes (client + scheduler + workers, sampled every 0.2 s), summary.json
+all processes (client + scheduler + workers, :class:`bench_fleet.Sampler`), summary.json
 ``compute`` and ε of every result. Writes ``results/bench/risk_<N>.json`` (with
-``--persist`` other than auto, ``risk_<N>_<persist>.json``).
+``--persist`` other than auto, ``risk_<N>_<persist>.json``; ``--worker-profiler`` adds
+``_profiler``). The workers run without Dask's statistical profiler unless
+``--worker-profiler`` (summary.json ``compute.worker_profilers`` counts those that ran it).
 
 With ``--default-memory`` the same N flights are solved WITHOUT ``[compute]`` (the default a
 user gets): past the memory budget (``TOLSYNTH_MEMORY_BUDGET``, default 3 GB) the solve
@@ -78,6 +80,8 @@ def main() -> None:
     ap.add_argument("--default-memory", action="store_true",
                     help="solve without [compute] (the memory budget decides)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/tolsynth_risk"))
+    ap.add_argument("--worker-profiler", action="store_true",
+                    help="start the workers with Dask's statistical profiler (default off)")
     args = ap.parse_args()
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     args.work.mkdir(parents=True, exist_ok=True)
@@ -91,7 +95,7 @@ def main() -> None:
     else:
         persist = {"auto": None, "memory": True, "disk": "disk", "recompute": False}[
             args.persist]
-        addr, procs = start_cluster(args.workers, env, args.work)
+        addr, procs = start_cluster(args.workers, env, args.work, args.worker_profiler)
         try:
             pids = {"scheduler": procs[0].pid} | {f"worker_{i}": p.pid
                                                   for i, p in enumerate(procs[1:])}
@@ -105,6 +109,8 @@ def main() -> None:
             stop_cluster(procs)
         if args.persist != "auto":
             tag += f"_{args.persist}"
+        if args.worker_profiler:
+            tag += "_profiler"
     # the naive loop right before and right after the solve (this shared VM's speed drifts:
     # the same loop took 0.33-0.72 s on one afternoon), the ratio against their mean
     after = naive_recurrence(36, 3600)

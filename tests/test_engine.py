@@ -137,7 +137,24 @@ def test_local_and_dask_identical(tmp_path, streamed, cluster) -> None:
                                "persist": False, "chunk_flights": 2}), tmp_path, quiet=True)
     assert d["compute"]["engine"] == "dask" and not d["compute"]["persist"]
     assert d["compute"]["workers"] == 2
+    # the fixture's workers were started with Dask's defaults: both run its profiler
+    assert d["compute"]["worker_profilers"] == 2
     assert _numbers(d) == _numbers(streamed)
+
+
+def test_local_cluster_workers_run_without_the_profiler() -> None:
+    """The LocalCluster the Dask engine starts has no statistical profiler on its workers
+    (asked of each worker process), and info() says so."""
+    from tolsynth.compute.engine import DaskEngine, _runs_profiler
+
+    eng = DaskEngine(scheduler=None, workers=1)
+    try:
+        eng._connect()
+        ran = eng.client.run(_runs_profiler)
+        assert len(ran) == 1 and not any(ran.values())
+        assert eng.info()["worker_profilers"] == 0
+    finally:
+        eng.close()
 
 
 def test_chunks_kept_on_disk_identical(tmp_path, streamed, cluster) -> None:

@@ -8,7 +8,8 @@ order, so a solve gives the same bits on either:
   the next round (``persist=True``);
 * :class:`DaskEngine` — chunks are tasks on a ``distributed`` cluster (an existing
   scheduler at ``tcp://host:port``, or a ``LocalCluster`` of ``workers`` processes started
-  and closed here). With ``persist=True`` each chunk's maps are made once and stay on the
+  and closed here, its workers without Dask's statistical profiler, which samples every
+  worker's stack every 10 ms: 12 % of the workers' CPU in a scan). With ``persist=True`` each chunk's maps are made once and stay on the
   worker that made them (a future held by this process); otherwise every round reads the
   flights and makes the maps again on the workers. Only reductions travel. A worker that
   dies loses its chunks; the scheduler makes them again elsewhere (lineage) and reruns the
@@ -198,8 +199,7 @@ class LocalEngine:
         Returns
         -------
         dict
-            ``engine``, ``persist``, ``chunks``, ``rounds`` (and for Dask ``scheduler``,
-            ``workers``, ``persist_choice``).
+            ``engine``, ``persist``, ``chunks``, ``rounds``.
         """
         return {"engine": self.name, "persist": "disk" if self.spill else self.persist,
                 "chunks": len(self.chunks), "rounds": self.rounds}
@@ -270,10 +270,15 @@ class DaskEngine:
                                   f"{self.scheduler} within {self.timeout_s:g} s ({why})"
                                   ) from None
             return
+        import dask
+
         try:
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                        processes=True, dashboard_address=":0",
-                                        silence_logs=logging.ERROR)
+            # the workers' statistical profiler (a stack sample every 10 ms) costs them
+            # 11-12 % of their CPU in a scan; these workers are this run's alone
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                            processes=True, dashboard_address=":0",
+                                            silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
         except Exception as exc:  # noqa: BLE001 - any failure to start is one line
             self.close()
@@ -471,7 +476,8 @@ class DaskEngine:
         -------
         dict
             ``engine``, ``persist``, ``chunks``, ``rounds`` (and for Dask ``scheduler``,
-            ``workers``, ``persist_choice``).
+            ``workers``, ``persist_choice``, ``worker_profilers``: how many workers run
+            Dask's statistical profiler).
         """
         out = {"engine": self.name, "persist": "disk" if self.spill else self.persist,
                "chunks": len(self.chunks),
@@ -481,6 +487,7 @@ class DaskEngine:
         if self.client is not None:
             try:
                 out["workers"] = len(self.client.scheduler_info().get("workers", {}))
+                out["worker_profilers"] = sum(self.client.run(_runs_profiler).values())
             except Exception:  # noqa: BLE001 - informational only
                 pass
         return out
@@ -500,6 +507,11 @@ class DaskEngine:
                 except Exception:  # noqa: BLE001 - closing anyway
                     pass
         self.client = self.cluster = None
+
+
+def _runs_profiler(dask_worker: Any) -> bool:
+    """Whether this worker runs Dask's statistical profiler (``client.run`` on a worker)."""
+    return "profile" in dask_worker.periodic_callbacks
 
 
 def make_engine(name: str = "local", *, scheduler: str | None = None, workers: int = 2,
