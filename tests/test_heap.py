@@ -13,24 +13,41 @@ import pytest
 from tolsynth.compute import heap, tasks
 
 PROBE = r"""
-import json, resource
+import json, resource, time
 import numpy as np
-from tolsynth.compute.heap import heap_reuse
+from tolsynth.compute.heap import IDLE_S, heap_reuse
+
+def minflt():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 def faults(n=200, size=2**20 // 8):
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    before = minflt()
     for _ in range(n):
         a = np.ones(size)          # 1 MiB (under NumPy's huge-page size), every page written
         a += 1.0
         del a
-    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+    return minflt() - before
+
+def working_set(rounds=4, n=128):
+    # 128 MiB alive at once, then freed: the heap's free top is 128 MiB each round
+    before = minflt()
+    for _ in range(rounds):
+        arrays = [np.ones(2**20 // 8) for _ in range(n)]
+        del arrays
+    return minflt() - before
 
 outside = faults()
 with heap_reuse():
     faults(2)                      # the heap grows once
     inside = faults()
+    working_set(1)
+    kept = working_set()           # not trimmed within a task
+with heap_reuse():                 # the next task at once: the heap was not given back
+    next_task = working_set()
+time.sleep(IDLE_S + 1.0)           # idle: the nanny's setting is back
 after = faults()
-print(json.dumps({"outside": outside, "inside": inside, "after": after}))
+print(json.dumps({"outside": outside, "inside": inside, "kept": kept,
+                  "next_task": next_task, "after": after}))
 """
 
 glibc = pytest.mark.skipif(heap._libc() is None or not sys.platform.startswith("linux"),
@@ -52,7 +69,11 @@ def test_static_threshold_refaults_and_heap_reuse_stops_it() -> None:
     pages = 200 * 256
     assert r["outside"] >= pages
     assert r["inside"] < pages / 10          # reused heap: no first touch
-    assert r["after"] >= pages               # the nanny's setting is back after the block
+    # 4 rounds of a 128 MiB working set (32 768 pages each): trimmed past 64 MiB, every
+    # round would fault all of it in again; kept, within a task and into the next one
+    # that follows at once, almost none
+    assert r["kept"] < 32768 / 10 and r["next_task"] < 32768 / 10
+    assert r["after"] >= pages               # the nanny's setting is back once idle
 
 
 @glibc
@@ -60,6 +81,7 @@ def test_no_threshold_variable_means_no_change() -> None:
     # glibc's dynamic threshold already reuses the heap after the first free
     r = _run({})
     assert r["outside"] < 200 * 256 / 4 and r["inside"] < 200 * 256 / 10
+    assert r["after"] < 200 * 256 / 4
 
 
 def test_engine_tasks_run_inside_heap_reuse() -> None:

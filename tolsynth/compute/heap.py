@@ -8,12 +8,18 @@ allocation over 128 KiB — every NumPy temporary of a chunk's maps — is then 
 Measured on the 64-flight risk problem in one process (2-core VM): 11.2 s wall, 1.6 s
 system time without the variable; 18.4 s wall, 8.2 s system time with it.
 
-Inside a task the thresholds are set to what glibc's dynamic rule would have reached
-(allocations up to 32 MiB reused from the heap, the heap trimmed past 64 MiB); after the
-last concurrent task they go back to the environment's values (glibc's defaults where the
-environment sets none) and ``malloc_trim(0)`` returns the free memory, as the nanny
-intended. Without those variables in the environment, or off glibc, nothing is changed.
-Results are unaffected (only where the allocator finds its memory).
+Inside a task allocations up to 32 MiB (the ceiling of glibc's dynamic rule) are reused
+from the heap, and the heap's free top is kept up to 1 GiB. When the worker has run no
+task for :data:`IDLE_S` seconds the thresholds go back to the environment's values
+(glibc's defaults where the environment sets none) and ``malloc_trim(0)`` returns the free
+memory, as the nanny intended — so tasks that follow one another (a pass over the chunks)
+keep their pages, and an idle worker holds no more than before. Measured on a chunk of 16
+generated flight-hours (scan, 1 Hz, 21 parameters; one process with the nanny's variable,
+five chunks): the heap trimmed past 64 MiB within a task and returned after each one,
+1 470 page faults and 5.2 ms of system time per flight-hour; kept between them and trimmed
+past 1 GiB, 295 faults and 1.1 ms, and a fifth less user time (46.4 against 56.0 ms).
+Without those variables in the environment, or off glibc, nothing is changed. Results are
+unaffected (only where the allocator finds its memory).
 """
 
 from __future__ import annotations
@@ -27,20 +33,24 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
-__all__ = ["heap_reuse", "with_heap_reuse", "THRESHOLD_VARIABLES"]
+__all__ = ["heap_reuse", "with_heap_reuse", "THRESHOLD_VARIABLES", "IDLE_S"]
 
 #: glibc's ``mallopt`` parameters (malloc.h) and their environment variables.
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 #: Environment variables whose presence switches off glibc's dynamic mmap threshold.
 THRESHOLD_VARIABLES = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TOP_PAD_",
                        "MALLOC_MMAP_MAX_")
-#: Inside a task: glibc's dynamic rule at its ceiling (64-bit): mmap above 32 MiB, trim
-#: the heap top past twice that.
-_TASK_MMAP, _TASK_TRIM = 32 * 2**20, 64 * 2**20
+#: Inside a task: mmap above 32 MiB (glibc's dynamic rule at its 64-bit ceiling), trim the
+#: heap top past 1 GiB (``mallopt`` takes a C int).
+_TASK_MMAP, _TASK_TRIM = 32 * 2**20, 2**30
+#: Seconds without a task after which the heap goes back to the system.
+IDLE_S = 1.0
+#: Largest value ``mallopt`` takes (a C int).
+_INT_MAX = 2**31 - 1
 #: glibc's static defaults (used where the environment names none).
 _DEFAULT_MMAP, _DEFAULT_TRIM = 128 * 2**10, 128 * 2**10
 _LOCK = threading.Lock()
-_STATE = {"users": 0}
+_STATE: dict[str, Any] = {"users": 0, "set": False, "timer": None}
 F = TypeVar("F", bound=Callable[..., Any])
 
 
@@ -61,9 +71,10 @@ def _libc() -> Any | None:
 
 
 def _env_bytes(name: str, default: int) -> int:
-    """The byte count the environment gives glibc for ``name``, else ``default``."""
+    """The byte count the environment gives glibc for ``name``, else ``default`` (at most
+    what ``mallopt`` takes)."""
     try:
-        return int(os.environ[name])
+        return min(int(os.environ[name]), _INT_MAX)
     except (KeyError, ValueError):
         return default
 
@@ -78,8 +89,9 @@ def heap_reuse() -> Iterator[None]:
     """Reuse the heap for NumPy temporaries while the block runs (module docstring).
 
     Reference-counted: concurrent tasks in one worker share the setting, and the
-    environment's thresholds come back (with ``malloc_trim(0)``) when the last one ends.
-    A no-op unless the environment sets a glibc threshold and the C library is glibc.
+    environment's thresholds come back (with ``malloc_trim(0)``) :data:`IDLE_S` seconds
+    after the last one ended, unless another task began in between. A no-op unless the
+    environment sets a glibc threshold and the C library is glibc.
 
     Yields
     ------
@@ -91,9 +103,13 @@ def heap_reuse() -> Iterator[None]:
         yield
         return
     with _LOCK:
-        if _STATE["users"] == 0:
+        if _STATE["timer"] is not None:          # a task again before the heap went back
+            _STATE["timer"].cancel()
+            _STATE["timer"] = None
+        if not _STATE["set"]:
             lib.mallopt(_M_MMAP_THRESHOLD, _TASK_MMAP)
             lib.mallopt(_M_TRIM_THRESHOLD, _TASK_TRIM)
+            _STATE["set"] = True
         _STATE["users"] += 1
     try:
         yield
@@ -101,9 +117,23 @@ def heap_reuse() -> Iterator[None]:
         with _LOCK:
             _STATE["users"] -= 1
             if _STATE["users"] == 0:
-                lib.mallopt(_M_MMAP_THRESHOLD, _env_bytes("MALLOC_MMAP_THRESHOLD_", _DEFAULT_MMAP))
-                lib.mallopt(_M_TRIM_THRESHOLD, _env_bytes("MALLOC_TRIM_THRESHOLD_", _DEFAULT_TRIM))
-                lib.malloc_trim(0)
+                timer = threading.Timer(IDLE_S, _give_back, args=(lib,))
+                timer.daemon = True
+                _STATE["timer"] = timer
+                timer.start()
+
+
+def _give_back(lib: Any) -> None:
+    """The environment's thresholds again and the free memory returned (``malloc_trim``),
+    unless a task began since this timer was started (in the timer's thread)."""
+    with _LOCK:
+        if _STATE["users"] or _STATE["timer"] is not threading.current_thread():
+            return
+        _STATE["timer"] = None
+        lib.mallopt(_M_MMAP_THRESHOLD, _env_bytes("MALLOC_MMAP_THRESHOLD_", _DEFAULT_MMAP))
+        lib.mallopt(_M_TRIM_THRESHOLD, _env_bytes("MALLOC_TRIM_THRESHOLD_", _DEFAULT_TRIM))
+        lib.malloc_trim(0)
+        _STATE["set"] = False
 
 
 def with_heap_reuse(fn: F) -> F:
