@@ -6,7 +6,8 @@ Each solve is ``tolsynth solve PROBLEM --out DIR --no-plots --no-report`` in its
 subprocess (ball, uniform and log-volume box, worst case of the navigation-grade spec,
 2 km at 1 h, INS verification of the extreme points on); the client's peak RSS and the
 peak of client + scheduler + workers (sum of the RSS of all their processes, sampled every
-second; a process's own peak is the kernel's high-water mark VmHWM, read at each sample)
+second; a process tree's peak is at least the largest kernel high-water mark VmHWM of its
+processes, read at each sample)
 are recorded, and the CPU seconds (user + system) of the client and of every cluster
 process during the solve (``cpu_s``: steadier than wall time on a shared machine). Two naive loops, timed in the same run on 36 flight-hours and scaled
 linearly to N: the reference (``ratio_to_naive``) is the plain Python loop
@@ -76,9 +77,10 @@ def _rss_anon(pid: int) -> int:
 
 class Sampler:
     """Peak RSS [bytes] of a set of process trees, sampled in a thread (``peak``; ``peak_anon``
-    the same for anonymous memory only). A tree's peak is at least the kernel's high-water
-    mark (VmHWM) of its root, so a process's own peak is exact up to its last second; the
-    sum over trees is as sampled. The period is 1 s: at 0.2 s the sampler (psutil walks
+    the same for anonymous memory only). A tree's peak is at least the largest kernel
+    high-water mark (VmHWM) of its processes, so a tree whose memory is one process's (the
+    client; a ``dask worker`` launcher and the worker process it spawned) has that peak up
+    to its last second; the sum over trees is as sampled. The period is 1 s: at 0.2 s the sampler (psutil walks
     every process of each tree) took 6 % of a core through a 67-min run."""
 
     def __init__(self, pids: dict[str, int], period: float = 1.0) -> None:
@@ -89,20 +91,22 @@ class Sampler:
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     @staticmethod
-    def _tree_rss(pid: int) -> tuple[int, int]:
+    def _tree_rss(pid: int) -> tuple[int, int, int]:
+        """(RSS, anonymous RSS, largest VmHWM) of a process and its descendants [bytes]."""
         try:
             p = psutil.Process(pid)
             procs = [p] + p.children(recursive=True)
         except psutil.Error:
-            return 0, 0
-        total = anon = 0
+            return 0, 0, 0
+        total = anon = hwm = 0
         for q in procs:
             try:
                 total += q.memory_info().rss
                 anon += _rss_anon(q.pid)
+                hwm = max(hwm, _status_kib(q.pid, "VmHWM"))
             except psutil.Error:
                 pass
-        return total, anon
+        return total, anon, hwm
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -111,8 +115,8 @@ class Sampler:
                 for k, v in now.items():
                     peak[k] = max(peak[k], v[i])
                 peak["total"] = max(peak["total"], sum(v[i] for v in now.values()))
-            for k, pid in self.pids.items():
-                self.peak[k] = max(self.peak[k], _status_kib(pid, "VmHWM"))
+            for k, v in now.items():
+                self.peak[k] = max(self.peak[k], v[2])
             self._stop.wait(self.period)
 
     def __enter__(self) -> Sampler:

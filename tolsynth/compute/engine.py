@@ -9,9 +9,10 @@ order, so a solve gives the same bits on either:
 * :class:`DaskEngine` — chunks are tasks on a ``distributed`` cluster (an existing
   scheduler at ``tcp://host:port``, or a ``LocalCluster`` of ``workers`` processes started
   and closed here, its workers without Dask's statistical profiler, which samples every
-  worker's stack every 10 ms: 12 % of the workers' CPU in a scan). With ``persist=True`` each chunk's maps are made once and stay on the
-  worker that made them (a future held by this process); otherwise every round reads the
-  flights and makes the maps again on the workers. Only reductions travel. A worker that
+  worker's stack every 10 ms: 11–12 % of the workers' CPU in a scan). With
+  ``persist=True`` each chunk's maps are made once and stay on the worker that made them
+  (a future held by this process); otherwise every round reads the flights and makes the
+  maps again on the workers. Only reductions travel. A worker that
   dies loses its chunks; the scheduler makes them again elsewhere (lineage) and reruns the
   tasks (up to ``distributed.scheduler.allowed-failures``), so the answer stays exact and
   complete. An error raised on a worker (a flight that fails validation) is raised here

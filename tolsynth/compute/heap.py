@@ -50,7 +50,9 @@ _INT_MAX = 2**31 - 1
 #: glibc's static defaults (used where the environment names none).
 _DEFAULT_MMAP, _DEFAULT_TRIM = 128 * 2**10, 128 * 2**10
 _LOCK = threading.Lock()
-_STATE: dict[str, Any] = {"users": 0, "set": False, "timer": None}
+#: Tasks running, and the timer that gives the heap back once none has run for IDLE_S;
+#: the task's thresholds are in effect while either is there.
+_STATE: dict[str, Any] = {"users": 0, "timer": None}
 F = TypeVar("F", bound=Callable[..., Any])
 
 
@@ -106,10 +108,9 @@ def heap_reuse() -> Iterator[None]:
         if _STATE["timer"] is not None:          # a task again before the heap went back
             _STATE["timer"].cancel()
             _STATE["timer"] = None
-        if not _STATE["set"]:
+        elif _STATE["users"] == 0:
             lib.mallopt(_M_MMAP_THRESHOLD, _TASK_MMAP)
             lib.mallopt(_M_TRIM_THRESHOLD, _TASK_TRIM)
-            _STATE["set"] = True
         _STATE["users"] += 1
     try:
         yield
@@ -133,7 +134,6 @@ def _give_back(lib: Any) -> None:
         lib.mallopt(_M_MMAP_THRESHOLD, _env_bytes("MALLOC_MMAP_THRESHOLD_", _DEFAULT_MMAP))
         lib.mallopt(_M_TRIM_THRESHOLD, _env_bytes("MALLOC_TRIM_THRESHOLD_", _DEFAULT_TRIM))
         lib.malloc_trim(0)
-        _STATE["set"] = False
 
 
 def with_heap_reuse(fn: F) -> F:
