@@ -189,19 +189,48 @@ def _left_jacobian_bl(phi: np.ndarray) -> np.ndarray:
     return j
 
 
-def _gyro_transfer_bl(part: dict[str, np.ndarray]) -> np.ndarray:
+def _gyro_transfer_bl(part: dict[str, np.ndarray], work: _Workspace | None = None
+                      ) -> np.ndarray:
     """T = (I − [Δθ_k×]/2) C_k J_l(Δφ_k) (3, 3, L, …), batch last: the matrix that turns the
     error δ_k of a measured body increment into the attitude rows' forcing of
-    :func:`_discrete_increments` before (I − h A_{k+1}/2)⁻¹ (``part`` holds L + 1 epochs)."""
+    :func:`_discrete_increments` before (I − h A_{k+1}/2)⁻¹ (``part`` holds L + 1 epochs).
+    Both products are written entry by entry into reused arrays (``work``): an einsum over
+    the batch-last 3 × 3 blocks costs 3–4 times as much."""
+    work = _Workspace() if work is None else work
     c0 = np.moveaxis(part["c"][:-1], (-2, -1), (0, 1))              # (3, 3, L, …) view
     th = 0.5 * np.moveaxis(part["dtheta"][:-1], -1, 0)              # (3, L, …)
-    # P = (I − [Δθ×]/2) C_k, rows of C as whole arrays (3, L, …)
-    p = np.stack([c0[0] + th[2] * c0[1] - th[1] * c0[2],
-                  c0[1] - th[2] * c0[0] + th[0] * c0[2],
-                  c0[2] + th[1] * c0[0] - th[0] * c0[1]])
-    # contiguous batch last (a view would give J_l its layout: einsum 10 times slower)
+    shape = c0.shape
+    # P = (I − [Δθ×]/2) C_k: row i of P = C_i − (Δθ/2 × C)_i, rows of C as whole arrays
+    p = work.get_first("transfer_p", shape)
+    tmp = np.empty(shape[1:])                      # one row of 3 × 3 blocks (small)
+    for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(th[k], c0[j], out=p[i])                         # + th_k C_j − th_j C_k
+        np.multiply(th[j], c0[k], out=tmp)
+        p[i] -= tmp
+        p[i] += c0[i]
+    # contiguous batch last (a view would give J_l its layout: 10 times slower)
     jl = _left_jacobian_bl(np.ascontiguousarray(np.moveaxis(part["dphi"][:-1], -1, 0)))
-    return np.einsum("ik...,kj...->ij...", p, jl)
+    out = work.get_first("transfer", shape)
+    for i in range(3):
+        for j in range(3):
+            np.multiply(p[i, 0], jl[0, j], out=out[i, j])
+            out[i, j] += np.multiply(p[i, 1], jl[1, j], out=tmp[0])
+            out[i, j] += np.multiply(p[i, 2], jl[2, j], out=tmp[0])
+    return out
+
+
+def _times_skew(t: np.ndarray, w: np.ndarray, scale: np.ndarray, out: np.ndarray
+                ) -> np.ndarray:
+    """scale · T [w×] (3, 3, L, …), batch last, for blocks T (3, 3, L, …) and vectors
+    w (3, L, …): column j is scale (w_{j+2} T e_{j+1} − w_{j+1} T e_{j+2}) (indices mod 3),
+    written into ``out``."""
+    tmp = np.empty(t.shape[:1] + t.shape[2:])
+    for j in range(3):
+        k, m = (j + 1) % 3, (j + 2) % 3
+        np.multiply(t[:, k], w[m], out=out[:, j])
+        out[:, j] -= np.multiply(t[:, m], w[k], out=tmp)
+        out[:, j] *= scale
+    return out
 
 
 def _sensor_forcing_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
@@ -232,20 +261,28 @@ def _sensor_forcing_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
     tmp = np.multiply(ca[:, :, 1:], s_1, out=work.get("tmp_acc", (2, n_a) + lead))
     pre_acc += tmp
     pre_acc *= 0.5 * dt
+    # −T δ_k = −s₂ T e_j + s₀ Y₁ e_j + s₁ Y₂ e_j, Y₁ = (Δt²/12) T [ω_{k+1}×] and
+    # Y₂ = −(Δt²/12) T [ω_k×]: column j of three 3 × 3 blocks spread over the parameters
+    # of axis j (ordered by axis, so that each axis is one slice of the result)
+    t_g = _gyro_transfer_bl(part, work)                             # (3, 3, L, …)
     w = np.ascontiguousarray(np.moveaxis(part["omega_body"], -1, 0))  # (3, L + 1, …)
-    s_0 = np.take(sig[0], gyro, axis=0, out=work.get("s_0g", (n_g,) + lead))
-    s_1 = np.take(sig[1], gyro, axis=0, out=work.get("s_1g", (n_g,) + lead))
-    v = np.multiply(s_0, w[:, None, 1:], out=work.get("v", (3, n_g) + lead))
-    tmp = np.multiply(s_1, w[:, None, :-1], out=work.get("tmp_g", (3, n_g) + lead))
-    v -= tmp
-    v *= dt * dt / 12.0                                             # (3, m_g, L, …)
-    axis, cols = channel[gyro] - 3, np.arange(n_g)
-    delta = tmp                                                     # −δ_k = v × e_j − s₂ e_j
-    delta[axis, cols] = -sig[2, gyro]
-    delta[(axis + 1) % 3, cols] = v[(axis + 2) % 3, cols]
-    delta[(axis + 2) % 3, cols] = -v[(axis + 1) % 3, cols]
-    pre_gyro = np.einsum("ik...,kj...->ij...", _gyro_transfer_bl(part), delta,
-                         out=work.get("pre_gyro", (3, n_g) + lead))
+    cone = dt * dt / 12.0
+    y_1 = _times_skew(t_g, w[:, 1:], cone, work.get_first("y_1", t_g.shape))
+    y_2 = _times_skew(t_g, w[:, :-1], -cone, work.get_first("y_2", t_g.shape))
+    axis = channel[gyro] - 3
+    gyro = gyro[np.argsort(axis, kind="stable")]
+    bounds = np.searchsorted(np.sort(axis), np.arange(4))
+    pre_gyro = work.get("pre_gyro", (3, n_g) + lead)
+    tmp = work.get("tmp_g", (3, n_g) + lead)
+    for j in range(3):
+        lo, hi = bounds[j], bounds[j + 1]
+        if lo == hi:
+            continue
+        cols, block, prod = gyro[lo:hi], pre_gyro[:, lo:hi], tmp[:, lo:hi]
+        np.multiply(t_g[:, j, None], sig[2, cols], out=block)
+        np.negative(block, out=block)
+        block += np.multiply(y_1[:, j, None], sig[0, cols], out=prod)
+        block += np.multiply(y_2[:, j, None], sig[1, cols], out=prod)
     return pre_acc, acc, pre_gyro, gyro
 
 
@@ -273,11 +310,11 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
       velocity increment Δv_f,k = ∫ f_n dt;
     * accelerometer errors: trapezoid of C Δf_z (as the INS).
 
-    Second order in Δt. [M | Gd] = (I − h A_{k+1}/2)⁻¹ [I + h A_k/2 | g] in one batched
-    product, the forcing g per parameter (:func:`_sensor_forcing_bl`, 2 or 3 non-zero rows).
-    ``out``: (M, Gd) arrays to fill (contiguous: the recursion's per-epoch steps on views
-    of one [M | Gd] array cost 1.5 times more than this copy); ``work``: reused work arrays
-    (:class:`_Workspace`).
+    Second order in Δt. M = (I − h A_{k+1}/2)⁻¹ (I + h A_k/2) and Gd = (I − h A_{k+1}/2)⁻¹ g
+    in two batched products, the forcing g per parameter (:func:`_sensor_forcing_bl`, 2 or
+    3 non-zero rows). ``out``: (M, Gd) arrays to fill (contiguous: the recursion's
+    per-epoch steps on views of one [M | Gd] array cost 1.5 times more); ``work``: reused
+    work arrays (:class:`_Workspace`).
     """
     # everything with the batch (interval, trajectory) last: contiguous per matrix entry
     work = _Workspace() if work is None else work
@@ -285,24 +322,27 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     a = _matrices_complete_bl(part, omit, work.get_first("a", (7, 7, lead[0] + 1) + lead[1:],
                                                          zeroed=True))  # (7, 7, L + 1, …)
     pre_acc, acc, pre_gyro, gyro = _sensor_forcing_bl(part, model, dt, work)
-    # [right | g] batch first; the entries never written (rows of g outside a parameter's
+    # right and g batch first; the entries of g never written (rows outside a parameter's
     # 2 or 3, initial-attitude parameters) stay zero in the reused array of this pattern
     pattern = np.full(m, "0")
     pattern[acc], pattern[gyro] = "a", "g"
-    rhs = work.get("rhs:" + "".join(pattern), lead + (7, 7 + m), zeroed=True)
-    rhs_bl = np.moveaxis(rhs, (-2, -1), (0, 1))                     # (7, 7 + m, L, …) view
-    right, left = _trapezoid_sides(a, part, dt, omit, work, right_out=rhs_bl[:, :7])
-    rhs_bl[2:4, 7 + acc] = pre_acc
-    rhs_bl[4:7, 7 + gyro] = pre_gyro
+    right_bf = work.get("right_bf", lead + (7, 7))
+    g_bf = work.get("g:" + "".join(pattern), lead + (7, m), zeroed=True)
+    g_bl = np.moveaxis(g_bf, (-2, -1), (0, 1))                      # (7, m, L, …) view
+    right, left = _trapezoid_sides(a, part, dt, omit, work,
+                                   right_out=np.moveaxis(right_bf, (-2, -1), (0, 1)))
+    g_bl[2:4, acc] = pre_acc
+    g_bl[4:7, gyro] = pre_gyro
     # column 0 (δr_E) enters no other row: zero below the diagonal
     inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
     inv_bf = work.get("inv_bf", lead + (7, 7))
     np.copyto(inv_bf, np.moveaxis(inv, (0, 1), (-2, -1)))
-    res = np.matmul(inv_bf, rhs, out=work.get("joint", lead + (7, 7 + m)))
     if out is None:
-        return np.ascontiguousarray(res[..., :7]), np.ascontiguousarray(res[..., 7:])
-    out[0][...] = res[..., :7]
-    out[1][...] = res[..., 7:]
+        out = (np.empty(lead + (7, 7)), np.empty(lead + (7, m)))
+    # two products straight into the (contiguous) results: one joint product [M | Gd] and
+    # its copies cost a third more
+    np.matmul(inv_bf, right_bf, out=out[0])
+    np.matmul(inv_bf, g_bf, out=out[1])
     return out
 
 
