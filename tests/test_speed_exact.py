@@ -81,10 +81,19 @@ def test_output_transform_equals_to_outputs(equations: str, rows: int) -> None:
     y = rng.standard_normal(kin["c"].shape[:-2] + (7, 21)) * np.array(
         [1e3, 1e3, 1.0, 1.0, 1e-3, 1e-3, 1e-3])[:, None]
     ref = mp._to_outputs(y[..., :rows, :].copy() if rows == 2 else y.copy(), kin, equations)
-    out = mp._output_transform(kin, equations, rows) @ y
+    t = mp._output_transform(kin, equations, rows)
+    out = t @ y
     assert out.shape == ref.shape
     scale = np.abs(ref).max(axis=(0, 1, 3), keepdims=True)
     assert np.all(np.abs(out - ref) <= 1e-15 * scale)
+    # the recursion's sum over T's structural non-zeros: the same product, and T is zero
+    # outside them
+    sparse = mp._apply_outputs(t, y, equations, np.empty_like(ref))
+    assert np.all(np.abs(sparse - ref) <= 1e-15 * scale)
+    mask = np.zeros(t.shape[-2:], dtype=bool)
+    for r, cols in enumerate(mp._output_columns(equations, rows)):
+        mask[r, list(cols)] = True
+    assert not np.any(t[..., ~mask])
 
 
 def test_build_rows_cache_is_exact_and_safe() -> None:

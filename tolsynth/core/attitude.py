@@ -71,15 +71,30 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def rotvec_to_matrix(phi: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation matrix exp([φ×]) of rotation vectors, shape ``(..., 3, 3)``."""
+    """Rodrigues: rotation matrix exp([φ×]) of rotation vectors, shape ``(..., 3, 3)``.
+
+    exp([φ×]) = I + a [φ×] + b [φ×]², a = sin θ/θ, b = (1 − cos θ)/θ², θ = |φ|, with
+    [φ×]² = φφᵀ − θ² I written entry by entry (a batched product of the 3 × 3 matrices
+    costs several times as much for long arrays)."""
     phi = np.asarray(phi, dtype=float)
-    th = np.linalg.norm(phi, axis=-1)[..., None, None]
-    k = skew(phi)
+    th2 = phi[..., 0] * phi[..., 0] + phi[..., 1] * phi[..., 1] + phi[..., 2] * phi[..., 2]
+    th = np.sqrt(th2)
     small = th < 1e-8
     th_safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(th_safe) / th_safe)
-    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(th_safe)) / th_safe**2)
-    return np.eye(3) + a * k + b * (k @ k)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th_safe) / th_safe)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th_safe)) / th_safe**2)
+    out = (b[..., None] * phi)[..., :, None] * phi[..., None, :]
+    diag = 1.0 - b * th2
+    for i in range(3):
+        out[..., i, i] += diag
+    ap = a[..., None] * phi
+    out[..., 0, 1] -= ap[..., 2]
+    out[..., 0, 2] += ap[..., 1]
+    out[..., 1, 0] += ap[..., 2]
+    out[..., 1, 2] -= ap[..., 0]
+    out[..., 2, 0] -= ap[..., 1]
+    out[..., 2, 1] += ap[..., 0]
+    return out
 
 
 def orthonormalize(c: np.ndarray) -> np.ndarray:

@@ -107,8 +107,8 @@ COMPLETE_TERMS = ("f_horizontal", "f_vertical", "v_up", "coriolis", "earth_rate_
 
 def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
     """Per-epoch quantities of the complete model (ENU, n leading): C (body → ENU), V (n, 3),
-    f_n = C f_body, latitude, R_N + h, R_M + h and dR_N/dφ, dR_M/dφ, the ENU → model rotation,
-    the sensor signals and the exact increments of each interval (body rotation Δφ_k and
+    f_n = C f_body, latitude, R_N + h, R_M + h and dR_N/dφ, dR_M/dφ, the horizontal 2 × 2
+    block of the ENU → model rotation (the turn by the wander angle), the sensor signals and the exact increments of each interval (body rotation Δφ_k and
     velocity due to specific force Δv_f,k, :func:`tolsynth.core.increments.true_increments`)."""
     c = traj.c_body_to_enu()
     s2 = np.sin(traj.lat) ** 2
@@ -126,7 +126,7 @@ def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
         "dre": earth.A * earth.E2 * sc / d**1.5,
         "drm": 3.0 * earth.A * (1.0 - earth.E2) * earth.E2 * sc / d**2.5,
         "g": earth.gravity(traj.lat, traj.alt),
-        "l": traj.enu_to_model(),
+        "l": np.ascontiguousarray(traj.enu_to_model()[:, :2, :2]),   # horizontal block
         "f_body": traj.f_body, "omega_body": traj.omega_body,
     }
 

@@ -20,10 +20,13 @@ def rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
     θ = atan2(|a|, (tr r − 1)/2) with a = vee((r − rᵀ)/2) = sin θ · axis: accurate for
     small angles (no arccos of a number near 1).
     """
-    a = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
-                        r[..., 1, 0] - r[..., 0, 1]], axis=-1)
-    s = np.linalg.norm(a, axis=-1)
-    c = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
+    a = np.empty(r.shape[:-1])
+    np.subtract(r[..., 2, 1], r[..., 1, 2], out=a[..., 0])
+    np.subtract(r[..., 0, 2], r[..., 2, 0], out=a[..., 1])
+    np.subtract(r[..., 1, 0], r[..., 0, 1], out=a[..., 2])
+    a *= 0.5
+    s = np.sqrt(a[..., 0] * a[..., 0] + a[..., 1] * a[..., 1] + a[..., 2] * a[..., 2])
+    c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
     th = np.arctan2(s, c)
     small = s < 1e-8
     fac = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, s))

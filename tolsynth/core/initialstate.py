@@ -72,7 +72,7 @@ def _triad_errors(traj: Trajectory, jf: np.ndarray, jw: np.ndarray) -> np.ndarra
     unit z, linearised about the true sensors at t = 0; ``jf``, ``jw`` (3, m) the sensor
     Jacobians there. With δf = C Δf_z, δω = C ν_z in ENU:
     φ_E = −δf_N/|f|, φ_N = δf_E/|f|, φ_U = −(δω_E − ω_U φ_N)/ω_N."""
-    c0 = traj.c_body_to_enu()[0]
+    c0 = traj._take(slice(0, 1)).c_body_to_enu()[0]    # the first epoch's attitude only
     df, dw = c0 @ jf, c0 @ jw
     f_abs = float(np.linalg.norm(traj.f_body[0]))
     w_n = c0 @ traj.omega_body[0]

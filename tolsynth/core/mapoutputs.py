@@ -1,7 +1,8 @@
 """The output transform of the maps: states of the error equations → the rows
 :data:`tolsynth.core.errorequations.OUTPUTS` (position, velocity and attitude errors on the
 model-frame axes), as an in-place pass (:func:`_to_outputs`) or as matrices
-(:func:`_output_transform`) the recursion applies with one batched product."""
+(:func:`_output_transform`) the recursion applies to each chunk of states by their
+structural non-zeros (:func:`_apply_outputs`)."""
 
 from __future__ import annotations
 
@@ -55,3 +56,29 @@ def _output_transform(kin: dict[str, np.ndarray], equations: str, rows: int) -> 
             t[..., r, 1] += vel * conv[..., 1]
             t[..., r, 6] += vel
     return np.ascontiguousarray(t[..., :rows, :])
+
+
+def _output_columns(equations: str, rows: int) -> tuple[tuple[int, ...], ...]:
+    """The columns of each row of :func:`_output_transform` that can be non-zero (its
+    structure, the same at every epoch)."""
+    if equations == "complete":
+        cols = ((0, 1), (0, 1), (2, 3), (2, 3), (4, 5), (4, 5), (0, 1, 6))
+    else:
+        cols = ((0,), (1,), (0, 1, 2, 6), (0, 1, 3, 6), (4,), (5,), (6,))
+    return cols[:rows]
+
+
+def _apply_outputs(t: np.ndarray, y: np.ndarray, equations: str, out: np.ndarray
+                   ) -> np.ndarray:
+    """out = T y for the matrices T (…, rows, 7) of :func:`_output_transform` and states
+    y (…, 7, m), summed over T's structural non-zeros only (:func:`_output_columns`): a
+    batched product of the small matrices costs several times as much (2 × 7 by 7 × 21 per
+    epoch and trajectory: 2.3 ms for 5 120 against 0.4 ms). Each sum is in the column
+    order of the product."""
+    tmp = np.empty(out.shape[:-2] + out.shape[-1:])
+    for r, cols in enumerate(_output_columns(equations, t.shape[-2])):
+        row = out[..., r, :]
+        np.multiply(t[..., r, cols[0], None], y[..., cols[0], :], out=row)
+        for c in cols[1:]:
+            row += np.multiply(t[..., r, c, None], y[..., c, :], out=tmp)
+    return out

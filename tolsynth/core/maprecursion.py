@@ -15,7 +15,7 @@ import numpy as np
 
 from tolsynth.core.errorequations import _kinematics, _matrices, _sensor_columns
 from tolsynth.core.errormodel import ErrorModel
-from tolsynth.core.mapoutputs import _output_transform
+from tolsynth.core.mapoutputs import _apply_outputs, _output_transform
 from tolsynth.core.trajectory import Trajectory
 from tolsynth.core.transitions import (
     _discrete,
@@ -188,7 +188,7 @@ def _recursion(states: np.ndarray, y: np.ndarray, build: _ChunkTransitions, ahea
             if tc is None:
                 rows_out[...] = gc[:, :, :rows]
             else:
-                np.matmul(tc, gc, out=rows_out)                       # = _to_outputs(y)
+                _apply_outputs(tc, gc, build.equations, rows_out)     # = _to_outputs(y)
             if bar is not None:
                 bar.update(mc.shape[0])
     if bar is not None:

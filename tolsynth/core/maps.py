@@ -48,7 +48,12 @@ from tolsynth.core.errorequations import (
 )
 from tolsynth.core.errormodel import ALIGNMENTS, ErrorModel
 from tolsynth.core.initialstate import _paper_alignment, _triad_errors, initial_state
-from tolsynth.core.mapoutputs import _output_transform, _to_outputs
+from tolsynth.core.mapoutputs import (
+    _apply_outputs,
+    _output_columns,
+    _output_transform,
+    _to_outputs,
+)
 from tolsynth.core.maprecursion import (
     _ChunkTransitions,
     _epoch_chunk,
@@ -83,6 +88,7 @@ __all__ = ["Maps", "MapSet", "select_epochs", "compute_maps", "compute_maps_many
            "_matrices_complete", "_matrices_complete_bl", "_matrices_paper", "_paper_entries",
            "_paper_forcing_channels", "_printed_c", "_sensor_columns", "_validate_options",
            "_paper_alignment", "_triad_errors", "_output_transform", "_to_outputs",
+           "_apply_outputs", "_output_columns",
            "_ChunkTransitions", "_epoch_chunk", "_initial_outputs", "_pack_kinematics",
            "_packed_kinematics", "_recursion", "_stacked_kinematics", "_PAGES_LOCK",
            "_PAGES_STATE", "_set_madvise_hugepage", "_small_pages", "_discrete",
