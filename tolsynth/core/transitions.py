@@ -134,35 +134,50 @@ def _paper_transitions(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
 
 
 def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
-                channel: np.ndarray, out: np.ndarray) -> np.ndarray:
+                channel: np.ndarray, out: np.ndarray, work: _Workspace | None = None
+                ) -> np.ndarray:
     """The three signal slots (slot, m, L, …) of :func:`_discrete_increments`, batch last,
     written into ``out``: the signals of :func:`_sensor_columns` at t_k and at t_{k+1}
     and over the interval (slot 2, gyro parameters only, so that
     ∫ν_z dt = Σ_k e_channel(k) · signal_k): Δt for a drift ν⁰, Θ's component of
     Δφ_k − cone (the body increment without its coning part, cone = (Δt²/12) ω_k × ω_{k+1}),
-    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters."""
+    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters. Each slot is
+    one ``take`` from the stacked sources (1, f_body, ω_body at the epochs; 0, Δt, Δt f̄,
+    Δφ_k − cone over the intervals) in ``work``'s reused arrays."""
+    work = _Workspace() if work is None else work
+    lead = dt.shape
     f = np.moveaxis(part["f_body"], -1, 0)                          # (3, L + 1, …)
     w = np.moveaxis(part["omega_body"], -1, 0)
     w0, w1 = w[:, :-1], w[:, 1:]
-    f_mean = 0.5 * (f[:, :-1] + f[:, 1:]) * dt
+    # sources at the epochs: row 0 = 1, rows 1–3 = f_body, rows 4–6 = ω_body
+    at_epochs = work.get_first("sig_epochs", (7, 1, lead[0] + 1) + lead[1:])[:, 0]
+    at_epochs[0] = 1.0
+    at_epochs[1:4] = f
+    at_epochs[4:7] = w
+    # sources over the intervals: row 0 = 0, 1 = Δt, rows 2–4 = Δt f̄, rows 5–7 = Δφ − cone
+    over = work.get_first("sig_over", (8, 1) + lead)[:, 0]
+    over[0] = 0.0
+    over[1] = dt
+    np.add(f[:, :-1], f[:, 1:], out=over[2:5])
+    over[2:5] *= 0.5 * dt
     cone = dt * dt / 12.0
-    increment = np.moveaxis(part["dphi"][:-1], -1, 0) - cone * np.stack(
-        [w0[1] * w1[2] - w0[2] * w1[1], w0[2] * w1[0] - w0[0] * w1[2],
-         w0[0] * w1[1] - w0[1] * w1[0]])
-    for k, prm in enumerate(model.params):
-        for slot, sl in enumerate((slice(None, -1), slice(1, None))):
-            if prm.source == "f":
-                out[slot, k] = f[prm.col, sl]
-            elif prm.source == "w":
-                out[slot, k] = w[prm.col, sl]
-            else:
-                out[slot, k] = 0.0 if prm.source == "init" else 1.0
-        if channel[k] < 3 or prm.source == "init":
-            out[2, k] = 0.0
-        elif prm.source == "one":
-            out[2, k] = dt
-        else:
-            out[2, k] = (f_mean if prm.source == "f" else increment)[prm.col]
+    inc = over[5:8]
+    inc[...] = np.moveaxis(part["dphi"][:-1], -1, 0)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        inc[i] -= cone * (w0[j] * w1[k] - w0[k] * w1[j])
+    at = np.array([0 if p.source in ("one", "init") else (1 if p.source == "f" else 4) + p.col
+                   for p in model.params])
+    live = np.array([p.source != "init" for p in model.params])
+    integral = np.array([0 if (channel[k] < 3 or p.source == "init") else
+                         1 if p.source == "one" else (2 if p.source == "f" else 5) + p.col
+                         for k, p in enumerate(model.params)])
+    # row by row (``np.take`` from the sliced sources into ``out`` is 8 times slower)
+    for k, (row, row_over) in enumerate(zip(at, integral, strict=True)):
+        out[0, k] = at_epochs[row, :-1]
+        out[1, k] = at_epochs[row, 1:]
+        out[2, k] = over[row_over]
+    out[:2, ~live] = 0.0
     return out
 
 
@@ -173,8 +188,9 @@ def _left_jacobian_bl(phi: np.ndarray) -> np.ndarray:
     th = np.sqrt(th2)
     small = th < 1e-4
     ts = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    ts2 = ts * ts
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ts)) / ts2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ts - np.sin(ts)) / (ts2 * ts))
     j = b * phi[:, None] * phi[None]
     diag = 1.0 - b * th2
     for i in range(3):
@@ -250,7 +266,7 @@ def _sensor_forcing_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.nd
     acc, gyro = np.flatnonzero(live & (channel < 3)), np.flatnonzero(live & (channel >= 3))
     lead, n_a, n_g = dt.shape, acc.size, gyro.size
     sig = _signals_bl(part, model, dt, channel,
-                      work.get_last("sig", (3, model.m) + lead))    # (slot, m, L, …)
+                      work.get_last("sig", (3, model.m) + lead), work)  # (slot, m, L, …)
     # contiguous batch last, as every product below (on views: 5–8 times slower), and in
     # reused arrays (fresh temporaries of this size cost their page faults every chunk)
     c = np.ascontiguousarray(np.moveaxis(part["c"][..., 0:2, :], (-2, -1), (0, 1)))
@@ -334,7 +350,8 @@ def _discrete_increments(part: dict[str, np.ndarray], model: ErrorModel, dt: np.
     g_bl[2:4, acc] = pre_acc
     g_bl[4:7, gyro] = pre_gyro
     # column 0 (δr_E) enters no other row: zero below the diagonal
-    inv = _invert_upper_dominant(left, first=1, work=work)          # (7, 7, L, …)
+    inv = _invert_upper_dominant(left, first=1, work=work,          # (7, 7, L, …)
+                                 overwrite=True)                    # left: a work array
     inv_bf = work.get("inv_bf", lead + (7, 7))
     np.copyto(inv_bf, np.moveaxis(inv, (0, 1), (-2, -1)))
     if out is None:
@@ -375,8 +392,8 @@ def _trapezoid_sides(a: np.ndarray, part: dict[str, np.ndarray], dt: np.ndarray,
     return right, left
 
 
-def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | None = None
-                           ) -> np.ndarray:
+def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | None = None,
+                           overwrite: bool = False) -> np.ndarray:
     """Inverses (n, n, …) of a batch of matrices a (n, n, …) (batch last) whose entries
     below the diagonal are tiny against the unit diagonal (I − h A/2 of the error equations:
     the couplings into the attitude rows are of order h/R and h(u + Ω); the large ones —
@@ -385,14 +402,16 @@ def _invert_upper_dominant(a: np.ndarray, first: int = 0, work: _Workspace | Non
     ``inv``/``solve`` makes one LAPACK call per 7 × 7 system (7.0 ms for 2560 systems
     against 1.6 ms here). ``first``: the columns 0 … first − 1 are zero below the diagonal
     (their elimination steps are skipped: the same values). ``work``: reused arrays (the
-    result is one of them, valid until the next call in the same thread)."""
+    result is one of them, valid until the next call in the same thread). ``overwrite``:
+    eliminate in ``a`` itself (a work array of the caller's), not in a copy."""
     n = a.shape[0]
     if work is None:
-        aa, inv = a.copy(), np.zeros_like(a)
+        aa, inv = (a if overwrite else a.copy()), np.zeros_like(a)
     else:
-        aa = work.get_first("inv_a", a.shape)
+        aa = a if overwrite else work.get_first("inv_a", a.shape)
         inv = work.get_first("inv", a.shape)
-        aa[...] = a
+        if not overwrite:
+            aa[...] = a
         inv.fill(0.0)
     for j in range(n):
         inv[j, j] = 1.0
