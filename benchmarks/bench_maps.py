@@ -8,12 +8,16 @@ per-epoch Python loop (one trajectory at a time, A_i and G_i built per epoch wit
 operations), timed in the same run on a slice and reported as epochs/s and as a ratio.
 
     python benchmarks/bench_maps.py [--flights 40] [--duration 3600] [--rates 1,10] [--name maps]
-        [--repeat 3] [--configs paper/euler,complete/increments]
+        [--repeat 3] [--rounds 1] [--configs paper/euler,complete/increments]
 
-Each configuration is timed ``--repeat`` times in its subprocess (the machine is shared:
-``seconds`` and ``cpu_s`` are the medians, ``seconds_all``/``cpu_s_all`` every run); CPU
+Each configuration is timed ``--repeat`` times in its subprocess, in each of ``--rounds``
+rounds in which the configurations take turns (the machine is shared and its speed drifts
+within minutes: ``seconds`` and ``cpu_s`` are the medians over every run of every round,
+``seconds_all``/``cpu_s_all`` every run, ``seconds_min``/``cpu_s_min`` the least); CPU
 time (time.process_time, all threads) is less sensitive to other load than wall time.
-``cost_ratios`` compares the complete model with the paper's equations, wall and CPU.
+``cost_ratios`` compares the complete model with the paper's equations (its Heun step, the
+paper's equations' default and second order like the complete model's, and Euler's first
+order step of the paper's (2.2)), wall and CPU, of the medians.
 """
 
 from __future__ import annotations
@@ -105,6 +109,21 @@ def child(flights: int, duration: float, dt: float, equations: str, step: str, o
     return res
 
 
+def _merge_rounds(results: list[dict]) -> dict:
+    """One configuration's child results of every round as one row: ``seconds`` and
+    ``cpu_s`` the medians of every timed run of every round (``seconds_all``/``cpu_s_all``
+    all of them, ``seconds_min``/``cpu_s_min`` the least), the rest from the first round
+    (peak RSS the largest)."""
+    row = dict(results[0])
+    walls = [w for r in results for w in r["seconds_all"]]
+    cpus = [c for r in results for c in r["cpu_s_all"]]
+    row.update(seconds=float(np.median(walls)), cpu_s=float(np.median(cpus)),
+               seconds_all=walls, cpu_s_all=cpus, seconds_min=min(walls), cpu_s_min=min(cpus),
+               rounds=len(results), epochs_per_s=row["epochs"] / float(np.median(walls)),
+               peak_rss_mib=max(r["peak_rss_mib"] for r in results))
+    return row
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=40)
@@ -112,7 +131,11 @@ def main() -> None:
     ap.add_argument("--child", nargs=4, metavar=("DT", "EQUATIONS", "STEP", "OUTPUTS"))
     ap.add_argument("--rates", default="1,10", help="sampling rates [Hz] to run, e.g. 10")
     ap.add_argument("--name", default="maps", help="results/bench/<name>.json")
-    ap.add_argument("--repeat", type=int, default=3, help="timed runs per configuration")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per configuration "
+                    "and round")
+    ap.add_argument("--rounds", type=int, default=1, help="rounds in which the "
+                    "configurations take turns, each in a fresh process (ratios of the "
+                    "medians over rounds are less sensitive to a shared machine's drift)")
     ap.add_argument("--configs", default="paper/euler,paper/heun,complete/increments,"
                     "complete/heun", help="equations/step pairs to run")
     args = ap.parse_args()
@@ -125,24 +148,30 @@ def main() -> None:
     configs = [tuple(c.split("/")) for c in args.configs.split(",")]
     dts = [1.0 / float(r) for r in args.rates.split(",")]
     for dt in dts:
-        for equations, step in configs:
-            for outputs in ("position", "all") if dt == 1.0 else ("position",):
+        runs = [(equations, step, outputs) for equations, step in configs
+                for outputs in (("position", "all") if dt == 1.0 else ("position",))]
+        per_run: dict[tuple[str, str, str], list[dict]] = {run: [] for run in runs}
+        for _ in range(max(1, args.rounds)):       # the configurations take turns
+            for run in runs:
                 cmd = [sys.executable, __file__, "--flights", str(args.flights), "--duration",
                        str(args.duration), "--repeat", str(args.repeat), "--child", str(dt),
-                       equations, step, outputs]
+                       *run]
                 out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-                row = json.loads(out.strip().splitlines()[-1])
-                rows.append(row)
-                extra = ""
-                if "naive_epochs_per_s" in row:
-                    extra = (f"  naive loop {row['naive_epochs_per_s']:.0f} epochs/s "
-                             f"(ratio {row['epochs_per_s'] / row['naive_epochs_per_s']:.0f}x, "
-                             f"max rel diff {row['naive_max_rel_diff']:.1e})")
-                print(f"{row['flights']} flights x {row['duration_s']:.0f} s at {1 / dt:g} Hz, "
-                      f"{equations:8s} {step:10s} {outputs:8s}: {row['seconds']:6.2f} s, "
-                      f"{row['epochs_per_s'] / 1e6:5.2f} M epochs/s, CPU {row['cpu_s']:.2f} s, "
-                      f"peak RSS "
-                      f"{row['peak_rss_mib']:.0f} MiB{extra}", flush=True)
+                per_run[run].append(json.loads(out.strip().splitlines()[-1]))
+        for (equations, step, outputs), results in per_run.items():
+            row = _merge_rounds(results)
+            rows.append(row)
+            extra = ""
+            if "naive_epochs_per_s" in row:
+                extra = (f"  naive loop {row['naive_epochs_per_s']:.0f} epochs/s "
+                         f"(ratio {row['epochs_per_s'] / row['naive_epochs_per_s']:.0f}x, "
+                         f"max rel diff {row['naive_max_rel_diff']:.1e})")
+            print(f"{row['flights']} flights x {row['duration_s']:.0f} s at {1 / dt:g} Hz, "
+                  f"{equations:8s} {step:10s} {outputs:8s}: {row['seconds']:6.2f} s "
+                  f"(least {row['seconds_min']:.2f}), "
+                  f"{row['epochs_per_s'] / 1e6:5.2f} M epochs/s, CPU {row['cpu_s']:.2f} s, "
+                  f"peak RSS "
+                  f"{row['peak_rss_mib']:.0f} MiB{extra}", flush=True)
     out_dir = ROOT / "results" / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {"machine": platform.platform(), "python": platform.python_version(),
