@@ -108,8 +108,9 @@ COMPLETE_TERMS = ("f_horizontal", "f_vertical", "v_up", "coriolis", "earth_rate_
 def _kinematics_complete(traj: Trajectory) -> dict[str, np.ndarray]:
     """Per-epoch quantities of the complete model (ENU, n leading): C (body → ENU), V (n, 3),
     f_n = C f_body, latitude, R_N + h, R_M + h and dR_N/dφ, dR_M/dφ, the horizontal 2 × 2
-    block of the ENU → model rotation (the turn by the wander angle), the sensor signals and the exact increments of each interval (body rotation Δφ_k and
-    velocity due to specific force Δv_f,k, :func:`tolsynth.core.increments.true_increments`)."""
+    block of the ENU → model rotation (the turn by the wander angle), the sensor signals
+    and the exact increments of each interval (body rotation Δφ_k and velocity due to
+    specific force Δv_f,k, :func:`tolsynth.core.increments.true_increments`)."""
     c = traj.c_body_to_enu()
     s2 = np.sin(traj.lat) ** 2
     d = 1.0 - earth.E2 * s2

@@ -100,8 +100,8 @@ def _initial_outputs(y: np.ndarray, kin: dict[str, np.ndarray], equations: str, 
     if _plain_outputs(equations, rows):
         states[0] = y[:, :rows]
     else:
-        np.matmul(_output_transform({key: val[:, 0] for key, val in kin.items()}, equations,
-                                    rows), y, out=states[0])
+        _apply_outputs(_output_transform({key: val[:, 0] for key, val in kin.items()},
+                                         equations, rows), y, equations, states[0])
     return states
 
 

@@ -141,19 +141,20 @@ def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
     and over the interval (slot 2, gyro parameters only, so that
     ∫ν_z dt = Σ_k e_channel(k) · signal_k): Δt for a drift ν⁰, Θ's component of
     Δφ_k − cone (the body increment without its coning part, cone = (Δt²/12) ω_k × ω_{k+1}),
-    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters. Each slot is
-    one ``take`` from the stacked sources (1, f_body, ω_body at the epochs; 0, Δt, Δt f̄,
-    Δφ_k − cone over the intervals) in ``work``'s reused arrays."""
+    Δt f̄ (trapezoid mean) for a g-sensitive drift; 0 for other parameters. Each
+    parameter's row of a slot is copied from stacked sources (1, f_body, ω_body, 0 at the
+    epochs; 0, Δt, Δt f̄, Δφ_k − cone over the intervals) in ``work``'s reused arrays."""
     work = _Workspace() if work is None else work
     lead = dt.shape
     f = np.moveaxis(part["f_body"], -1, 0)                          # (3, L + 1, …)
     w = np.moveaxis(part["omega_body"], -1, 0)
     w0, w1 = w[:, :-1], w[:, 1:]
-    # sources at the epochs: row 0 = 1, rows 1–3 = f_body, rows 4–6 = ω_body
-    at_epochs = work.get_first("sig_epochs", (7, 1, lead[0] + 1) + lead[1:])[:, 0]
+    # sources at the epochs: row 0 = 1, rows 1–3 = f_body, rows 4–6 = ω_body, row 7 = 0
+    at_epochs = work.get_first("sig_epochs", (8, 1, lead[0] + 1) + lead[1:])[:, 0]
     at_epochs[0] = 1.0
     at_epochs[1:4] = f
     at_epochs[4:7] = w
+    at_epochs[7] = 0.0
     # sources over the intervals: row 0 = 0, 1 = Δt, rows 2–4 = Δt f̄, rows 5–7 = Δφ − cone
     over = work.get_first("sig_over", (8, 1) + lead)[:, 0]
     over[0] = 0.0
@@ -166,9 +167,8 @@ def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
     for i in range(3):
         j, k = (i + 1) % 3, (i + 2) % 3
         inc[i] -= cone * (w0[j] * w1[k] - w0[k] * w1[j])
-    at = np.array([0 if p.source in ("one", "init") else (1 if p.source == "f" else 4) + p.col
-                   for p in model.params])
-    live = np.array([p.source != "init" for p in model.params])
+    at = np.array([0 if p.source == "one" else 7 if p.source == "init" else
+                   (1 if p.source == "f" else 4) + p.col for p in model.params])
     integral = np.array([0 if (channel[k] < 3 or p.source == "init") else
                          1 if p.source == "one" else (2 if p.source == "f" else 5) + p.col
                          for k, p in enumerate(model.params)])
@@ -177,7 +177,6 @@ def _signals_bl(part: dict[str, np.ndarray], model: ErrorModel, dt: np.ndarray,
         out[0, k] = at_epochs[row, :-1]
         out[1, k] = at_epochs[row, 1:]
         out[2, k] = over[row_over]
-    out[:2, ~live] = 0.0
     return out
 
 
